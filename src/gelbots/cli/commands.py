@@ -1,0 +1,4 @@
+"""Registry of CLI command modules: importing this module imports each of them."""
+
+# Each import registers its commands on gelbots.cli.app.
+from gelbots.cli import info  # noqa: F401
