@@ -258,3 +258,53 @@ APPROXIMANT_MAX_ERRORS = {
     "jedynak2017": 0.00077,
     "bergstrom": 0.00063,
 }
+
+
+def log_sinh_over_x(beta):
+    """ln(sinh(beta)/beta), overflow-free for any beta (even in beta).
+
+    Uses beta^2/6 - beta^4/180 for |beta| < 1e-3 and
+    |beta| + ln(1 - exp(-2|beta|)) - ln 2 - ln|beta| otherwise (MODEL.md §6.4).
+
+    Parameters
+    ----------
+    beta : array_like
+        Dimensionless force, any shape.
+
+    Returns
+    -------
+    array
+        ln(sinh(beta)/beta), same shape.
+    """
+    xp = array_namespace(beta)
+    b = xp.abs(xp.asarray(beta, dtype=float))
+    small = b < 1e-3
+    bs = xp.where(small, b, 0.0)
+    series = bs * bs * (1.0 / 6.0 - bs * bs / 180.0)
+    bl = xp.where(small, 1.0, b)
+    closed = bl + xp.log1p(-xp.exp(-2.0 * bl)) - np.log(2.0) - xp.log(bl)
+    return xp.where(small, series, closed)
+
+
+def fjc_strand_free_energy(x, segments):
+    """Free energy of one FJC strand held at relative extension x (units kT).
+
+    w(x) = N [x beta - ln(sinh(beta)/beta)], beta = L^-1(x): the Legendre transform of the
+    FJC's log partition function. Its derivative is dw/dx = N beta, so for the 8-chain strand
+    stretched by lambda_bar (x = lambda_bar sqrt(n)/N) it gives the stress factor zeta of
+    report eq. 10. Zero at x = 0; 3 N x^2 / 2 for small x (Gaussian).
+
+    Parameters
+    ----------
+    x : array_like
+        Relative extension R/(N b), any shape, 0 <= x < 1.
+    segments : array_like
+        Number of Kuhn segments N, broadcastable with ``x``.
+
+    Returns
+    -------
+    array
+        w in kT, broadcast shape.
+    """
+    beta = inverse_langevin(x)
+    return segments * (x * beta - log_sinh_over_x(beta))
