@@ -127,4 +127,6 @@ def mixing_free_energy(phi, temperature_c, chi1=CHI1):
     """
     xp = array_namespace(phi, temperature_c)
     phi = xp.asarray(phi, dtype=float)
-    return (1.0 - phi) * xp.log1p(-phi) + chi0(temperature_c) * phi * (1.0 - phi) - 0.5 * chi1 * phi**3
+    return (
+        (1.0 - phi) * xp.log1p(-phi) + chi0(temperature_c) * phi * (1.0 - phi) - 0.5 * chi1 * phi**3
+    )

@@ -74,7 +74,10 @@ class GelMaterial:
         _require(self.n > 0.0, "n", self.n, "must be > 0 (math.inf for neo-Hookean strands)")
         _require(self.l >= 0.0 and math.isfinite(self.l), "l", self.l, "must be >= 0")
         _require(
-            0.0 <= self.loop_fraction <= 1.0, "loop_fraction", self.loop_fraction, "must be in [0, 1]"
+            0.0 <= self.loop_fraction <= 1.0,
+            "loop_fraction",
+            self.loop_fraction,
+            "must be in [0, 1]",
         )
         if self.n_plain is not None:
             _require(self.n_plain > 0.0, "n_plain", self.n_plain, "must be > 0")
@@ -85,7 +88,9 @@ class GelMaterial:
         _require_choice("density_model", self.density_model, DENSITY_MODELS)
         _require_choice("closure_model", self.closure_model, CLOSURE_MODELS)
         if self.l > 0:
-            _require(math.isfinite(self.n), "n", self.n, "must be finite when l > 0 (loops need FJC)")
+            _require(
+                math.isfinite(self.n), "n", self.n, "must be finite when l > 0 (loops need FJC)"
+            )
 
     @property
     def has_loops(self) -> bool:
