@@ -11,14 +11,17 @@ All functions are vectorised, work on numpy arrays (numpy out) and on JAX arrays
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from gelbots.physics._xp import array_namespace
 
-# Below this argument L and L' use their Taylor series (the closed forms cancel badly).
-_SERIES_X = 0.1
+# Below this argument L and L' use their series (the closed forms cancel badly).
+_SERIES_X = 1.0
 # Above this argument csch^2(x) < 1e-16 / x^2 relative: L'(x) = 1/x^2 to double precision.
 _LARGE_X = 20.0
 # Below this y the inverse uses its Taylor series 3y + 9y^3/5 + 297y^5/175.
@@ -28,8 +31,46 @@ _TAIL_W = 1e-9
 _NEWTON_STEPS = 5
 
 
+def _bernoulli_numbers(count: int) -> list[Fraction]:
+    """Exact Bernoulli numbers B_0 .. B_(count-1) (Akiyama-Tanigawa algorithm, B_1 = +1/2)."""
+    row: list[Fraction] = []
+    numbers = []
+    for m in range(count):
+        row.append(Fraction(1, m + 1))
+        for j in range(m, 0, -1):
+            row[j - 1] = j * (row[j - 1] - row[j])
+        numbers.append(row[0])
+    return numbers
+
+
+def _langevin_series_coefficients(terms: int) -> np.ndarray:
+    """c_k of L(x) = sum_k c_k x^(2k-1), c_k = 2^(2k) B_2k / (2k)!, k = 1..terms."""
+    bernoulli = _bernoulli_numbers(2 * terms + 1)
+    return np.array(
+        [
+            float(2 ** (2 * k) * bernoulli[2 * k] / math.factorial(2 * k))
+            for k in range(1, terms + 1)
+        ]
+    )
+
+
+# The series converges like (x/pi)^2 per term: 20 terms reach double precision for |x| < 1.
+_L_COEFFS = _langevin_series_coefficients(20)
+_DL_COEFFS = _L_COEFFS * (2 * np.arange(1, 21) - 1)
+
+
+def _even_series(x2, coefficients):
+    """sum_k coefficients[k] x2^k by Horner's rule."""
+    total = 0.0 * x2 + coefficients[-1]
+    for c in coefficients[-2::-1]:
+        total = total * x2 + c
+    return total
+
+
 def langevin(x):
     """Langevin function L(x) = coth(x) - 1/x (report eq. 4).
+
+    Uses its Bernoulli series for |x| < 1, where the closed form cancels.
 
     Parameters
     ----------
@@ -43,18 +84,16 @@ def langevin(x):
     """
     xp = array_namespace(x)
     x = xp.asarray(x, dtype=float)
-    ax = xp.abs(x)
-    small = ax < _SERIES_X
+    small = xp.abs(x) < _SERIES_X
     xs = xp.where(small, x, 0.0)
-    x2 = xs * xs
-    series = xs * (1 / 3 - x2 * (1 / 45 - x2 * (2 / 945 - x2 * (1 / 4725 - x2 * 2 / 93555))))
+    series = xs * _even_series(xs * xs, _L_COEFFS)
     xl = xp.where(small, 1.0, x)
     closed = 1.0 / xp.tanh(xl) - 1.0 / xl
     return xp.where(small, series, closed)
 
 
 def langevin_derivative(x):
-    """Derivative L'(x) = 1/x^2 - csch^2(x).
+    """Derivative L'(x) = 1/x^2 - csch^2(x) (Bernoulli series for |x| < 1).
 
     Parameters
     ----------
@@ -72,8 +111,7 @@ def langevin_derivative(x):
     small = ax < _SERIES_X
     large = ax > _LARGE_X
     xs = xp.where(small, ax, 0.0)
-    x2 = xs * xs
-    series = 1 / 3 - x2 * (1 / 15 - x2 * (2 / 189 - x2 * (1 / 675 - x2 * 2 / 10395)))
+    series = _even_series(xs * xs, _DL_COEFFS)
     xm = xp.where(small | large, 1.0, ax)
     middle = 1.0 / (xm * xm) - 1.0 / xp.sinh(xm) ** 2
     xb = xp.where(large, ax, 1.0)
