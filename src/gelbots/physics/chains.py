@@ -39,8 +39,9 @@ CLOSURE_MODELS = ("gaussian", "exact")
 X_MAX = 1.0 - 1e-12
 # Below this beta, ln(sinh(beta)/beta) uses its series (MODEL.md §6.4).
 _SMALL_BETA = 1e-3
-# Cap on ln(total rate) in the kinetic update: exp(690) ~ 1e300 keeps rate * dt finite.
-_MAX_LOG_RATE = 690.0
+# Cap on ln(total rate/k_r0) in the kinetic update: exp(300) ~ 2e130, so rate * dt stays finite
+# for any realistic dt and the decay factor is 0 for any dt > 1e-120 / k_r0 anyway.
+_MAX_LOG_RATE = 300.0
 _LN2 = math.log(2.0)
 
 
@@ -470,7 +471,7 @@ def unfolded_fraction_update(
     p(t + dt) = p_inf + (p(t) - p_inf) exp[-(k_r + k_f) dt], p_inf = k_r / (k_r + k_f) (the
     steady state of :func:`unfolded_fraction_steady`). The total rate
     k_r + k_f = k_r0 exp[(gamma0/b) L^-1(x_n) + softplus(ln(k_f/k_r))] is formed in log space
-    and capped at about 1e300 k_r0, so the decay factor is 0 (not NaN) when it is huge and 1
+    and capped at about 1e130 k_r0, so the decay factor is 0 (not NaN) when it is huge and 1
     for dt = 0. Unconditionally stable.
 
     Parameters
