@@ -30,13 +30,15 @@ import numpy as np
 
 from gelbots.errors import GelbotsInputError
 from gelbots.physics._xp import array_namespace
-from gelbots.physics.langevin import inverse_langevin, langevin_derivative, zeta
+from gelbots.physics.langevin import inverse_langevin, langevin_derivative
 
 DENSITY_MODELS = ("saddle", "exact")
 CLOSURE_MODELS = ("gaussian", "exact")
 
 # Largest relative extension x_n used by the steady state: p_U -> 1 there (MODEL.md §6.2).
 X_MAX = 1.0 - 1e-12
+# Below this x, ln(L^-1(x)/x) uses its series ln 3 + ln(1 + 3x^2/5 + 99x^4/175).
+_SERIES_X = 1e-4
 # Below this beta, ln(sinh(beta)/beta) uses its series (MODEL.md §6.4).
 _SMALL_BETA = 1e-3
 # Cap on ln(total rate/k_r0) in the kinetic update: exp(300) ~ 2e130, so rate * dt stays finite
@@ -102,6 +104,31 @@ def fjc_force(R, n, b=1.0):
 # End-to-end densities (report eq. 5 / MODEL.md eqs. 6.2, 6.3)
 
 
+def _log_saddle_at(x, beta, N, b, xp):
+    """ln P_N from MODEL.md eq. (6.2) at relative extension 0 <= x < 1 with beta = L^-1(x)."""
+    # Prefactor beta^2 / (x [1 - (beta csch beta)^2]^(1/2)): since
+    # 1 - (beta csch beta)^2 = beta^2 L'(beta), it equals (beta/x) / sqrt(L'(beta)), where
+    # L'(beta) = 1/3 - beta^2/15 + ... and beta/x = 3 (1 + 3x^2/5 + ...) (no 0/0 at x -> 0).
+    tiny = x < _SERIES_X
+    xt = xp.where(tiny, x, 0.0)
+    log_beta_over_x_series = math.log(3.0) + xp.log1p(xt * xt * (0.6 + xt * xt * 99.0 / 175.0))
+    xb = xp.where(tiny, 0.5, x)
+    bb = xp.where(tiny, 1.0, beta)
+    log_beta_over_x = xp.where(tiny, log_beta_over_x_series, xp.log(bb) - xp.log(xb))
+    log_prefactor = log_beta_over_x - 0.5 * xp.log(langevin_derivative(beta))
+    # N [ln(sinh(beta)/beta) - x beta] without forming sinh(beta)^N (overflow near x -> 1):
+    # ln(sinh b / b) = b + ln(1 - e^(-2b)) - ln 2 - ln b, so the bracket is
+    # b (1 - x) + ln(1 - e^(-2b)) - ln 2 - ln b.
+    small = beta < _SMALL_BETA
+    bs = xp.where(small, beta, 0.0)
+    bracket_small = bs * bs * (1.0 / 6.0 - bs * bs / 180.0) - x * bs
+    bl = xp.where(small, 1.0, beta)
+    bracket_large = bl * (1.0 - x) + xp.log1p(-xp.exp(-2.0 * bl)) - _LN2 - xp.log(bl)
+    bracket = xp.where(small, bracket_small, bracket_large)
+    # report eq. (5) with csch acting on beta, MODEL.md eq. (6.2)
+    return log_prefactor - 1.5 * xp.log(2.0 * np.pi * N * b * b) + N * bracket
+
+
 def _log_density_saddle(R, N, b, xp):
     """ln P_N(R) from MODEL.md eq. (6.2), evaluated in log space for every x < 1."""
     R = xp.asarray(R, dtype=float)
@@ -109,23 +136,7 @@ def _log_density_saddle(R, N, b, xp):
     x = xp.abs(R) / (N * b)
     inside = x < 1.0
     xs = xp.where(inside, x, 0.5)
-    beta = inverse_langevin(xs)
-    # Prefactor beta^2 / (x [1 - (beta csch beta)^2]^(1/2)): since
-    # 1 - (beta csch beta)^2 = beta^2 L'(beta), it equals (beta/x) / sqrt(L'(beta)), with
-    # beta/x = 3 zeta(x) and L'(beta) = 1/3 - beta^2/15 + ... (no 0/0 at x -> 0).
-    log_prefactor = xp.log(3.0 * zeta(xs)) - 0.5 * xp.log(langevin_derivative(beta))
-    # N [ln(sinh(beta)/beta) - x beta] without forming sinh(beta)^N (overflow near x -> 1):
-    # ln(sinh b / b) = b + ln(1 - e^(-2b)) - ln 2 - ln b, so the bracket is
-    # b (1 - x) + ln(1 - e^(-2b)) - ln 2 - ln b.
-    small = beta < _SMALL_BETA
-    bs = xp.where(small, beta, 0.0)
-    bracket_small = bs * bs * (1.0 / 6.0 - bs * bs / 180.0) - xs * bs
-    bl = xp.where(small, 1.0, beta)
-    bracket_large = bl * (1.0 - xs) + xp.log1p(-xp.exp(-2.0 * bl)) - _LN2 - xp.log(bl)
-    bracket = xp.where(small, bracket_small, bracket_large)
-    log_p = (
-        log_prefactor - 1.5 * xp.log(2.0 * np.pi * N * b * b) + N * bracket
-    )  # report eq. (5), MODEL.md eq. (6.2)
+    log_p = _log_saddle_at(xs, inverse_langevin(xs), N, b, xp)
     return xp.where(inside, log_p, -xp.inf)
 
 
@@ -395,7 +406,6 @@ def _log_rate_ratio(lam_bar, n, l, gamma_over_b, kappa, density_model, closure_m
         n_static = _static_int("n", n, 3, "exact")
         n_arr = float(n_static)
     else:
-        n_static = n
         n_arr = xp.asarray(n, dtype=float)
     if closure_model == "exact" or density_model == "exact":
         l_min = 3 if closure_model == "exact" else 1
@@ -407,9 +417,22 @@ def _log_rate_ratio(lam_bar, n, l, gamma_over_b, kappa, density_model, closure_m
         l_safe = xp.where(l_zero, 1.0, l_arr)
     x_n = xp.clip(xp.abs(lam) / xp.sqrt(n_arr), 0.0, X_MAX)
     R = x_n * n_arr  # R = lam_bar sqrt(n) b, clamped
-    beta_n = inverse_langevin(x_n)
+    # ln(b^3 P_c) = ln P_n(R) + ln(b^3 P_l(0)) - ln P_{n+l}(R)  (MODEL.md §6.6)
+    if density_model == "exact":
+        beta_n = inverse_langevin(x_n)
+        log_pn = _log_density_exact(R, n_static, 1.0, xp)
+        log_pnl = _log_density_exact(R, n_static + l_safe, 1.0, xp)
+    else:
+        # One stacked L^-1 call for x_n and x_{n+l} = R/((n+l) b): half the traced graph.
+        nl = n_arr + l_safe
+        x_nl = R / nl
+        x_n, x_nl, n_b, nl_b = xp.broadcast_arrays(x_n, x_nl, n_arr, nl)
+        betas = inverse_langevin(xp.stack([x_n, x_nl]))
+        beta_n = betas[0]
+        log_pn = _log_saddle_at(x_n, beta_n, n_b, 1.0, xp)
+        log_pnl = _log_saddle_at(x_nl, betas[1], nl_b, 1.0, xp)  # x_{n+l} < x_n < 1
     log_kr = gamma_over_b * beta_n  # ln(k_r / k_r0), report eq. (2)
-    log_pc = _log_contact(R, n_static, l_safe, 1.0, density_model, closure_model, xp)
+    log_pc = log_pn + _log_loop_closure(l_safe, closure_model, xp) - log_pnl
     z = xp.log(xp.asarray(kappa, dtype=float)) + log_pc - log_kr  # ln(k_f / k_r)
     return z, log_kr, l_zero, xp
 
