@@ -499,7 +499,7 @@ _arrays = _dtypes.flatmap(
         dtype, hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=4)
     )
 )
-_names = st.text(st.characters(codec="utf-8", exclude_characters="/"), min_size=1, max_size=8)
+_names = st.text(st.characters(codec="utf-8", exclude_characters="/\x00"), min_size=1, max_size=8)
 _names = _names.filter(lambda name: name != ".")
 _trees = st.recursive(
     st.dictionaries(_names, _arrays, max_size=3),
@@ -565,6 +565,8 @@ def test_checkpoint_rejects_bad_input(tmp_path: Path):
         save_checkpoint(tmp_path / "c.h5", {"s": np.array(["text"])}, {})
     with pytest.raises(GelbotsInputError, match="'/'"):
         save_checkpoint(tmp_path / "c.h5", {"a/b": np.zeros(2)}, {})
+    with pytest.raises(GelbotsInputError, match="NUL"):
+        save_checkpoint(tmp_path / "c.h5", {"a": {"b\0": np.zeros(2)}}, {})
     with pytest.raises(GelbotsInputError, match="metadata"):
         save_checkpoint(tmp_path / "c.h5", {}, {"x": object()})
     assert os.listdir(tmp_path) == []

@@ -52,9 +52,9 @@ def checkpoint_name(step: int) -> str:
 
 
 def _check_key(key: Any, where: str) -> str:
-    if not isinstance(key, str) or not key or "/" in key or key == ".":
+    if not isinstance(key, str) or not key or "/" in key or "\0" in key or key == ".":
         raise GelbotsInputError(
-            f"checkpoint array name {key!r} in {where!r}: use a non-empty string without '/'"
+            f"checkpoint array name {key!r} in {where!r}: use a non-empty string without '/' or NUL"
         )
     return key
 

@@ -321,8 +321,10 @@ def write_xdmf(h5_path: str | os.PathLike[str]) -> Path:
 
 def _check_field_names(fields: dict[str, np.ndarray], center: str) -> None:
     for name in fields:
-        if not isinstance(name, str) or not name or "/" in name or name == ".":
-            raise ValueError(f"{center} field name {name!r}: use a non-empty name without '/'")
+        if not isinstance(name, str) or not name or "/" in name or "\0" in name or name == ".":
+            raise ValueError(
+                f"{center} field name {name!r}: use a non-empty name without '/' or NUL"
+            )
         if center == "cell" and name == GEL_ID_FIELD:
             raise ValueError(
                 f"cell field name {GEL_ID_FIELD!r} is reserved (written by the writer)"
