@@ -1,4 +1,5 @@
 """Registry of CLI command modules: importing this module imports each of them."""
 
 # Each import registers its commands on gelbots.cli.app.
+import gelbots.cli.chains  # noqa: F401
 from gelbots.cli import info  # noqa: F401
