@@ -2,4 +2,5 @@
 
 # Each import registers its commands on gelbots.cli.app.
 import gelbots.cli.chains  # noqa: F401
+import gelbots.cli.swelling  # noqa: F401
 from gelbots.cli import info  # noqa: F401

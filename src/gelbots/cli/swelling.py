@@ -1,0 +1,264 @@
+"""``gelbots swelling``: equilibrium swelling curves with loops (report Fig. 4).
+
+For each loop length l it computes every free-swelling equilibrium lam(T) (stable and unstable
+branches) and the quasi-static cooling and heating paths with their jumps, then writes
+
+* ``fig4_swelling.png``: lam vs T per l; stable branches solid, unstable dashed, jumps as arrows
+  annotated with their temperatures;
+* ``fig4_swelling.csv``: every root, one row each, columns
+
+  ``l``          Kuhn segments in the loop,
+  ``T_C``        temperature (°C),
+  ``lam``        isotropic stretch relative to the as-prepared state,
+  ``stable``     1 if stable (d sigma/d lam > 0), 0 if unstable,
+  ``branch_id``  branch number within this l (0, 1, ...; one continuous curve, one stability),
+
+and prints a table of lam(15 °C) and lam(30 °C) on the cooling path and the jump temperatures.
+15 °C and 30 °C are added to the temperature grid when they lie inside it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import time
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from gelbots.cli import app
+from gelbots.errors import GelbotsInputError
+from gelbots.physics.material import STRAND_MODELS, GelMaterial
+
+MAX_TEMPERATURES = 20001
+CSV_COLUMNS = ("l", "T_C", "lam", "stable", "branch_id")
+REPORT_TEMPERATURES = (15.0, 30.0)
+DEFAULT_OUT = Path("gelbots-out/swelling")
+
+
+def parse_number(option: str, text: str) -> float:
+    """A finite float from ``text``; GelbotsInputError naming ``option`` otherwise."""
+    try:
+        value = float(str(text).strip())
+    except ValueError:
+        raise GelbotsInputError(f"{option} = {text!r} is not a number") from None
+    if math.isnan(value):
+        raise GelbotsInputError(f"{option} = {text!r} is not a number")
+    return value
+
+
+def parse_number_list(option: str, text: str) -> list[float]:
+    """Comma-separated numbers, e.g. ``0,2,4,8,16``."""
+    items = [item for item in str(text).split(",") if item.strip()]
+    if not items:
+        raise GelbotsInputError(f"{option} = {text!r} is empty: give comma-separated numbers")
+    return [parse_number(option, item) for item in items]
+
+
+def parse_temperatures(option: str, text: str) -> np.ndarray:
+    """``start:stop:step`` (stop included) or a comma-separated list of temperatures in °C."""
+    text = str(text).strip()
+    if ":" in text:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise GelbotsInputError(f"{option} = {text!r} must be start:stop:step (°C)")
+        start, stop, step = (parse_number(option, p) for p in parts)
+        if not all(math.isfinite(v) for v in (start, stop, step)):
+            raise GelbotsInputError(f"{option} = {text!r} must use finite numbers")
+        if step <= 0:
+            raise GelbotsInputError(f"{option} = {text!r}: step must be > 0")
+        if stop < start:
+            raise GelbotsInputError(f"{option} = {text!r} is an empty range (stop < start)")
+        count = math.floor((stop - start) / step + 1e-9) + 1
+        if count > MAX_TEMPERATURES:
+            raise GelbotsInputError(
+                f"{option} = {text!r} has {count} points (at most {MAX_TEMPERATURES})"
+            )
+        temps = start + step * np.arange(count)
+    else:
+        temps = np.array(parse_number_list(option, text))
+    if not np.all(np.isfinite(temps)) or np.any(temps <= -273.15):
+        raise GelbotsInputError(f"{option} = {text!r} must be finite temperatures above -273.15 °C")
+    return temps
+
+
+def _require(ok: bool, option: str, value, rule: str) -> None:
+    if not ok:
+        raise GelbotsInputError(f"{option} = {value!r} {rule}")
+
+
+def _materials(n, loops, phi0, c0, gamma, kappa, strand_model) -> list[tuple[float, GelMaterial]]:
+    _require(0 < phi0 < 1, "--phi0", phi0, "must be in (0, 1)")
+    _require(0 < c0 < math.inf, "--c0", c0, "must be > 0")
+    _require(n > 0, "--n", n, "must be > 0 (inf for neo-Hookean strands without loops)")
+    _require(0 < gamma < math.inf, "--gamma", gamma, "must be > 0")
+    _require(0 < kappa < math.inf, "--kappa", kappa, "must be > 0")
+    _require(
+        strand_model in STRAND_MODELS,
+        "--strand-model",
+        strand_model,
+        f"is not one of {', '.join(STRAND_MODELS)}",
+    )
+    for l in loops:
+        _require(0 <= l < math.inf, "--l", l, "must be >= 0 (Kuhn segments in the loop)")
+        _require(l == 0 or math.isfinite(n), "--n", n, "must be finite when --l has loops")
+    return [
+        (
+            l,
+            GelMaterial(
+                phi0=phi0,
+                c0=c0,
+                n=n,
+                l=l,
+                gamma_over_b=gamma,
+                kappa=kappa,
+                strand_model=strand_model,
+            ),
+        )
+        for l in loops
+    ]
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", newline="") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def branches_csv(curves) -> str:
+    """CSV text of every root of every curve (columns :data:`CSV_COLUMNS`)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(CSV_COLUMNS)
+    for l, result in curves:
+        for t, lam, stable, branch in zip(
+            result.root_temperature,
+            result.root_lam,
+            result.root_stable,
+            result.root_branch,
+            strict=True,
+        ):
+            writer.writerow([f"{l:g}", f"{t:.6g}", f"{lam:.10g}", int(stable), int(branch)])
+    return buffer.getvalue()
+
+
+def _path_value(result, t: float) -> str:
+    mask = np.isclose(result.temperatures, t, rtol=0, atol=1e-9)
+    if not mask.any() or not np.isfinite(result.cooling_lam[mask][0]):
+        return "—"
+    return f"{result.cooling_lam[mask][0]:.4f}"
+
+
+def _jump_text(jumps) -> str:
+    if not jumps:
+        return "—"
+    return ", ".join(
+        f"{0.5 * (j.temperature_c + j.previous_temperature_c):.2f} ({j.lam_from:.3f}→{j.lam_to:.3f})"
+        for j in jumps
+    )
+
+
+@app.command()
+def swelling(
+    n: str = typer.Option(
+        "4", "--n", help="Kuhn segments of the load-bearing (folded) strand; inf = neo-Hookean."
+    ),
+    l: str = typer.Option(
+        "0,2,4,8,16", "--l", help="Loop lengths (Kuhn segments), comma-separated."
+    ),
+    phi0: str = typer.Option(
+        "0.3", "--phi0", help="Polymer fraction in the as-prepared state, in (0, 1)."
+    ),
+    c0: str = typer.Option("5e-4", "--c0", help="Strand density c0 v0 (dimensionless), > 0."),
+    gamma: str = typer.Option(
+        "1", "--gamma", help="Bell sensitivity gamma0/b of the loop bond, > 0."
+    ),
+    kappa: str = typer.Option("1e4", "--kappa", help="Closure/rupture ratio k_f0/(k_r0 b^3), > 0."),
+    strand_model: str = typer.Option(
+        "shared-end-to-end",
+        "--strand-model",
+        help="Unfolded-strand model: shared-end-to-end or report-literal.",
+    ),
+    temperatures: str = typer.Option(
+        "5:40:0.25",
+        "--T",
+        help="Temperatures in °C: start:stop:step (stop included) or a comma list.",
+    ),
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = DEFAULT_OUT,
+) -> None:
+    """Equilibrium swelling curves lam(T) with loops, all branches and the hysteresis (report Fig. 4).
+
+    Writes fig4_swelling.png and fig4_swelling.csv (columns l, T_C, lam, stable, branch_id:
+    one row per equilibrium; stable = 1 when d sigma/d lam > 0; branch_id numbers the continuous
+    curves within each l) into --out, and prints lam(15 °C), lam(30 °C) on the cooling path and
+    the jump temperatures per l.
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    from gelbots.equilibrium import swelling_branches
+    from gelbots.plotting.fig4 import write_swelling_figure
+
+    started = time.perf_counter()
+    curves_in = _materials(
+        parse_number("--n", n),
+        parse_number_list("--l", l),
+        parse_number("--phi0", phi0),
+        parse_number("--c0", c0),
+        parse_number("--gamma", gamma),
+        parse_number("--kappa", kappa),
+        strand_model,
+    )
+    temps = parse_temperatures("--T", temperatures)
+    extra = [t for t in REPORT_TEMPERATURES if temps.min() <= t <= temps.max()]
+    temps = np.unique(np.concatenate([temps, extra]))
+    curves = [(loop, swelling_branches(material, temps)) for loop, material in curves_in]
+
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise GelbotsInputError(
+            f"--out = {str(out)!r} cannot be created: {error.strerror}"
+        ) from None
+    csv_path = out / "fig4_swelling.csv"
+    _atomic_write_text(csv_path, branches_csv(curves))
+    m0 = curves_in[0][1]
+    title = f"n = {m0.n:g}, phi0 = {m0.phi0:g}, c0 v0 = {m0.c0:g}"
+    if any(material.has_loops for _, material in curves_in):
+        title += f", gamma0/b = {m0.gamma_over_b:g}, kappa = {m0.kappa:g}, {m0.strand_model}"
+    png_path = write_swelling_figure(curves, out / "fig4_swelling.png", title=title)
+
+    table = Table(title="Free swelling: cooling path and jumps (report Fig. 4)")
+    table.add_column("l", justify="right")
+    table.add_column("λ(15 °C)", justify="right")
+    table.add_column("λ(30 °C)", justify="right")
+    table.add_column("cooling jump: T °C (λ)")
+    table.add_column("heating jump: T °C (λ)")
+    for loop, result in curves:
+        table.add_row(
+            f"{loop:g}",
+            _path_value(result, 15.0),
+            _path_value(result, 30.0),
+            _jump_text(result.cooling_jumps),
+            _jump_text(result.heating_jumps),
+        )
+    console = Console()
+    console.print(title, soft_wrap=True)
+    console.print(table)
+    step = np.min(np.diff(temps)) if temps.size > 1 else 0.0
+    console.print(
+        f"jump temperatures: midpoint of the grid step (±{step / 2:g} °C)", soft_wrap=True
+    )
+    console.print(f"wrote {png_path}", soft_wrap=True, highlight=False)
+    console.print(f"wrote {csv_path}", soft_wrap=True, highlight=False)
+    console.print(f"done in {time.perf_counter() - started:.1f} s", highlight=False)
