@@ -392,15 +392,16 @@ def refolding_rate(R, n, l, kappa, k_r0=1.0, density_model="saddle", closure_mod
 # Unfolded fraction: steady state (report eq. 6) and kinetic update (report eq. 1)
 
 
-def _log_rate_ratio(lam_bar, n, l, gamma_over_b, kappa, density_model, closure_model):
+def _log_rate_ratio(lam_bar, n, l, gamma_over_b, kappa, density_model, closure_model, extra=()):
     """z = ln(k_f / k_r) = ln kappa + ln(b^3 P_c) - (gamma0/b) L^-1(x_n), and ln(k_r/k_r0).
 
     R = lam_bar sqrt(n) b (affine 8-chain), x_n = R/(n b) clamped to [0, X_MAX].
+    ``extra`` are further inputs of the caller that choose the array namespace.
     Returns (z, log_kr, l_is_zero, xp).
     """
     _check_choice("density_model", density_model, DENSITY_MODELS)
     _check_choice("closure_model", closure_model, CLOSURE_MODELS)
-    xp = array_namespace(lam_bar, n, l, gamma_over_b, kappa)
+    xp = array_namespace(lam_bar, n, l, gamma_over_b, kappa, *extra)
     lam = xp.asarray(lam_bar, dtype=float)
     if density_model == "exact":
         n_static = _static_int("n", n, 3, "exact")
@@ -516,7 +517,7 @@ def unfolded_fraction_update(
         p_U(t + dt) in [0, 1], broadcast shape.
     """
     z, log_kr, l_zero, xp = _log_rate_ratio(
-        lam_bar, n, l, gamma_over_b, kappa, density_model, closure_model
+        lam_bar, n, l, gamma_over_b, kappa, density_model, closure_model, (p_u, dt, k_r0)
     )
     p_inf = xp.where(l_zero, 0.0, xp.exp(-xp.logaddexp(0.0, z)))
     # ln((k_r + k_f)/k_r0) = ln k_r + ln(1 + k_f/k_r)
