@@ -1,6 +1,7 @@
 """Homogeneous equilibria: free swelling (MODEL.md §3, §9.1), loops (§6.8), §9.2, §9.3."""
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -342,3 +343,12 @@ def test_uniaxial_balance_equations(material):
 def test_bad_input_names_the_parameter(call, name):
     with pytest.raises(GelbotsInputError, match=name):
         call()
+
+
+def test_brentq_fallback_gives_the_same_roots(monkeypatch):
+    # scipy < 1.15 has no scipy.optimize.elementwise: the per-bracket brentq path is used
+    fast = free_swelling_roots(LOOP, 30)
+    monkeypatch.setitem(sys.modules, "scipy.optimize.elementwise", None)
+    slow = free_swelling_roots(LOOP, 30)
+    assert [r.stable for r in slow] == [r.stable for r in fast]
+    np.testing.assert_allclose([r.lam for r in slow], [r.lam for r in fast], rtol=1e-12)

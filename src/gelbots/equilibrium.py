@@ -7,9 +7,11 @@ Free swelling solves the isotropic stress balance (MODEL.md §9.1)
 
 for the stretch lam relative to the as-prepared state. With loops and the steady-state unfolded
 fraction p_U(lam) (report eq. 6) several roots can coexist; they are found by a sign scan on a
-fine logarithmic grid of lam followed by :func:`scipy.optimize.brentq` in every bracket whose two
-ends are finite, and each root is verified (|sigma| small compared with its terms), so a pole or
-an overflow can never produce a root.
+fine logarithmic grid of lam, then a bracketing solve in every bracket whose two ends are finite
+(Chandrupatla's method, vectorised over all brackets and temperatures, from
+``scipy.optimize.elementwise.find_root``; :func:`scipy.optimize.brentq` per bracket on older
+scipy), and each root is verified (|sigma| small compared with its terms), so a pole or an
+overflow can never produce a root.
 
 Stability: sigma > 0 is tension and a tensile gel shrinks (relaxational dynamics, MODEL.md eq.
 2.1: d lam/dt has the sign of -sigma), so a root is **stable when d sigma/d lam > 0** (equivalently
@@ -416,8 +418,8 @@ def free_swelling_roots(
 
     Scans sigma(lam) (:func:`gelbots.physics.stress.free_swelling_residual`) on a logarithmic
     grid of ``grid_points`` stretches in :func:`free_swelling_bounds`, brackets every sign change
-    between two finite values, refines it with brentq and keeps it only if |sigma| is below
-    1e-8 of its terms there.
+    between two finite values, refines it (Chandrupatla / brentq, to about 1e-15 relative) and
+    keeps it only if |sigma| is below 1e-8 of its terms there.
 
     Parameters
     ----------
