@@ -28,7 +28,7 @@ _LARGE_X = 20.0
 _SERIES_Y = 1e-4
 # Above 1 - this, L(x) = 1 - 1/x to double precision, so L^-1(y) = 1/(1 - y).
 _TAIL_W = 1e-9
-_NEWTON_STEPS = 5
+_NEWTON_STEPS = 3  # from the Kröger start: 5e-11 after 2 steps, 7e-16 after 3
 
 
 def _bernoulli_numbers(count: int) -> list[Fraction]:
