@@ -1,0 +1,849 @@
+"""Relaxational gLSM dynamics: state, explicit step with adaptive dt, run loops (MODEL.md §4.5-4.8).
+
+Every node moves with the velocity (MODEL.md eq. 4.3)
+
+    dr_a/dt = F_a / zeta_a,   zeta_a = Vbar_a / Lambda(phibar_a),   Lambda(phi) = Lambda0 (1-phi) phi^-3/2
+
+with Vbar_a = sum_{m ∋ a} V(m)/8 (current dual volume) and phibar_a the mean phi of the active
+elements containing a. Forward Euler advances r (MODEL.md §4.6); the per-step algorithm is that
+of MODEL.md §4.8:
+
+1. trial positions r + dt v (v cached from the last accepted state), then the ``project`` hook;
+2. element kinematics, temperature from the schedule at t + dt, p_U (steady, or the exact
+   kinetic update at frozen lam_bar, MODEL.md §6.2), forces (:mod:`gelbots.forces`) plus
+   -grad of the ``extra_energy`` hook;
+3. node drag, velocities (the ``node_velocity`` hook or F/drag), constraints (fixed velocity
+   components are zeroed: clamped nodes, frictionless walls; MODEL.md §5);
+4. guards (MODEL.md §4.6, §6.9): if any active element has a non-finite volume, V <= 0,
+   phi >= 0.99 or a present strand population at x >= 1 - 1e-9, or a node velocity is not
+   finite, the trial is rejected and dt halved; otherwise it is accepted, and dt grows by
+   ``growth`` (up to ``dt_max``) after ``grow_after`` accepted steps in a row. Below ``dt_min``
+   the run stops and :func:`simulate` raises :class:`StepFailure` with the last good state.
+
+With ``safety`` set, every step is also capped at ``safety`` times the stability estimate of
+MODEL.md §4.6, dt_stable = min_a Vbar_a / (Lambda_a k_a),
+k_a = sum_{m ∋ a} (c0 zeta_eff K_aa + |P_eff| + phi |dP_eff/dphi|), K_aa = 1/3.
+
+Time in tau0 (Lambda0 = 1), lengths in Delta0, forces in (kT/v0) Delta0^2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gelbots import forces as frc
+from gelbots import kinematics as kin
+from gelbots.errors import GelbotsInputError, SimulationError
+from gelbots.lattice import World
+
+P_U_MODES = ("steady", "kinetic")
+FORCE_PATHS = ("analytic", "autodiff")
+PHI_LIMIT = 0.99
+
+# Failure codes of a rejected trial step.
+OK, NON_FINITE, INVERTED, DENSE, OVERSTRETCHED, BAD_VELOCITY = 0, 1, 2, 3, 4, 5
+REASONS = {
+    NON_FINITE: "non-finite element volume or invariant (NaN)",
+    INVERTED: "inverted element (V <= 0)",
+    DENSE: f"polymer fraction phi >= {PHI_LIMIT}",
+    OVERSTRETCHED: "strand fully extended (x >= 1 - 1e-9)",
+    BAD_VELOCITY: "non-finite node velocity (NaN or inf force)",
+}
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Time-stepping parameters (static: changing one recompiles the step).
+
+    Parameters
+    ----------
+    dt : float
+        Initial time step in tau0 (MODEL.md §11: 0.2; stable up to about 4 for c0 = 1e-3).
+    dt_max, dt_min : float
+        Bounds of the adaptive step; below ``dt_min`` the run fails.
+    growth : float
+        Factor by which dt grows after ``grow_after`` accepted steps in a row (> 1).
+    grow_after : int
+        Accepted steps between two growths.
+    safety : float or None
+        Cap every step at ``safety`` x the stability estimate of MODEL.md §4.6 (which is
+        conservative); None disables the cap (rejections alone then control dt).
+    p_u_mode : {"steady", "kinetic"}
+        Unfolded fraction from report eq. 6 every step, or from report eq. 1 integrated with
+        the exact update at frozen lam_bar (MODEL.md §6.2).
+    k_r0 : float
+        Zero-force rupture rate in 1/tau0 (kinetic mode).
+    mobility : float
+        Lambda0 of MODEL.md eq. 4.3 (1 defines tau0).
+    chunk_steps : int
+        Step attempts per compiled chunk (one host round trip per chunk).
+    force_path : {"analytic", "autodiff"}
+        Hand-written forces (fast) or -jax.grad of the energy (reference).
+    """
+
+    dt: float = 0.5
+    dt_max: float = 4.0
+    dt_min: float = 1e-6
+    growth: float = 1.25
+    grow_after: int = 20
+    safety: float | None = 1.0
+    p_u_mode: str = "steady"
+    k_r0: float = 1.0
+    mobility: float = 1.0
+    chunk_steps: int = 256
+    force_path: str = "analytic"
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("dt", self.dt, 0.0 < self.dt < math.inf, "must be > 0 and finite"),
+            ("dt_min", self.dt_min, 0.0 < self.dt_min <= self.dt, "must be in (0, dt]"),
+            ("dt_max", self.dt_max, self.dt <= self.dt_max < math.inf, "must be >= dt, finite"),
+            ("growth", self.growth, 1.0 <= self.growth < math.inf, "must be >= 1"),
+            ("grow_after", self.grow_after, int(self.grow_after) >= 1, "must be >= 1"),
+            ("k_r0", self.k_r0, 0.0 < self.k_r0 < math.inf, "must be > 0"),
+            ("mobility", self.mobility, 0.0 < self.mobility < math.inf, "must be > 0"),
+            ("chunk_steps", self.chunk_steps, int(self.chunk_steps) >= 1, "must be >= 1"),
+        )
+        for name, value, ok, rule in checks:
+            if not ok:
+                raise GelbotsInputError(f"numerics.{name} = {value!r} {rule}")
+        if self.safety is not None and not (0.0 < self.safety < math.inf):
+            raise GelbotsInputError(f"numerics.safety = {self.safety!r} must be > 0 or None")
+        if self.p_u_mode not in P_U_MODES:
+            raise GelbotsInputError(
+                f"numerics.p_u_mode = {self.p_u_mode!r} is not one of {', '.join(P_U_MODES)}"
+            )
+        if self.force_path not in FORCE_PATHS:
+            raise GelbotsInputError(
+                f"numerics.force_path = {self.force_path!r} is not one of {', '.join(FORCE_PATHS)}"
+            )
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class State:
+    """Immutable state of a run (a JAX pytree; tuples run over the world's gels).
+
+    Attributes
+    ----------
+    t : scalar
+        Time in tau0.
+    dt : scalar
+        Current (adaptive) time step in tau0.
+    positions : tuple of arrays (3, Nx+1, Ny+1, Nz+1)
+        Node positions in Delta0 (last accepted step: always a valid configuration).
+    velocities : tuple of arrays (3, Nx+1, Ny+1, Nz+1)
+        Node velocities at ``positions`` and ``t`` (Delta0/tau0): the next Euler increment.
+    p_u : tuple of arrays (Nx, Ny, Nz)
+        Unfolded fraction of the looped strands (0 without loops).
+    dt_stable : scalar
+        Stability estimate of MODEL.md §4.6 at ``positions`` (tau0).
+    steps, rejections, streak : int scalars
+        Accepted steps, rejected trial steps, accepted steps since the last dt change.
+    status : int scalar
+        0 running, 1 failed (dt fell below dt_min).
+    fail_gel, fail_element, fail_reason : int scalars
+        Gel, flat element index and reason code of the last rejected trial (-1 / 0: none).
+    """
+
+    t: jax.Array
+    dt: jax.Array
+    positions: tuple
+    velocities: tuple
+    p_u: tuple
+    dt_stable: jax.Array
+    steps: jax.Array
+    rejections: jax.Array
+    streak: jax.Array
+    status: jax.Array
+    fail_gel: jax.Array
+    fail_element: jax.Array
+    fail_reason: jax.Array
+
+
+class StepFailure(SimulationError):
+    """The time step fell below dt_min: the run stopped at its last good state.
+
+    Attributes
+    ----------
+    state : State
+        Last good (accepted) state; save it as a checkpoint.
+    gel : str
+        Name of the gel of the offending element.
+    element : tuple of 3 int
+        Its index (i, j, k).
+    position : tuple of 3 float
+        Its centroid in the last good state (Delta0).
+    reason : str
+        What the rejected trial step did to it.
+    """
+
+    def __init__(self, message: str, state, gel: str, element, position, reason: str):
+        super().__init__(message)
+        self.state = state
+        self.gel = gel
+        self.element = element
+        self.position = position
+        self.reason = reason
+
+
+# ---------------------------------------------------------------------------------------------
+# One evaluation: positions -> velocities, p_U, guards
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class _Evaluation:
+    velocities: tuple
+    p_u: tuple
+    dt_stable: jax.Array
+    code: jax.Array
+    fail_gel: jax.Array
+    fail_element: jax.Array
+
+
+def mobility(phi, mobility0=1.0):
+    """Lambda(phi) = Lambda0 (1 - phi) phi^(-3/2) (MODEL.md eq. 2.1/4.3), same shape as phi."""
+    return mobility0 * (1.0 - phi) / (phi * jnp.sqrt(phi))
+
+
+def _unfolded_fraction(kinematics, gel, p_previous, dt, mode, numerics, model):
+    lam_bar = kin.mean_stretch(jnp.where(gel.element_mask, kinematics.i1, 3.0))
+    if mode == "steady":
+        return frc.steady_unfolded_fraction(lam_bar, gel.fields, model)
+    if mode == "kinetic":
+        return frc.kinetic_unfolded_fraction(
+            p_previous, lam_bar, dt, numerics.k_r0, gel.fields, model
+        )
+    return p_previous
+
+
+def _element_codes(kinematics, response, gel):
+    """Failure code of every element (0: fine), MODEL.md §4.6 guards."""
+    volume = kinematics.volume
+    finite = (
+        jnp.isfinite(volume)
+        & jnp.isfinite(kinematics.i1)
+        & jnp.isfinite(response.stiffness)
+        & jnp.isfinite(response.pressure)
+    )
+    code = jnp.where(
+        ~finite,
+        NON_FINITE,
+        jnp.where(
+            volume <= 0.0,
+            INVERTED,
+            jnp.where(
+                response.phi >= PHI_LIMIT,
+                DENSE,
+                jnp.where(response.extension >= frc.EXTENSION_LIMIT, OVERSTRETCHED, OK),
+            ),
+        ),
+    )
+    return jnp.where(gel.element_mask, code, OK)
+
+
+def _first_failure(element_code, velocities):
+    """(code, flat element index) of the first bad element of a gel; a non-finite node
+    velocity in otherwise fine elements gives BAD_VELOCITY at element 0."""
+    flat = element_code.reshape(-1)
+    first = jnp.argmax(flat > 0)
+    element_bad = flat[first] > 0
+    node_bad = ~jnp.all(jnp.isfinite(velocities))
+    code = jnp.where(element_bad, flat[first], jnp.where(node_bad, BAD_VELOCITY, OK))
+    return code.astype(jnp.int32), jnp.where(element_bad, first, 0).astype(jnp.int32)
+
+
+def _stiffness_sum(response, gel, temperature):
+    """k per element for the stability estimate (MODEL.md §4.6)."""
+    dpdphi = frc.pressure_derivative(response, gel, temperature)
+    k = (2.0 / 3.0) * response.stiffness + jnp.abs(response.pressure)
+    return jnp.where(gel.element_mask, k + response.phi * jnp.abs(dpdphi), 0.0)
+
+
+def _evaluate(world: World, numerics: Numerics, mode: str, positions, p_previous, dt, t):
+    """Velocities, p_U, stability estimate and guards at the given positions and time."""
+    model = frc.elastic_model(world)
+    forces, p_u, codes, node_data = [], [], [], []
+    for g, gel in enumerate(world.gels):
+        x = positions[g]
+        temperature = world.schedule.element_temperatures(t, world.region_index[g])
+        kinematics = kin.element_kinematics(x)
+        p = _unfolded_fraction(kinematics, gel, p_previous[g], dt, mode, numerics, model)
+        response = frc.element_response(kinematics, gel, p, temperature, model)
+        if numerics.force_path == "analytic":
+            corners = frc.corner_forces(kinematics, response)
+            keys = tuple(corners)
+            values = jax.lax.optimization_barrier(tuple(corners[k] for k in keys))
+            f = kin.assemble_corners(dict(zip(keys, values, strict=True)))
+        else:
+            f = frc.gel_forces_autodiff(x, gel, p, temperature, model)
+        mask = gel.element_mask
+        element_data = jnp.stack(
+            [
+                jnp.where(mask, response.volume, 0.0),
+                jnp.where(mask, response.phi, 0.0),
+                _stiffness_sum(response, gel, temperature),
+            ]
+        )
+        forces.append(f)
+        p_u.append(p)
+        codes.append(_element_codes(kinematics, response, gel))
+        node_data.append(kin.assemble_uniform(element_data))
+    if world.extra_energy is not None:
+        extra = jax.grad(world.extra_energy)(tuple(positions))
+        forces = [f - e for f, e in zip(forces, extra, strict=True)]
+    drags, active, stable = [], [], []
+    for gel, data in zip(world.gels, node_data, strict=True):
+        count = jnp.maximum(gel.node_element_count, 1.0)
+        dual_volume = data[0] / 8.0  # Vbar_a, MODEL.md §4.5
+        phi_bar = jnp.where(gel.node_mask, data[1] / count, 0.5)
+        lam = mobility(phi_bar, numerics.mobility)
+        drag = jnp.where(gel.node_mask, dual_volume / lam, 1.0)
+        drags.append(drag)
+        active.append(gel.node_mask)
+        node_dt = jnp.where(gel.node_mask & (data[2] > 0.0), drag / data[2], jnp.inf)
+        stable.append(jnp.min(node_dt))
+    if world.node_velocity is None:
+        velocities = [f / d for f, d in zip(forces, drags, strict=True)]
+    else:
+        velocities, _ = world.node_velocity(
+            tuple(positions), tuple(forces), tuple(drags), tuple(active), t
+        )
+    velocities = [
+        jnp.where(fixed | ~gel.node_mask, 0.0, v)
+        for v, fixed, gel in zip(velocities, world.fixed, world.gels, strict=True)
+    ]
+    code, fail_gel, fail_element = jnp.int32(OK), jnp.int32(-1), jnp.int32(-1)
+    for g in reversed(range(len(world.gels))):
+        c, e = _first_failure(codes[g], velocities[g])
+        bad = c > 0
+        code = jnp.where(bad, c, code)
+        fail_gel = jnp.where(bad, g, fail_gel)
+        fail_element = jnp.where(bad, e, fail_element)
+    return _Evaluation(
+        tuple(velocities),
+        tuple(p_u),
+        jnp.min(jnp.stack(stable)),
+        code,
+        fail_gel.astype(jnp.int32),
+        fail_element.astype(jnp.int32),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# State construction and the step
+
+
+def init_state(
+    world: World,
+    numerics: Numerics = Numerics(),
+    positions: Sequence | None = None,
+    p_u: Sequence | None = None,
+    t0: float = 0.0,
+) -> State:
+    """Initial state: positions (default: the reference), cached velocities and p_U.
+
+    Parameters
+    ----------
+    world : World
+    numerics : Numerics
+        Gives the initial dt and the p_U mode.
+    positions : sequence of arrays (3, Nx+1, Ny+1, Nz+1), optional
+        Node positions per gel (default: undeformed reference positions).
+    p_u : sequence of arrays (Nx, Ny, Nz), optional
+        Initial unfolded fraction per gel (kinetic mode; default: the steady state at the
+        initial positions). Ignored in steady mode.
+    t0 : float
+        Initial time in tau0.
+
+    Returns
+    -------
+    State
+
+    Raises
+    ------
+    GelbotsInputError
+        On positions or p_U of the wrong shape.
+    StepFailure
+        If the initial configuration already violates a guard (e.g. an inverted element).
+    """
+    gels = world.gels
+    if positions is None:
+        positions = [g.reference_positions for g in gels]
+    positions = tuple(jnp.asarray(x, dtype=jnp.float64) for x in positions)
+    _check_shapes("positions", positions, [np.shape(g.reference_positions) for g in gels])
+    if p_u is None or numerics.p_u_mode == "steady":
+        p_u = _steady_fraction(world, positions)
+    else:
+        p_u = tuple(jnp.asarray(p, dtype=jnp.float64) for p in p_u)
+        _check_shapes("p_u", p_u, [g.shape for g in gels])
+    t0 = jnp.asarray(float(t0), dtype=jnp.float64)
+    # A zero-length step through the compiled chunk evaluates the initial state (velocities,
+    # p_U, stability estimate, guards) without compiling a second program.
+    blank = State(
+        t=t0,
+        dt=jnp.asarray(0.0, dtype=jnp.float64),
+        positions=positions,
+        velocities=tuple(jnp.zeros_like(x) for x in positions),
+        p_u=p_u,
+        dt_stable=jnp.asarray(jnp.inf, dtype=jnp.float64),
+        steps=jnp.asarray(0, dtype=jnp.int64),
+        rejections=jnp.asarray(0, dtype=jnp.int64),
+        streak=jnp.asarray(0, dtype=jnp.int64),
+        status=jnp.asarray(0, dtype=jnp.int32),
+        fail_gel=jnp.asarray(-1, dtype=jnp.int32),
+        fail_element=jnp.asarray(-1, dtype=jnp.int32),
+        fail_reason=jnp.asarray(OK, dtype=jnp.int32),
+    )
+    evaluated = _run_chunk(world, numerics, blank, t0 + 1.0, 1)
+    if int(evaluated.status) != 0:
+        raise _failure(world, evaluated, "the initial configuration is invalid")
+    return replace(
+        evaluated,
+        t=t0,
+        dt=jnp.asarray(float(numerics.dt), dtype=jnp.float64),
+        steps=blank.steps,
+        streak=blank.streak,
+    )
+
+
+@jax.jit
+def _steady_fraction(world: World, positions) -> tuple:
+    model = frc.elastic_model(world)
+    return tuple(
+        frc.steady_unfolded_fraction(
+            kin.mean_stretch(jnp.where(g.element_mask, kin.first_invariant(x), 3.0)),
+            g.fields,
+            model,
+        )
+        for g, x in zip(world.gels, positions, strict=True)
+    )
+
+
+def _check_shapes(name, arrays, shapes) -> None:
+    if len(arrays) != len(shapes):
+        raise GelbotsInputError(f"{name} must have one array per gel ({len(shapes)})")
+    for g, (a, s) in enumerate(zip(arrays, shapes, strict=True)):
+        if tuple(a.shape) != tuple(s):
+            raise GelbotsInputError(f"{name}[{g}] must have shape {tuple(s)}, got {a.shape}")
+
+
+def step(world: World, numerics: Numerics, state: State, t_end) -> State:
+    """One step attempt (pure, jit-friendly): accept or reject a forward Euler trial.
+
+    Parameters
+    ----------
+    world : World
+    numerics : Numerics
+    state : State
+    t_end : scalar
+        Do not step past this time (the last step lands on it exactly); at or after it, and
+        after a failure, the state is returned unchanged.
+
+    Returns
+    -------
+    State
+    """
+    remaining = t_end - state.t
+    active = (state.status == 0) & (remaining > 0.0)
+    dt_cap = state.dt
+    if numerics.safety is not None:
+        dt_cap = jnp.minimum(dt_cap, numerics.safety * state.dt_stable)
+    landing = dt_cap >= remaining
+    dt_try = jnp.where(landing, remaining, dt_cap)
+    t_try = jnp.where(landing, t_end, state.t + dt_try)
+    trial = tuple(x + dt_try * v for x, v in zip(state.positions, state.velocities, strict=True))
+    if world.project is not None:
+        trial = tuple(world.project(trial))
+    evaluation = _evaluate(world, numerics, numerics.p_u_mode, trial, state.p_u, dt_try, t_try)
+    ok = evaluation.code == OK
+    reject = active & ~ok
+    streak = state.streak + 1
+    grow = streak >= numerics.grow_after
+    dt_accepted = jnp.where(
+        grow, jnp.minimum(state.dt * numerics.growth, numerics.dt_max), state.dt
+    )
+    dt_rejected = 0.5 * dt_try
+    accepted = State(
+        t=t_try,
+        dt=dt_accepted,
+        positions=trial,
+        velocities=evaluation.velocities,
+        p_u=evaluation.p_u,
+        dt_stable=evaluation.dt_stable,
+        steps=state.steps + 1,
+        rejections=state.rejections,
+        streak=jnp.where(grow, 0, streak),
+        status=state.status,
+        fail_gel=state.fail_gel,
+        fail_element=state.fail_element,
+        fail_reason=state.fail_reason,
+    )
+    rejected = State(
+        t=state.t,
+        dt=dt_rejected,
+        positions=state.positions,
+        velocities=state.velocities,
+        p_u=state.p_u,
+        dt_stable=state.dt_stable,
+        steps=state.steps,
+        rejections=state.rejections + 1,
+        streak=jnp.zeros_like(state.streak),
+        status=jnp.where(dt_rejected < numerics.dt_min, 1, state.status).astype(jnp.int32),
+        fail_gel=evaluation.fail_gel,
+        fail_element=evaluation.fail_element,
+        fail_reason=evaluation.code,
+    )
+    chosen = jax.tree_util.tree_map(partial(jnp.where, reject), rejected, accepted)
+    return jax.tree_util.tree_map(partial(jnp.where, active), chosen, state)
+
+
+@partial(jax.jit, static_argnums=(1,))
+def _run_chunk(world: World, numerics: Numerics, state: State, t_end, max_steps) -> State:
+    def running(carry):
+        i, s = carry
+        return (i < max_steps) & (s.status == 0) & (s.t < t_end)
+
+    def body(carry):
+        i, s = carry
+        return i + 1, step(world, numerics, s, t_end)
+
+    return jax.lax.while_loop(running, body, (0, state))[1]
+
+
+def run_chunk(world: World, state: State, t_end: float, numerics: Numerics = Numerics()) -> State:
+    """Up to ``numerics.chunk_steps`` step attempts toward ``t_end`` in one compiled call.
+
+    Stops early at ``t_end`` or on failure (``state.status == 1``); no Python runs per step.
+
+    Parameters
+    ----------
+    world : World
+    state : State
+    t_end : float
+        Target time in tau0.
+    numerics : Numerics
+
+    Returns
+    -------
+    State
+    """
+    return _run_chunk(
+        world, numerics, state, jnp.asarray(float(t_end), dtype=jnp.float64), numerics.chunk_steps
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Diagnostics
+
+
+def element_temperatures(world: World, t) -> tuple:
+    """Temperature (°C) of every element of every gel at time ``t``: tuple of (Nx, Ny, Nz)."""
+    return tuple(world.schedule.element_temperatures(t, index) for index in world.region_index)
+
+
+def total_free_energy(world: World, positions, p_u, t):
+    """Free energy of the world, sum of U_m (MODEL.md §4.3) plus the ``extra_energy`` hook.
+
+    Parameters
+    ----------
+    world : World
+    positions : tuple of arrays (3, Nx+1, Ny+1, Nz+1)
+    p_u : tuple of arrays (Nx, Ny, Nz)
+    t : scalar
+        Time in tau0 (sets the temperatures).
+
+    Returns
+    -------
+    scalar
+        In (kT/v0) Delta0^3.
+    """
+    model = frc.elastic_model(world)
+    temperatures = element_temperatures(world, t)
+    total = sum(
+        frc.gel_energy(x, gel, p, temp, model)
+        for x, gel, p, temp in zip(positions, world.gels, p_u, temperatures, strict=True)
+    )
+    if world.extra_energy is not None:
+        total = total + world.extra_energy(tuple(positions))
+    return total
+
+
+def _gel_observables(gel, x, v, p, temperature):
+    kinematics = kin.element_kinematics(x)
+    mask = gel.element_mask
+    volume = jnp.where(mask, kinematics.volume, 0.0)
+    phi = jnp.where(mask, gel.fields.phi0 / jnp.where(mask, kinematics.volume, 1.0), 0.0)
+    lam_bar = jnp.where(mask, kin.mean_stretch(kinematics.i1), 0.0)
+    mass = jnp.where(mask, gel.fields.phi0, 0.0)  # phi V = phi0 V0 per element
+    centroid = jnp.sum(kin.element_centroids(x) * mass, axis=(1, 2, 3)) / jnp.sum(mass)
+    n_active = jnp.sum(mask)
+    speed = jnp.sqrt(jnp.sum(v * v, axis=0))
+    return {
+        "centroid": centroid,
+        "mean_stretch": jnp.sum(jnp.where(mask, jnp.cbrt(volume), 0.0)) / n_active,
+        "max_speed": jnp.max(jnp.where(gel.node_mask, speed, 0.0)),
+        "volume": volume,
+        "phi": phi,
+        "p_u": jnp.where(mask, p, 0.0),
+        "lam_bar": lam_bar,
+        "temperature": temperature,
+    }
+
+
+@jax.jit
+def _observe(world: World, state: State):
+    temperatures = element_temperatures(world, state.t)
+    gels = tuple(
+        _gel_observables(gel, x, v, p, temp)
+        for gel, x, v, p, temp in zip(
+            world.gels, state.positions, state.velocities, state.p_u, temperatures, strict=True
+        )
+    )
+    aux = {}
+    if world.node_velocity is not None:
+        model = frc.elastic_model(world)
+        forces, drags = [], []
+        for g, gel in enumerate(world.gels):
+            f = frc.gel_forces(state.positions[g], gel, state.p_u[g], temperatures[g], model)
+            forces.append(f[0])
+            response = f[1]
+            data = kin.assemble_uniform(
+                jnp.stack(
+                    [
+                        jnp.where(gel.element_mask, response.volume, 0.0),
+                        jnp.where(gel.element_mask, response.phi, 0.0),
+                    ]
+                )
+            )
+            phi_bar = jnp.where(
+                gel.node_mask, data[1] / jnp.maximum(gel.node_element_count, 1.0), 0.5
+            )
+            drags.append(jnp.where(gel.node_mask, data[0] / 8.0 / mobility(phi_bar), 1.0))
+        if world.extra_energy is not None:
+            extra = jax.grad(world.extra_energy)(tuple(state.positions))
+            forces = [f - e for f, e in zip(forces, extra, strict=True)]
+        _, aux = world.node_velocity(
+            tuple(state.positions),
+            tuple(forces),
+            tuple(drags),
+            tuple(g.node_mask for g in world.gels),
+            state.t,
+        )
+    return {
+        "t": state.t,
+        "dt": state.dt,
+        "energy": total_free_energy(world, state.positions, state.p_u, state.t),
+        "max_speed": jnp.max(jnp.stack([g["max_speed"] for g in gels])),
+        "gels": gels,
+        "aux": aux,
+    }
+
+
+def observe(world: World, state: State) -> dict:
+    """Observables of a state, as numpy values.
+
+    Returns
+    -------
+    dict
+        ``t``, ``dt`` (tau0); ``energy`` (total free energy, (kT/v0) Delta0^3); ``max_speed``
+        (largest node speed, Delta0/tau0); ``gels``: one dict per gel with ``centroid`` (3,)
+        (polymer-mass centroid), ``mean_stretch`` (mean of V^1/3 over active elements),
+        ``max_speed``, and per-element (Nx, Ny, Nz) ``volume``, ``phi``, ``p_u``, ``lam_bar``,
+        ``temperature`` (°C; inactive elements hold 0 except the temperature); ``aux``: the
+        ``node_velocity`` hook's aux dict at this state ({} without a hook).
+    """
+    return jax.device_get(_observe(world, state))
+
+
+@jax.jit
+def _max_speed(state: State):
+    return jnp.max(jnp.stack([jnp.max(jnp.sum(v * v, axis=0)) for v in state.velocities]))
+
+
+def max_node_speed(state: State) -> float:
+    """Largest node speed of a state (Delta0/tau0)."""
+    return float(np.sqrt(_max_speed(state)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Run loops
+
+
+def _failure(world: World, state: State, context: str) -> StepFailure:
+    g = int(state.fail_gel)
+    gel = world.gels[g]
+    code = int(state.fail_reason)
+    element = tuple(int(i) for i in np.unravel_index(int(state.fail_element), gel.shape))
+    corners = np.asarray(state.positions[g])[
+        :, element[0] : element[0] + 2, element[1] : element[1] + 2, element[2] : element[2] + 2
+    ]
+    position = tuple(float(c) for c in corners.reshape(3, -1).mean(axis=1))
+    reason = REASONS.get(code, f"code {code}")
+    message = (
+        f"{context} at t = {float(state.t):.6g}: gel {gel.name!r}, element {element} at "
+        f"({position[0]:.4g}, {position[1]:.4g}, {position[2]:.4g}): {reason}; the last good "
+        "state is kept on the exception (.state)"
+    )
+    return StepFailure(message, state, gel.name, element, position, reason)
+
+
+def _drive(world, state, t_end, numerics, sinks, observe_every, stop):
+    t_end = float(t_end)
+    if not math.isfinite(t_end):
+        raise GelbotsInputError(f"t_end = {t_end!r} must be finite")
+    if observe_every is not None and not (0.0 < observe_every < math.inf):
+        raise GelbotsInputError(f"observe_every = {observe_every!r} must be > 0")
+    sinks = _as_sinks(sinks)
+    t_start = float(state.t)
+    k = 1
+    while float(state.t) < t_end and not stop(state):
+        target = t_end
+        if observe_every is not None:
+            target = min(t_end, t_start + k * observe_every)
+        while float(state.t) < target:
+            state = run_chunk(world, state, target, numerics)
+            if int(state.status) != 0:
+                raise _failure(
+                    world,
+                    state,
+                    f"time step fell below dt_min = {numerics.dt_min:g}",
+                )
+            if stop(state):
+                break
+        k += 1
+        _emit(world, state, sinks)
+    return state
+
+
+def _as_sinks(sinks) -> tuple[Callable, ...]:
+    if sinks is None:
+        return ()
+    if callable(sinks):
+        return (sinks,)
+    return tuple(sinks)
+
+
+def _emit(world, state, sinks) -> None:
+    if sinks:
+        observables = observe(world, state)
+        for sink in sinks:
+            sink(float(state.t), state, observables)
+
+
+def simulate(
+    world: World,
+    state: State,
+    t_end: float,
+    numerics: Numerics = Numerics(),
+    sinks=(),
+    observe_every: float | None = None,
+    observe_initial: bool = False,
+) -> State:
+    """Advance ``state`` to ``t_end``, handing observables to ``sinks`` between chunks.
+
+    Observation times are t0 + k ``observe_every`` (and ``t_end``); steps land on them
+    exactly. Splitting a run at an observation time into two calls gives bit-identical
+    results to one call.
+
+    Parameters
+    ----------
+    world : World
+    state : State
+    t_end : float
+        Final time in tau0.
+    numerics : Numerics
+    sinks : callable or sequence of callables
+        ``sink(t, state, observables)`` with ``observables`` from :func:`observe`.
+    observe_every : float, optional
+        Observation interval in tau0 (default: only at ``t_end``).
+    observe_initial : bool
+        Also call the sinks with the initial state.
+
+    Returns
+    -------
+    State
+        At ``t_end``.
+
+    Raises
+    ------
+    StepFailure
+        If dt fell below ``numerics.dt_min``; the exception carries the last good state.
+    """
+    if observe_initial:
+        _emit(world, state, _as_sinks(sinks))
+    return _drive(world, state, t_end, numerics, sinks, observe_every, lambda s: False)
+
+
+def run_until_rest(
+    world: World,
+    state: State,
+    speed_tol: float,
+    t_cap: float,
+    numerics: Numerics = Numerics(),
+    sinks=(),
+    observe_every: float | None = None,
+) -> tuple[State, bool]:
+    """Advance until the largest node speed is below ``speed_tol`` or ``t_cap`` is reached.
+
+    The speed is checked after every compiled chunk (``numerics.chunk_steps`` attempts) and at
+    every observation time.
+
+    Parameters
+    ----------
+    world : World
+    state : State
+    speed_tol : float
+        Rest criterion on max |v| in Delta0/tau0 (MODEL.md §4.6 suggests 1e-6).
+    t_cap : float
+        Latest time in tau0.
+    numerics, sinks, observe_every
+        As for :func:`simulate`.
+
+    Returns
+    -------
+    state : State
+    at_rest : bool
+        Whether max |v| < speed_tol at the returned state.
+    """
+    if not speed_tol > 0:
+        raise GelbotsInputError(f"speed_tol = {speed_tol!r} must be > 0")
+
+    def at_rest(s):
+        return max_node_speed(s) < speed_tol
+
+    state = _drive(world, state, t_cap, numerics, sinks, observe_every, at_rest)
+    return state, at_rest(state)
+
+
+def stable_time_step(state: State) -> float:
+    """Stability estimate of MODEL.md §4.6 at the state's positions, tau0 (no safety factor)."""
+    return float(state.dt_stable)
+
+
+__all__ = [
+    "FORCE_PATHS",
+    "P_U_MODES",
+    "REASONS",
+    "Numerics",
+    "State",
+    "StepFailure",
+    "init_state",
+    "max_node_speed",
+    "mobility",
+    "observe",
+    "run_chunk",
+    "run_until_rest",
+    "simulate",
+    "stable_time_step",
+    "step",
+    "total_free_energy",
+]

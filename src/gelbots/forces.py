@@ -1,0 +1,495 @@
+"""Element free energy and node forces of the gLSM (MODEL.md §4.3-4.4, §6.9).
+
+Element energy (V0 = Delta0^3 = 1; energies in (kT/v0) Delta0^3, forces in (kT/v0) Delta0^2):
+
+    U_m = V0 W_s(I1) - V0 (c0 zeta0_eff / 2) ln J + V f_FH(phi, T)             (MODEL.md §4.3)
+
+with J = V/V0, phi = phi0 V0/V, f_FH the mixing energy per current volume (MODEL.md eq. 2.3)
+and the strand energy per reference volume W_s written so that dW_s/dI1 = (c0/2) zeta_eff:
+
+* neo-Hookean (n = inf): W_s = (c0/2)(I1 - 3) (MODEL.md eq. 2.2);
+* FJC strands: W_s = c0 sum_pop weight_pop w(x_pop, N_pop), w(x, N) = N [x beta - ln(sinh
+  beta/beta)], beta = L^-1(x), over the populations (MODEL.md §6.1, §6.8, eq. 6.4):
+    folded     weight f_L (1 - p_U),  N = n,        x = lam_bar / sqrt(n)
+    unfolded   weight f_L p_U,        N = n + l,    x = lam_bar / sqrt(n + l)    (report-literal)
+                                                    x = lam_bar sqrt(n) / (n + l) (shared-end-to-end)
+    plain      weight 1 - f_L,        N = n_plain,  x = lam_bar / sqrt(n_plain)
+  with lam_bar = sqrt(I1/3). dw/dI1 = (c0/2) zeta(x) for x = lam_bar/sqrt(N), and
+  (c0/2) [n/(n+l)] zeta(x) for the shared-end-to-end unfolded strand (MODEL.md §6.8).
+  zeta0_eff = sum_pop weight_pop zeta0_pop (MODEL.md §6.9; the unfolded zeta0 is zeta(n^-1/2)
+  in the shared-end-to-end model).
+
+p_U enters with its gradient stopped (held fixed while differentiating), which gives exactly the
+stress of report eq. 11: F = -dU/dr with p_U frozen (MODEL.md §6.9). The forces are
+
+    F_p(m) = -V0 (c0/2) zeta_eff dI1/dr_p + P_eff dV/dr_p,
+    P_eff = pi_FH(phi, T) + c0 zeta0_eff phi / (2 phi0)                    (MODEL.md eqs. 4.1-4.2)
+
+computed either by hand in the Walsh basis of :mod:`gelbots.kinematics` (``gel_forces``, the
+fast path) or by ``jax.grad`` of the total energy (``autodiff_forces``); the two agree to
+round-off. Inactive elements are given safe values (V = 1, I1 = 3) and contribute nothing, so no
+NaN reaches values or gradients.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from gelbots import kinematics as kin
+from gelbots.physics.chains import unfolded_fraction_steady, unfolded_fraction_update
+from gelbots.physics.flory_huggins import (
+    mixing_free_energy,
+    osmotic_pressure,
+    osmotic_pressure_derivative,
+)
+from gelbots.physics.langevin import fjc_strand_free_energy
+
+# A strand population below this weight is left out (MODEL.md §6.9: skip the folded term when
+# 1 - p_U < 1e-14).
+NEGLIGIBLE_WEIGHT = 1e-14
+# Relative extensions are clamped below this inside the energy (MODEL.md §6.9); reaching it in a
+# present population is a failure of the step (engine guard).
+EXTENSION_LIMIT = 1.0 - 1e-9
+# Stand-in segment numbers where a formula is not used (neo-Hookean / loop-free elements).
+_SAFE_SEGMENTS = 4.0
+
+
+@dataclass(frozen=True)
+class ElasticModel:
+    """Static (jit-time) description of the strand model of a world.
+
+    Attributes
+    ----------
+    strand_model : {"shared-end-to-end", "report-literal"}
+        Unfolded-strand variant (MODEL.md §6.8).
+    density_model, closure_model : str
+        Chain statistics for p_U (MODEL.md §6.4-6.5).
+    has_gaussian, has_fjc, has_loops, has_plain : bool
+        Whether any element has neo-Hookean strands, FJC strands, loops, or loop-free strands
+        next to looped ones (f_L < 1); absent populations are not computed.
+    exact_segments : tuple (n, l) or None
+        Integer (n, l) of the looped strands for the "exact" chain models.
+    """
+
+    strand_model: str = "shared-end-to-end"
+    density_model: str = "saddle"
+    closure_model: str = "gaussian"
+    has_gaussian: bool = True
+    has_fjc: bool = False
+    has_loops: bool = False
+    has_plain: bool = False
+    exact_segments: tuple[int, int] | None = None
+
+
+def elastic_model(world) -> ElasticModel:
+    """The :class:`ElasticModel` of a :class:`~gelbots.lattice.World`."""
+    materials = world.materials
+    return ElasticModel(
+        strand_model=world.strand_model,
+        density_model=world.density_model,
+        closure_model=world.closure_model,
+        has_gaussian=world.has_gaussian,
+        has_fjc=world.has_fjc,
+        has_loops=world.has_loops,
+        has_plain=any(math.isfinite(m.n) and m.loop_fraction < 1.0 for m in materials),
+        exact_segments=world.exact_segments,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Strand populations and p_U
+
+
+def _is_fjc(fields):
+    return jnp.isfinite(fields.n)
+
+
+def _has_loop(fields):
+    return _is_fjc(fields) & (fields.l > 0.0) & (fields.loop_fraction > 0.0)
+
+
+def _loop_arguments(lam_bar, fields, model: ElasticModel):
+    """Safe (lam_bar, n, l) for the chain functions, and where a folded strand can exist."""
+    loop = _has_loop(fields)
+    if model.exact_segments is not None:
+        n, l = model.exact_segments
+        lam_full = math.sqrt(n)
+    else:
+        n = jnp.where(loop, fields.n, _SAFE_SEGMENTS)
+        l = jnp.where(loop, fields.l, _SAFE_SEGMENTS)
+        lam_full = jnp.sqrt(n)
+    folded_possible = lam_bar < lam_full
+    return jnp.where(folded_possible, lam_bar, 0.5 * lam_full), n, l, loop, folded_possible
+
+
+def steady_unfolded_fraction(lam_bar, fields, model: ElasticModel):
+    """Steady unfolded fraction p_U(lam_bar) of every element (report eq. 6, MODEL.md eq. 6.1).
+
+    Parameters
+    ----------
+    lam_bar : array, shape (Nx, Ny, Nz)
+        Mean chain stretch sqrt(I1/3).
+    fields : ElementFields
+        Element materials.
+    model : ElasticModel
+        Static model choices.
+
+    Returns
+    -------
+    array, shape (Nx, Ny, Nz)
+        p_U in [0, 1]; 1 beyond the folded strand's full extension (lam_bar >= sqrt(n)),
+        0 in elements without loops.
+    """
+    if not model.has_loops:
+        return jnp.zeros_like(lam_bar)
+    lam, n, l, loop, folded_possible = _loop_arguments(lam_bar, fields, model)
+    p_u = unfolded_fraction_steady(
+        lam,
+        n,
+        l,
+        fields.gamma_over_b,
+        fields.kappa,
+        density_model=model.density_model,
+        closure_model=model.closure_model,
+    )
+    return jnp.where(loop, jnp.where(folded_possible, p_u, 1.0), 0.0)
+
+
+def kinetic_unfolded_fraction(p_u, lam_bar, dt, k_r0, fields, model: ElasticModel):
+    """p_U after a step dt at frozen lam_bar, exact exponential update (report eq. 1, §6.2).
+
+    Parameters
+    ----------
+    p_u : array, shape (Nx, Ny, Nz)
+        Unfolded fraction at the start of the step.
+    lam_bar : array, shape (Nx, Ny, Nz)
+        Mean chain stretch held during the step.
+    dt : scalar
+        Step in tau0.
+    k_r0 : scalar
+        Zero-force rupture rate in 1/tau0.
+    fields : ElementFields
+    model : ElasticModel
+
+    Returns
+    -------
+    array, shape (Nx, Ny, Nz)
+        p_U(t + dt); 0 in elements without loops.
+    """
+    if not model.has_loops:
+        return jnp.zeros_like(lam_bar)
+    lam, n, l, loop, folded_possible = _loop_arguments(lam_bar, fields, model)
+    updated = unfolded_fraction_update(
+        p_u,
+        lam,
+        dt,
+        n,
+        l,
+        fields.gamma_over_b,
+        fields.kappa,
+        k_r0,
+        density_model=model.density_model,
+        closure_model=model.closure_model,
+    )
+    return jnp.where(loop, jnp.where(folded_possible, updated, 1.0), 0.0)
+
+
+def _populations(lam_bar, fields, p_u, model: ElasticModel):
+    """(weight, x, segments, zeta0) of each present FJC strand population (MODEL.md §6.9)."""
+    fjc = _is_fjc(fields)
+    n = jnp.where(fjc, fields.n, _SAFE_SEGMENTS)
+    f_l = fields.loop_fraction
+    populations = []
+    if model.has_loops:
+        p_u = jnp.where(_has_loop(fields), p_u, 0.0)
+        l = fields.l
+        w_unfolded = f_l * p_u
+        if model.strand_model == "report-literal":
+            x_unfolded = lam_bar / jnp.sqrt(n + l)
+        else:
+            x_unfolded = lam_bar * jnp.sqrt(n) / (n + l)
+        populations.append((f_l * (1.0 - p_u), lam_bar / jnp.sqrt(n), n, fields.zeta0_folded))
+        populations.append((w_unfolded, x_unfolded, n + l, fields.zeta0_unfolded))
+    else:
+        populations.append((f_l, lam_bar / jnp.sqrt(n), n, fields.zeta0_folded))
+    if model.has_plain:
+        n_plain = jnp.where(fjc, fields.n_plain, _SAFE_SEGMENTS)
+        populations.append((1.0 - f_l, lam_bar / jnp.sqrt(n_plain), n_plain, fields.zeta0_plain))
+    return populations
+
+
+def strand_energy_density(i1, fields, p_u, model: ElasticModel):
+    """Strand (elastic) free energy per reference volume W_s(I1), kT/v0 (see module doc).
+
+    Parameters
+    ----------
+    i1 : array, shape (Nx, Ny, Nz)
+        First invariant (safe values in inactive elements).
+    fields : ElementFields
+    p_u : array, shape (Nx, Ny, Nz)
+        Unfolded fraction (treated as a constant).
+    model : ElasticModel
+
+    Returns
+    -------
+    array, shape (Nx, Ny, Nz)
+        W_s, with dW_s/dI1 = (c0/2) zeta_eff.
+    """
+    gaussian = 0.5 * fields.c0 * (i1 - 3.0)  # MODEL.md eq. (2.2)
+    if not model.has_fjc:
+        return gaussian
+    lam_bar = kin.mean_stretch(i1)
+    total = 0.0
+    for weight, x, segments, _ in _populations(lam_bar, fields, p_u, model):
+        present = weight > NEGLIGIBLE_WEIGHT
+        w = fjc_strand_free_energy(jnp.minimum(x, EXTENSION_LIMIT), segments)
+        total = total + jnp.where(present, weight * w, 0.0)
+    fjc = fields.c0 * total  # MODEL.md eq. (2.2), FJC / eq. (6.4) mixture
+    if not model.has_gaussian:
+        return fjc
+    return jnp.where(_is_fjc(fields), fjc, gaussian)
+
+
+def reference_zeta(lam_bar, fields, p_u, model: ElasticModel):
+    """zeta0_eff of every element: factor of the Flory ln J term (MODEL.md §6.9).
+
+    Parameters
+    ----------
+    lam_bar, p_u : array, shape (Nx, Ny, Nz)
+    fields : ElementFields
+    model : ElasticModel
+
+    Returns
+    -------
+    array, shape (Nx, Ny, Nz)
+        sum over populations of weight * zeta(N^-1/2) (1 for neo-Hookean elements).
+    """
+    if not model.has_fjc:
+        return jnp.ones_like(lam_bar)
+    total = 0.0
+    for weight, _, _, zeta0 in _populations(lam_bar, fields, p_u, model):
+        total = total + jnp.where(weight > NEGLIGIBLE_WEIGHT, weight * zeta0, 0.0)
+    return jnp.where(_is_fjc(fields), total, 1.0)
+
+
+def max_extension(lam_bar, fields, p_u, model: ElasticModel):
+    """Largest relative extension x of a present strand population, per element (guards).
+
+    Returns
+    -------
+    array, shape (Nx, Ny, Nz)
+        max x over populations with weight > 1e-14 (0 for neo-Hookean elements).
+    """
+    if not model.has_fjc:
+        return jnp.zeros_like(lam_bar)
+    largest = jnp.zeros_like(lam_bar)
+    for weight, x, _, _ in _populations(lam_bar, fields, p_u, model):
+        largest = jnp.maximum(largest, jnp.where(weight > NEGLIGIBLE_WEIGHT, x, 0.0))
+    return jnp.where(_is_fjc(fields), largest, 0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Energy
+
+
+def _safe(kinematics, mask):
+    """Volume and I1 with safe values (1, 3) in inactive elements."""
+    return jnp.where(mask, kinematics.volume, 1.0), jnp.where(mask, kinematics.i1, 3.0)
+
+
+def element_energy(kinematics, gel, p_u, temperature, model: ElasticModel):
+    """Free energy U_m of every element (MODEL.md §4.3), (kT/v0) Delta0^3; 0 when inactive.
+
+    Parameters
+    ----------
+    kinematics : ElementKinematics
+        Of the gel's current positions.
+    gel : Gel
+    p_u : array, shape (Nx, Ny, Nz)
+        Unfolded fraction; its gradient is stopped (report eq. 11).
+    temperature : array, shape (Nx, Ny, Nz)
+        Element temperature in °C.
+    model : ElasticModel
+
+    Returns
+    -------
+    array, shape (Nx, Ny, Nz)
+    """
+    fields = gel.fields
+    mask = gel.element_mask
+    volume, i1 = _safe(kinematics, mask)
+    p_u = jax.lax.stop_gradient(p_u)
+    zeta0 = reference_zeta(kin.mean_stretch(i1), fields, p_u, model)
+    phi = kin.polymer_fraction(fields.phi0, volume)
+    energy = (
+        strand_energy_density(i1, fields, p_u, model)
+        - 0.5 * fields.c0 * zeta0 * jnp.log(volume)
+        + volume * mixing_free_energy(phi, temperature, fields.chi1)
+    )  # MODEL.md §4.3
+    return jnp.where(mask, energy, 0.0)
+
+
+def gel_energy(positions, gel, p_u, temperature, model: ElasticModel):
+    """Total free energy of one gel, (kT/v0) Delta0^3.
+
+    Parameters
+    ----------
+    positions : array, shape (3, Nx+1, Ny+1, Nz+1)
+    gel : Gel
+    p_u, temperature : array, shape (Nx, Ny, Nz)
+    model : ElasticModel
+
+    Returns
+    -------
+    scalar
+    """
+    return jnp.sum(element_energy(kin.element_kinematics(positions), gel, p_u, temperature, model))
+
+
+# ---------------------------------------------------------------------------------------------
+# Forces
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class ElementResponse:
+    """Per-element quantities of a force evaluation, arrays of shape (Nx, Ny, Nz).
+
+    Attributes
+    ----------
+    volume : array
+        V (1 in inactive elements).
+    phi : array
+        Polymer fraction phi0/V.
+    lam_bar : array
+        Mean chain stretch sqrt(I1/3).
+    stiffness : array
+        V0 dW_s/dI1 = (c0/2) zeta_eff (0 in inactive elements).
+    zeta0 : array
+        zeta0_eff.
+    pressure : array
+        P_eff = pi_FH + c0 zeta0_eff phi/(2 phi0) (0 in inactive elements).
+    extension : array
+        Largest relative strand extension of a present population.
+    """
+
+    volume: jax.Array
+    phi: jax.Array
+    lam_bar: jax.Array
+    stiffness: jax.Array
+    zeta0: jax.Array
+    pressure: jax.Array
+    extension: jax.Array
+
+
+def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> ElementResponse:
+    """Stiffness, pressure and state of every element (MODEL.md §4.4, §6.9).
+
+    Parameters
+    ----------
+    kinematics : ElementKinematics
+    gel : Gel
+    p_u, temperature : array, shape (Nx, Ny, Nz)
+    model : ElasticModel
+
+    Returns
+    -------
+    ElementResponse
+    """
+    fields = gel.fields
+    mask = gel.element_mask
+    volume, i1 = _safe(kinematics, mask)
+    lam_bar = kin.mean_stretch(i1)
+    if model.has_fjc:
+        stiffness = jax.grad(lambda i: jnp.sum(strand_energy_density(i, fields, p_u, model)))(i1)
+    else:
+        stiffness = 0.5 * fields.c0
+    zeta0 = reference_zeta(lam_bar, fields, p_u, model)
+    phi = kin.polymer_fraction(fields.phi0, volume)
+    pressure = osmotic_pressure(phi, temperature, fields.chi1) + 0.5 * fields.c0 * zeta0 * (
+        phi / fields.phi0
+    )  # P_eff, MODEL.md eq. (4.2)
+    return ElementResponse(
+        volume=volume,
+        phi=phi,
+        lam_bar=lam_bar,
+        stiffness=jnp.where(mask, stiffness, 0.0),
+        zeta0=zeta0,
+        pressure=jnp.where(mask, pressure, 0.0),
+        extension=max_extension(lam_bar, fields, p_u, model),
+    )
+
+
+def corner_forces(kinematics, response: ElementResponse) -> dict:
+    """Force on every element corner, F_p(m) = -alpha dI1/dr_p + P_eff dV/dr_p (eqs. 4.1-4.2).
+
+    Parameters
+    ----------
+    kinematics : ElementKinematics
+    response : ElementResponse
+
+    Returns
+    -------
+    dict (a, b, c) -> array (3, Nx, Ny, Nz)
+    """
+    alpha = response.stiffness
+    quarter_p = 0.25 * response.pressure
+    coefficients = {}
+    for pattern, edge, cof in zip(kin.PATTERNS[:3], kinematics.edges, kinematics.cofactors):
+        coefficients[pattern] = -0.5 * alpha * edge + quarter_p * cof
+    for pattern, mode in zip(kin.PATTERNS[3:6], kinematics.shear_modes):
+        coefficients[pattern] = -(alpha / 6.0) * mode
+    coefficients[(1, 1, 1)] = -(alpha / 24.0) * kinematics.twist_mode
+    return kin.corners_from_modes(coefficients)
+
+
+def gel_forces(positions, gel, p_u, temperature, model: ElasticModel):
+    """Node forces of one gel, hand-written (MODEL.md eqs. 4.1-4.2), and element response.
+
+    Parameters
+    ----------
+    positions : array, shape (3, Nx+1, Ny+1, Nz+1)
+    gel : Gel
+    p_u, temperature : array, shape (Nx, Ny, Nz)
+    model : ElasticModel
+
+    Returns
+    -------
+    forces : array, shape (3, Nx+1, Ny+1, Nz+1)
+        -dU/dr with p_U frozen, (kT/v0) Delta0^2.
+    response : ElementResponse
+    """
+    kinematics = kin.element_kinematics(positions)
+    response = element_response(kinematics, gel, p_u, temperature, model)
+    corners = corner_forces(kinematics, response)
+    # materialise the corner forces once: otherwise XLA recomputes them for every node sum
+    keys = tuple(corners)
+    values = jax.lax.optimization_barrier(tuple(corners[k] for k in keys))
+    return kin.assemble_corners(dict(zip(keys, values, strict=True))), response
+
+
+def gel_forces_autodiff(positions, gel, p_u, temperature, model: ElasticModel):
+    """Node forces of one gel as -jax.grad of its energy (p_U frozen); reference path.
+
+    Parameters and units as :func:`gel_forces`; returns only the forces.
+    """
+    return -jax.grad(gel_energy)(positions, gel, p_u, temperature, model)
+
+
+def pressure_derivative(response: ElementResponse, gel, temperature):
+    """dP_eff/dphi = dpi_FH/dphi + c0 zeta0_eff/(2 phi0) per element (MODEL.md §4.6).
+
+    Returns
+    -------
+    array, shape (Nx, Ny, Nz)
+        In kT/v0.
+    """
+    fields = gel.fields
+    return (
+        osmotic_pressure_derivative(response.phi, temperature, fields.chi1)
+        + 0.5 * fields.c0 * response.zeta0 / fields.phi0
+    )
