@@ -1,0 +1,495 @@
+"""Stimulus protocols: temperature schedules per region, and the walking gait (MODEL.md §8.2).
+
+A :class:`Protocol` is a list of initial steps followed by a cycle of steps repeated N times.
+Each :class:`ProtocolStep` sets the temperature of some regions (the others keep theirs), for a
+fixed time or until the gel comes to rest, optionally with a linear ramp from the previous
+temperatures. Two ways to run one:
+
+* all steps of fixed duration: :func:`temperature_table` gives a :class:`TemperatureTable`
+  (a JAX pytree) and :func:`region_temperatures_at` evaluates T_region(t) inside a jitted loop;
+* with until-rest steps: a Python driver walks :meth:`Protocol.step_plans`, runs each
+  :class:`StepPlan` with its own one-step table (:meth:`StepPlan.table`) and stops it at rest
+  (after the ramp) or at its cap.
+
+Units: temperatures in °C, times in τ0, speeds in Δ0/τ0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from functools import partial
+from numbers import Real
+from types import MappingProxyType
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from gelbots.errors import GelbotsInputError
+
+INITIAL = -1  # cycle index of the initial (non-repeated) steps
+T_MIN, T_MAX = 0.0, 100.0  # allowed temperatures, °C (liquid water)
+_DEFAULT_SWAP = MappingProxyType({"L": "R", "R": "L"})
+
+
+@dataclass(frozen=True)
+class ProtocolStep:
+    """One step of a protocol (validated on construction).
+
+    Parameters
+    ----------
+    name : str
+        Label, used in messages and reports.
+    temperatures : mapping of str to float
+        Target temperature (°C, in [0, 100]) per region name; regions not named keep their
+        previous temperature.
+    duration : float or None
+        Fixed duration, τ0, > 0. Give it, or ``until_rest=True``.
+    until_rest : bool
+        Run until the maximum node speed drops below ``speed_tol`` (checked after the ramp), or
+        for ``t_cap``, whichever comes first.
+    speed_tol : float
+        Rest criterion max |v| < speed_tol, Δ0/τ0, > 0 (MODEL.md §4.6 suggests 1e-6).
+    t_cap : float or None
+        Maximum duration of an until-rest step, τ0, > 0.
+    ramp : float
+        Duration of the linear ramp from the previous temperatures, τ0, in [0, duration]; 0 is
+        a jump.
+    """
+
+    name: str
+    temperatures: Mapping[str, float]
+    duration: float | None = None
+    until_rest: bool = False
+    speed_tol: float = 1e-6
+    t_cap: float | None = None
+    ramp: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise GelbotsInputError(f"step name = {self.name!r} must be a non-empty string")
+        object.__setattr__(self, "temperatures", MappingProxyType(dict(self.temperatures)))
+        for region, value in self.temperatures.items():
+            self._require(
+                _is_number(value) and T_MIN <= value <= T_MAX,
+                f"temperatures[{region!r}]",
+                value,
+                f"must be in [{T_MIN:g}, {T_MAX:g}] °C",
+            )
+        if self.until_rest:
+            rule = "when until_rest=True"
+            self._require(self.duration is None, "duration", self.duration, f"must be None {rule}")
+            self._require(_positive(self.t_cap), "t_cap", self.t_cap, f"must be > 0 {rule}")
+            self._require(
+                _positive(self.speed_tol), "speed_tol", self.speed_tol, f"must be > 0 {rule}"
+            )
+        else:
+            self._require(_positive(self.duration), "duration", self.duration, "must be > 0")
+            self._require(self.t_cap is None, "t_cap", self.t_cap, "needs until_rest=True")
+        self._require(
+            _is_number(self.ramp) and 0.0 <= self.ramp <= self.max_duration,
+            "ramp",
+            self.ramp,
+            f"must be in [0, {self.max_duration!r}] (the step's duration or cap)",
+        )
+
+    @property
+    def max_duration(self) -> float:
+        """The fixed duration, or the cap of an until-rest step, τ0."""
+        return self.t_cap if self.until_rest else self.duration
+
+    def _require(self, ok: bool, key: str, value, rule: str) -> None:
+        if not ok:
+            raise GelbotsInputError(f"step {self.name!r}: {key} = {value!r} {rule}")
+
+
+class ScheduledStep(NamedTuple):
+    """A step in the flattened schedule: cycle index (INITIAL = −1 for the initial steps),
+    index within its list, and the step."""
+
+    cycle: int
+    index: int
+    step: ProtocolStep
+
+
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["start_times", "temperatures", "ramps", "initial", "end_time"],
+    meta_fields=["regions"],
+)
+@dataclass(frozen=True, eq=False)
+class TemperatureTable:
+    """Piecewise temperature schedule for jitted code (a JAX pytree).
+
+    Step k starts at ``start_times[k]`` and ramps linearly over ``ramps[k]`` from the targets
+    of step k − 1 (``initial`` for k = 0) to ``temperatures[k]``, then holds them.
+
+    Attributes
+    ----------
+    start_times : array (K,)
+        Start time of each step, τ0, non-decreasing.
+    temperatures : array (K, n_regions)
+        Target temperatures, °C; columns in the order of ``regions``.
+    ramps : array (K,)
+        Ramp durations, τ0.
+    initial : array (n_regions,)
+        Temperatures before the first step's ramp, °C.
+    end_time : scalar
+        End of the last step, τ0.
+    regions : tuple of str
+        Region names (static).
+    """
+
+    start_times: jax.Array
+    temperatures: jax.Array
+    ramps: jax.Array
+    initial: jax.Array
+    end_time: jax.Array
+    regions: tuple[str, ...]
+
+
+@jax.jit
+def region_temperatures_at(t, table: TemperatureTable):
+    """Temperature of every region at time t (pure jnp, jit- and vmap-able).
+
+    Parameters
+    ----------
+    t : scalar
+        Time, τ0. Before the first step: ``table.initial``; after the end: the last targets.
+    table : TemperatureTable
+        The schedule.
+
+    Returns
+    -------
+    array (n_regions,)
+        Temperatures, °C.
+    """
+    k = jnp.clip(jnp.searchsorted(table.start_times, t, side="right") - 1, 0, None)
+    previous = jnp.where(k > 0, table.temperatures[jnp.maximum(k - 1, 0)], table.initial)
+    ramp = table.ramps[k]
+    elapsed = t - table.start_times[k]
+    ramped = jnp.clip(elapsed / jnp.where(ramp > 0.0, ramp, 1.0), 0.0, 1.0)
+    fraction = jnp.where(ramp > 0.0, ramped, jnp.where(elapsed >= 0.0, 1.0, 0.0))
+    return previous + fraction * (table.temperatures[k] - previous)
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """A step with its temperatures resolved, for a driver that runs one step at a time.
+
+    Attributes
+    ----------
+    cycle, index : int
+        Cycle index (INITIAL = −1 for the initial steps) and index within its list.
+    name : str
+        The step's name.
+    regions : tuple of str
+        Region names, the order of the temperature tuples.
+    start_temperatures, temperatures : tuple of float
+        Temperatures at the start of the step and the targets, °C.
+    ramp : float
+        Ramp duration, τ0; the rest check starts after it.
+    max_duration : float
+        The fixed duration, or the cap of an until-rest step, τ0.
+    until_rest : bool
+        Stop when max node speed < ``speed_tol`` (after the ramp).
+    speed_tol : float or None
+        Rest tolerance, Δ0/τ0 (None for fixed-duration steps).
+    """
+
+    cycle: int
+    index: int
+    name: str
+    regions: tuple[str, ...]
+    start_temperatures: tuple[float, ...]
+    temperatures: tuple[float, ...]
+    ramp: float
+    max_duration: float
+    until_rest: bool
+    speed_tol: float | None
+
+    def table(self, start_time: float = 0.0) -> TemperatureTable:
+        """One-step table of this step started at ``start_time`` (τ0); same shapes for every
+        step, so a jitted chunk runner compiles once."""
+        return _make_table(
+            self.regions,
+            [start_time],
+            [self.temperatures],
+            [self.ramp],
+            self.start_temperatures,
+            start_time + self.max_duration,
+        )
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Initial steps, then a cycle of steps repeated ``cycles`` times (validated).
+
+    Parameters
+    ----------
+    regions : sequence of str
+        Names of the regions (blocks) whose temperature the protocol sets.
+    initial : sequence of ProtocolStep
+        Steps run once at the start (e.g. equilibrate).
+    cycle : sequence of ProtocolStep
+        Steps of one cycle.
+    cycles : int
+        Number of repetitions of the cycle, >= 0.
+
+    Notes
+    -----
+    The first step of the schedule must set every region and cannot ramp (there is no earlier
+    temperature).
+    """
+
+    regions: tuple[str, ...]
+    initial: tuple[ProtocolStep, ...] = ()
+    cycle: tuple[ProtocolStep, ...] = ()
+    cycles: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("regions", "initial", "cycle"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        self._validate_regions()
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 0:
+            raise GelbotsInputError(f"cycles = {self.cycles!r} must be an integer >= 0")
+        if not self.initial and not (self.cycle and self.cycles):
+            raise GelbotsInputError(
+                "protocol has no steps: initial is empty and the cycle runs "
+                f"{self.cycles} times with {len(self.cycle)} steps"
+            )
+        for where, steps in (("initial", self.initial), ("cycle", self.cycle)):
+            for i, step in enumerate(steps):
+                self._validate_step(f"{where} step {i} ({step.name!r})", step)
+        first_label, first = next(self._labelled_steps())
+        missing = [r for r in self.regions if r not in first.temperatures]
+        if missing:
+            raise GelbotsInputError(
+                f"{first_label}: the first step must set every region; missing "
+                + ", ".join(missing)
+            )
+        if first.ramp != 0.0:
+            raise GelbotsInputError(
+                f"{first_label}: ramp = {first.ramp!r} must be 0 in the first step "
+                "(no earlier temperature to ramp from)"
+            )
+
+    def steps(self) -> Iterator[ScheduledStep]:
+        """The flattened schedule: initial steps (cycle INITIAL), then each repetition."""
+        for i, step in enumerate(self.initial):
+            yield ScheduledStep(INITIAL, i, step)
+        for c in range(self.cycles):
+            for i, step in enumerate(self.cycle):
+                yield ScheduledStep(c, i, step)
+
+    def step_plans(self) -> Iterator[StepPlan]:
+        """The flattened schedule with temperatures resolved (unnamed regions carried over)."""
+        current: dict[str, float] = {}
+        for cycle, index, step in self.steps():
+            start = tuple(current.get(r, step.temperatures.get(r)) for r in self.regions)
+            current.update(step.temperatures)
+            yield StepPlan(
+                cycle=cycle,
+                index=index,
+                name=step.name,
+                regions=self.regions,
+                start_temperatures=start,
+                temperatures=tuple(current[r] for r in self.regions),
+                ramp=step.ramp,
+                max_duration=step.max_duration,
+                until_rest=step.until_rest,
+                speed_tol=step.speed_tol if step.until_rest else None,
+            )
+
+    def mirrored(self, swap: Mapping[str, str] = _DEFAULT_SWAP) -> Protocol:
+        """The same protocol with regions exchanged, e.g. L <-> R to reverse a gait.
+
+        Parameters
+        ----------
+        swap : mapping of str to str
+            A permutation of some region names (keys and values the same set). Step names
+            have every whitespace-separated word equal to a key replaced too ("cool L" ->
+            "cool R").
+
+        Returns
+        -------
+        Protocol
+        """
+        swap = dict(swap)
+        unknown = sorted(set(swap).union(swap.values()) - set(self.regions))
+        if unknown:
+            raise GelbotsInputError(
+                f"swap names unknown region(s) {', '.join(unknown)}; regions are "
+                + ", ".join(self.regions)
+            )
+        if sorted(swap) != sorted(swap.values()):
+            raise GelbotsInputError(f"swap = {swap!r} must be a permutation (keys = values)")
+
+        def mirror(step: ProtocolStep) -> ProtocolStep:
+            return ProtocolStep(
+                name=" ".join(swap.get(word, word) for word in step.name.split(" ")),
+                temperatures={swap.get(r, r): v for r, v in step.temperatures.items()},
+                duration=step.duration,
+                until_rest=step.until_rest,
+                speed_tol=step.speed_tol,
+                t_cap=step.t_cap,
+                ramp=step.ramp,
+            )
+
+        return Protocol(
+            regions=self.regions,
+            initial=tuple(mirror(s) for s in self.initial),
+            cycle=tuple(mirror(s) for s in self.cycle),
+            cycles=self.cycles,
+        )
+
+    def _labelled_steps(self) -> Iterator[tuple[str, ProtocolStep]]:
+        for cycle, index, step in self.steps():
+            where = "initial" if cycle == INITIAL else "cycle"
+            yield f"{where} step {index} ({step.name!r})", step
+
+    def _validate_regions(self) -> None:
+        if not self.regions:
+            raise GelbotsInputError("regions is empty; name at least one region")
+        for r in self.regions:
+            if not isinstance(r, str) or not r:
+                raise GelbotsInputError(f"regions: {r!r} must be a non-empty string")
+        if len(set(self.regions)) != len(self.regions):
+            raise GelbotsInputError(f"regions = {self.regions!r} has duplicate names")
+
+    def _validate_step(self, label: str, step: ProtocolStep) -> None:
+        unknown = [r for r in step.temperatures if r not in self.regions]
+        if unknown:
+            raise GelbotsInputError(
+                f"{label}: temperatures name unknown region(s) {', '.join(map(repr, unknown))}; "
+                "regions are " + ", ".join(self.regions)
+            )
+
+
+def temperature_table(protocol: Protocol) -> TemperatureTable:
+    """The whole schedule of a fixed-duration protocol as a :class:`TemperatureTable`.
+
+    Parameters
+    ----------
+    protocol : Protocol
+        Every step must have a fixed duration.
+
+    Returns
+    -------
+    TemperatureTable
+        K = number of scheduled steps; the first step starts at t = 0.
+    """
+    plans = list(protocol.step_plans())
+    for plan in plans:
+        if plan.until_rest:
+            where = "initial" if plan.cycle == INITIAL else f"cycle {plan.cycle}"
+            raise GelbotsInputError(
+                f"{where} step {plan.index} ({plan.name!r}) runs until rest: a fixed table "
+                "needs fixed durations; run it step by step with Protocol.step_plans()"
+            )
+    durations = [plan.max_duration for plan in plans]
+    starts = [sum(durations[:k]) for k in range(len(plans))]
+    return _make_table(
+        protocol.regions,
+        starts,
+        [plan.temperatures for plan in plans],
+        [plan.ramp for plan in plans],
+        plans[0].start_temperatures,
+        sum(durations),
+    )
+
+
+def walking_gait(
+    cold: float = 15.0,
+    hot: float = 30.0,
+    cycles: int = 3,
+    step_time: float = 60.0,
+    until_rest: bool = False,
+    speed_tol: float = 1e-6,
+    ramp: float = 0.0,
+    equilibrate_time: float | None = None,
+) -> Protocol:
+    """The report's 6-step walking gait for a three-block bot (MODEL.md §8.2).
+
+    Initial steps: 0 "equilibrate" (L, M, R hot), 1 "cool L". Cycle (report steps 2, 3, 4, 5a,
+    5b, 6): "cool M", "cool R", "heat L", "heat M", "cool L", "heat R"; the state after step 6
+    equals the state after step 1, so the cycle repeats. Each step names only the block it
+    switches.
+
+    Parameters
+    ----------
+    cold, hot : float
+        Swollen and collapsed temperatures, °C, cold < hot.
+    cycles : int
+        Number of cycles, >= 0.
+    step_time : float
+        Duration of each step, τ0; with ``until_rest`` the cap of each step (MODEL.md §8.2:
+        about 50-100 τ0 for 4-element blocks).
+    until_rest : bool
+        Run each step until max node speed < ``speed_tol`` (Δ0/τ0), capped at ``step_time``.
+    speed_tol : float
+        Rest tolerance, Δ0/τ0.
+    ramp : float
+        Ramp time of every switch after the first step, τ0.
+    equilibrate_time : float or None
+        Duration (or cap) of step 0; None = ``step_time``.
+
+    Returns
+    -------
+    Protocol
+        Regions ("L", "M", "R").
+    """
+    if not (_is_number(cold) and _is_number(hot) and cold < hot):
+        raise GelbotsInputError(f"cold = {cold!r} must be < hot = {hot!r}")
+
+    def step(name: str, temperatures, time: float, step_ramp: float) -> ProtocolStep:
+        if until_rest:
+            return ProtocolStep(
+                name, temperatures, until_rest=True, speed_tol=speed_tol, t_cap=time, ramp=step_ramp
+            )
+        return ProtocolStep(name, temperatures, duration=time, ramp=step_ramp)
+
+    def switch(action: str, block: str) -> ProtocolStep:
+        value = cold if action == "cool" else hot
+        return step(f"{action} {block}", {block: value}, step_time, ramp)
+
+    first = step(
+        "equilibrate",
+        {"L": hot, "M": hot, "R": hot},
+        step_time if equilibrate_time is None else equilibrate_time,
+        0.0,
+    )
+    return Protocol(
+        regions=("L", "M", "R"),
+        initial=(first, switch("cool", "L")),
+        cycle=(
+            switch("cool", "M"),
+            switch("cool", "R"),
+            switch("heat", "L"),
+            switch("heat", "M"),
+            switch("cool", "L"),
+            switch("heat", "R"),
+        ),
+        cycles=cycles,
+    )
+
+
+def _make_table(regions, starts, temperatures, ramps, initial, end_time) -> TemperatureTable:
+    return TemperatureTable(
+        start_times=jnp.asarray(starts, dtype=jnp.float64),
+        temperatures=jnp.asarray(temperatures, dtype=jnp.float64),
+        ramps=jnp.asarray(ramps, dtype=jnp.float64),
+        initial=jnp.asarray(initial, dtype=jnp.float64),
+        end_time=jnp.asarray(end_time, dtype=jnp.float64),
+        regions=tuple(regions),
+    )
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _positive(value) -> bool:
+    return _is_number(value) and value > 0.0

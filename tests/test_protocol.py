@@ -1,0 +1,239 @@
+"""Stimulus protocols and the walking gait (gelbots.protocol)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gelbots  # noqa: F401  (float64)
+from gelbots.errors import GelbotsInputError
+from gelbots.protocol import (
+    INITIAL,
+    Protocol,
+    ProtocolStep,
+    region_temperatures_at,
+    temperature_table,
+    walking_gait,
+)
+
+# MODEL.md §8.2: (T_L, T_M, T_R) after steps 0, 1 and the cycle 2, 3, 4, 5a, 5b, 6
+GAIT_START = [(30, 30, 30), (15, 30, 30)]
+GAIT_CYCLE = [(15, 15, 30), (15, 15, 15), (30, 15, 15), (30, 30, 15), (15, 30, 15), (15, 30, 30)]
+
+
+def targets(protocol):
+    return [plan.temperatures for plan in protocol.step_plans()]
+
+
+def test_gait_follows_the_report_table_and_repeats():
+    gait = walking_gait(cycles=3)
+    assert gait.regions == ("L", "M", "R")
+    assert targets(gait) == GAIT_START + 3 * GAIT_CYCLE
+    assert GAIT_CYCLE[-1] == GAIT_START[-1]  # the state after step 6 equals that after step 1
+    names = [step.name for _, _, step in gait.steps()]
+    assert names[:8] == [
+        "equilibrate",
+        "cool L",
+        "cool M",
+        "cool R",
+        "heat L",
+        "heat M",
+        "cool L",
+        "heat R",
+    ]
+    labels = [(cycle, index) for cycle, index, _ in gait.steps()]
+    assert labels == [(INITIAL, 0), (INITIAL, 1)] + [(c, i) for c in range(3) for i in range(6)]
+
+
+def test_gait_steps_name_only_the_switched_block():
+    gait = walking_gait()
+    assert dict(gait.initial[0].temperatures) == {"L": 30.0, "M": 30.0, "R": 30.0}
+    assert [dict(s.temperatures) for s in gait.cycle] == [
+        {"M": 15.0},
+        {"R": 15.0},
+        {"L": 30.0},
+        {"M": 30.0},
+        {"L": 15.0},
+        {"R": 30.0},
+    ]
+
+
+def test_step_plans_carry_start_temperatures_and_durations():
+    gait = walking_gait(cycles=1, step_time=50.0, equilibrate_time=200.0, ramp=2.0)
+    plans = list(gait.step_plans())
+    assert plans[0].max_duration == 200.0 and plans[0].ramp == 0.0
+    assert all(p.max_duration == 50.0 and p.ramp == 2.0 for p in plans[1:])
+    for previous, plan in zip(plans, plans[1:], strict=False):
+        assert plan.start_temperatures == previous.temperatures
+    assert plans[0].start_temperatures == plans[0].temperatures
+    assert not any(p.until_rest for p in plans) and all(p.speed_tol is None for p in plans)
+
+
+def test_other_temperatures_and_zero_cycles():
+    gait = walking_gait(cold=20.0, hot=35.0, cycles=0)
+    assert targets(gait) == [(35.0, 35.0, 35.0), (20.0, 35.0, 35.0)]
+
+
+def test_mirrored_gait_swaps_left_and_right():
+    gait = walking_gait(cycles=2)
+    mirror = gait.mirrored()
+    assert targets(mirror) == [(r, m, left) for left, m, r in targets(gait)]
+    assert [s.name for _, _, s in mirror.steps()][:4] == [
+        "equilibrate",
+        "cool R",
+        "cool M",
+        "cool L",
+    ]
+    twice = mirror.mirrored()
+    assert targets(twice) == targets(gait)
+    assert [s.name for _, _, s in twice.steps()] == [s.name for _, _, s in gait.steps()]
+
+
+def test_mirrored_rejects_bad_swaps():
+    gait = walking_gait()
+    with pytest.raises(GelbotsInputError, match="unknown region.*X"):
+        gait.mirrored({"L": "X", "X": "L"})
+    with pytest.raises(GelbotsInputError, match="permutation"):
+        gait.mirrored({"L": "R"})
+
+
+def test_table_times_and_temperatures_inside_each_step():
+    gait = walking_gait(cycles=2, step_time=10.0)
+    table = temperature_table(gait)
+    rows = GAIT_START + 2 * GAIT_CYCLE
+    np.testing.assert_allclose(np.asarray(table.start_times), 10.0 * np.arange(len(rows)))
+    assert float(table.end_time) == 10.0 * len(rows) and table.regions == ("L", "M", "R")
+    for k, row in enumerate(rows):
+        for t in (10.0 * k, 10.0 * k + 3.0, 10.0 * k + 9.99):
+            np.testing.assert_allclose(np.asarray(region_temperatures_at(t, table)), row)
+    np.testing.assert_allclose(np.asarray(region_temperatures_at(-5.0, table)), rows[0])
+    np.testing.assert_allclose(np.asarray(region_temperatures_at(1e4, table)), rows[-1])
+
+
+def test_ramps_are_linear_and_jit_vmap_agree():
+    gait = walking_gait(cycles=1, step_time=10.0, ramp=4.0)
+    table = temperature_table(gait)
+    at = jax.jit(region_temperatures_at)
+    # step 1 (cool L) starts at t = 10: L goes 30 -> 15 over 4 tau0, M and R stay 30
+    for dt, t_l in ((0.0, 30.0), (1.0, 26.25), (2.0, 22.5), (4.0, 15.0), (7.0, 15.0)):
+        np.testing.assert_allclose(np.asarray(at(10.0 + dt, table)), [t_l, 30.0, 30.0])
+    # step 2 (cool M) starts at t = 20: M ramps, L holds its new value
+    np.testing.assert_allclose(np.asarray(at(23.0, table)), [15.0, 18.75, 30.0])
+    times = jnp.linspace(-1.0, 90.0, 400)
+    batched = jax.jit(jax.vmap(region_temperatures_at, in_axes=(0, None)))(times, table)
+    eager = np.stack([np.asarray(region_temperatures_at(t, table)) for t in times[::40]])
+    np.testing.assert_allclose(np.asarray(batched[::40]), eager)
+    assert float(jnp.abs(jnp.diff(batched, axis=0)).max()) < 15.0 * (91.0 / 399) / 4.0 + 1e-9
+
+
+def test_until_rest_steps_give_plans_and_one_step_tables():
+    gait = walking_gait(cycles=1, step_time=80.0, until_rest=True, speed_tol=1e-5, ramp=2.0)
+    with pytest.raises(GelbotsInputError, match=r"initial step 0 \('equilibrate'\).*until rest"):
+        temperature_table(gait)
+    plans = list(gait.step_plans())
+    assert all(p.until_rest and p.speed_tol == 1e-5 and p.max_duration == 80.0 for p in plans)
+    traces = []
+
+    @jax.jit
+    def temperature(t, table):
+        traces.append(1)
+        return region_temperatures_at(t, table)
+
+    cool_m = plans[2]  # L cold already; M 30 -> 15 over 2 tau0 from t = 100
+    table = cool_m.table(start_time=100.0)
+    assert float(table.end_time) == 180.0
+    np.testing.assert_allclose(np.asarray(temperature(99.0, table)), [15.0, 30.0, 30.0])
+    np.testing.assert_allclose(np.asarray(temperature(101.0, table)), [15.0, 22.5, 30.0])
+    np.testing.assert_allclose(np.asarray(temperature(150.0, table)), [15.0, 15.0, 30.0])
+    np.testing.assert_allclose(
+        np.asarray(temperature(7.0, plans[3].table(6.0))), [15.0, 15.0, 22.5]
+    )
+    assert len(traces) == 1  # every step's table has the same structure: one compilation
+
+
+def test_unnamed_regions_keep_their_temperature():
+    protocol = Protocol(
+        regions=("a", "b", "c"),
+        initial=[ProtocolStep("start", {"a": 20, "b": 21, "c": 22}, duration=1.0)],
+        cycle=[
+            ProtocolStep("a hot", {"a": 40}, duration=1.0),
+            ProtocolStep("c cold", {"c": 5}, duration=2.0),
+        ],
+        cycles=2,
+    )
+    assert targets(protocol) == [(20, 21, 22), (40, 21, 22), (40, 21, 5), (40, 21, 5), (40, 21, 5)]
+    table = temperature_table(protocol)
+    np.testing.assert_allclose(np.asarray(table.start_times), [0.0, 1.0, 2.0, 4.0, 5.0])
+
+
+def test_cycle_only_protocol():
+    protocol = Protocol(regions=("x",), cycle=[ProtocolStep("on", {"x": 10}, duration=1)], cycles=3)
+    assert [(c, i) for c, i, _ in protocol.steps()] == [(0, 0), (1, 0), (2, 0)]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"duration": -1.0}, r"step 'cool': duration = -1.0 must be > 0"),
+        ({"duration": 0.0}, "duration"),
+        ({}, "duration = None"),
+        ({"duration": 5.0, "ramp": 6.0}, r"ramp = 6.0 must be in \[0, 5.0\]"),
+        ({"duration": 5.0, "ramp": -1.0}, "ramp"),
+        ({"duration": 5.0, "temperatures": {"L": 120.0}}, r"temperatures\['L'\] = 120.0"),
+        ({"duration": 5.0, "temperatures": {"L": -1.0}}, r"temperatures\['L'\]"),
+        ({"duration": 5.0, "temperatures": {"L": float("nan")}}, r"temperatures\['L'\]"),
+        ({"until_rest": True}, "t_cap = None must be > 0 when until_rest"),
+        ({"until_rest": True, "t_cap": 9.0, "duration": 5.0}, "duration = 5.0 must be None"),
+        ({"until_rest": True, "t_cap": 9.0, "speed_tol": 0.0}, "speed_tol"),
+        ({"until_rest": True, "t_cap": 9.0, "ramp": 10.0}, "ramp"),
+        ({"duration": 5.0, "t_cap": 9.0}, "t_cap = 9.0 needs until_rest"),
+        ({"duration": 5.0, "name": ""}, "step name"),
+    ],
+)
+def test_step_validation_names_step_and_key(kwargs, match):
+    arguments = {"name": "cool", "temperatures": {"L": 15.0}} | kwargs
+    with pytest.raises(GelbotsInputError, match=match):
+        ProtocolStep(**arguments)
+
+
+def step(name, temperatures, **kwargs):
+    return ProtocolStep(name, temperatures, **({"duration": 1.0} | kwargs))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"initial": [], "cycle": []}, "no steps"),
+        ({"initial": [], "cycles": 0}, "no steps"),
+        ({"cycle": [step("warm X", {"X": 30})]}, r"cycle step 0 \('warm X'\).*unknown region.*'X'"),
+        ({"initial": [step("start", {"L": 30, "M": 30})]}, r"initial step 0.*missing R"),
+        (
+            {"initial": [step("start", {"L": 30, "M": 30, "R": 30}, ramp=0.5)]},
+            r"ramp = 0.5 must be 0 in the first step",
+        ),
+        ({"cycles": -1}, "cycles = -1"),
+        ({"cycles": 1.5}, "cycles = 1.5"),
+        ({"regions": ()}, "regions is empty"),
+        ({"regions": ("L", "L", "M", "R")}, "duplicate"),
+    ],
+)
+def test_protocol_validation(kwargs, match):
+    arguments = {
+        "regions": ("L", "M", "R"),
+        "initial": [step("start", {"L": 30, "M": 30, "R": 30})],
+        "cycle": [step("cool L", {"L": 15})],
+        "cycles": 2,
+    } | kwargs
+    with pytest.raises(GelbotsInputError, match=match):
+        Protocol(**arguments)
+
+
+def test_gait_rejects_inverted_temperatures_and_bad_times():
+    with pytest.raises(GelbotsInputError, match="cold = 30.0 must be < hot = 15.0"):
+        walking_gait(cold=30.0, hot=15.0)
+    with pytest.raises(GelbotsInputError, match="duration = -1.0"):
+        walking_gait(step_time=-1.0)
+    with pytest.raises(GelbotsInputError, match=r"temperatures\['L'\] = 150.0"):
+        walking_gait(hot=150.0)
+    with pytest.raises(GelbotsInputError, match="ramp = 20.0"):
+        walking_gait(step_time=10.0, ramp=20.0)
