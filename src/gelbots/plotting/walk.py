@@ -211,7 +211,7 @@ def walk_figure(
     matplotlib.figure.Figure
     """
     _require(len(runs) > 0, "no runs to plot")
-    fig = _new_figure(9.0, 4.6)
+    fig = _new_figure(9.0, 4.9)
     ax = fig.add_subplot(1, 1, 1)
     t_min = min(float(run.times[0]) for run in runs)
     t_max = max(float(run.times[-1]) for run in runs)
@@ -246,7 +246,9 @@ def walk_figure(
             Patch(color=_COOL_BAND, label="cooling step"),
             Patch(color=_HEAT_BAND, label="heating step"),
         ]
-    ax.legend(handles=handles, loc="center left", fontsize=8, framealpha=0.9)
+    fig.legend(
+        handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False
+    )
     ax.grid(alpha=0.25, zorder=2)
     if title:
         ax.set_title(title, fontsize=10)
