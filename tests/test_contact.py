@@ -386,3 +386,26 @@ def test_pushed_cube_stops_outside_the_other():
     assert not np.all((cube > 0.0) & (cube < 1.0), axis=0).any()
     hull = Delaunay(cube.T)
     assert np.all(hull.find_simplex(np.asarray(block).reshape(3, -1).T) < 0)
+
+
+def test_plate_hooks_in_the_engine_anchor_a_squeezed_gel():
+    """A gel swelling (15 °C) between plates closer than its swollen height bulges: the loaded
+    faces stick (friction) while its mid-plane spreads, and the plates are not penetrated."""
+    from gelbots import engine, lattice
+    from gelbots.physics.material import GelMaterial
+
+    gel = lattice.box((2, 2, 2), GelMaterial(n=float("inf")))
+    velocity_hook, projection_hook = make_plate_hooks(Plates(bottom_z=0.0, top_z=2.2, friction=1e3))
+    world = lattice.make_world(
+        gel, temperature=15.0, node_velocity=velocity_hook, project=projection_hook
+    )
+    state = engine.simulate(world, engine.init_state(world), 100.0)
+    x = np.asarray(state.positions[0])
+    aux = engine.observe(world, state)["aux"]
+    assert x[2].min() == 0.0 and x[2].max() == pytest.approx(2.2, abs=1e-12)
+    load = np.asarray(aux["normal_force"][0])
+    bottom = load[np.asarray(aux["on_bottom"][0])].sum()
+    top = load[np.asarray(aux["on_top"][0])].sum()
+    assert bottom > 0.0 and top == pytest.approx(bottom, rel=1e-2)  # squeezed, near balance
+    width = x[0].max(axis=(0, 1)) - x[0].min(axis=(0, 1))  # x-extent per node layer in z
+    assert width[1] - width[0] > 0.3  # bottom face anchored, mid-plane spreads
