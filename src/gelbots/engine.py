@@ -273,7 +273,7 @@ def _evaluate(world: World, numerics: Numerics, mode: str, positions, p_previous
     model = frc.elastic_model(world)
     forces, p_u, codes, node_data = [], [], [], []
     for g, gel in enumerate(world.gels):
-        x = positions[g]
+        x = frc.active_positions(positions[g], gel)
         temperature = world.schedule.element_temperatures(t, world.region_index[g])
         kinematics = kin.element_kinematics(x)
         p = _unfolded_fraction(kinematics, gel, p_previous[g], dt, mode, numerics, model)
@@ -693,7 +693,8 @@ def _failure(world: World, state: State, context: str) -> StepFailure:
         f"({position[0]:.4g}, {position[1]:.4g}, {position[2]:.4g}): {reason}; the last good "
         "state is kept on the exception (.state)"
     )
-    return StepFailure(message, state, gel.name, element, position, reason)
+    good = replace(state, status=jnp.zeros_like(state.status))
+    return StepFailure(message, good, gel.name, element, position, reason)
 
 
 def _drive(world, state, t_end, numerics, sinks, observe_every, stop):

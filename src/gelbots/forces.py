@@ -46,7 +46,7 @@ from gelbots.physics.flory_huggins import (
     osmotic_pressure,
     osmotic_pressure_derivative,
 )
-from gelbots.physics.langevin import fjc_strand_free_energy
+from gelbots.physics.langevin import fjc_strand_free_energy, zeta
 
 # A strand population below this weight is left out (MODEL.md §6.9: skip the folded term when
 # 1 - p_U < 1e-14).
@@ -199,7 +199,11 @@ def kinetic_unfolded_fraction(p_u, lam_bar, dt, k_r0, fields, model: ElasticMode
 
 
 def _populations(lam_bar, fields, p_u, model: ElasticModel):
-    """(weight, x, segments, zeta0) of each present FJC strand population (MODEL.md §6.9)."""
+    """(weight, x, segments, zeta0, k) of each FJC strand population (MODEL.md §6.9).
+
+    x = s lam_bar with s = 1/sqrt(N), or sqrt(n)/(n+l) for the shared-end-to-end unfolded
+    strand; k = N s^2 / 2 is the factor in dw/dI1 = k zeta(x) (1/2, or n/(2(n+l))).
+    """
     fjc = _is_fjc(fields)
     n = jnp.where(fjc, fields.n, _SAFE_SEGMENTS)
     f_l = fields.loop_fraction
@@ -207,18 +211,20 @@ def _populations(lam_bar, fields, p_u, model: ElasticModel):
     if model.has_loops:
         p_u = jnp.where(_has_loop(fields), p_u, 0.0)
         l = fields.l
-        w_unfolded = f_l * p_u
+        folded = (f_l * (1.0 - p_u), lam_bar / jnp.sqrt(n), n, fields.zeta0_folded, 0.5)
         if model.strand_model == "report-literal":
-            x_unfolded = lam_bar / jnp.sqrt(n + l)
+            x_unfolded, k_unfolded = lam_bar / jnp.sqrt(n + l), 0.5
         else:
-            x_unfolded = lam_bar * jnp.sqrt(n) / (n + l)
-        populations.append((f_l * (1.0 - p_u), lam_bar / jnp.sqrt(n), n, fields.zeta0_folded))
-        populations.append((w_unfolded, x_unfolded, n + l, fields.zeta0_unfolded))
+            x_unfolded, k_unfolded = lam_bar * jnp.sqrt(n) / (n + l), 0.5 * n / (n + l)
+        unfolded = (f_l * p_u, x_unfolded, n + l, fields.zeta0_unfolded, k_unfolded)
+        populations += [folded, unfolded]
     else:
-        populations.append((f_l, lam_bar / jnp.sqrt(n), n, fields.zeta0_folded))
+        populations.append((f_l, lam_bar / jnp.sqrt(n), n, fields.zeta0_folded, 0.5))
     if model.has_plain:
         n_plain = jnp.where(fjc, fields.n_plain, _SAFE_SEGMENTS)
-        populations.append((1.0 - f_l, lam_bar / jnp.sqrt(n_plain), n_plain, fields.zeta0_plain))
+        populations.append(
+            (1.0 - f_l, lam_bar / jnp.sqrt(n_plain), n_plain, fields.zeta0_plain, 0.5)
+        )
     return populations
 
 
@@ -244,11 +250,43 @@ def strand_energy_density(i1, fields, p_u, model: ElasticModel):
         return gaussian
     lam_bar = kin.mean_stretch(i1)
     total = 0.0
-    for weight, x, segments, _ in _populations(lam_bar, fields, p_u, model):
+    for weight, x, segments, _, _ in _populations(lam_bar, fields, p_u, model):
         present = weight > NEGLIGIBLE_WEIGHT
         w = fjc_strand_free_energy(jnp.minimum(x, EXTENSION_LIMIT), segments)
         total = total + jnp.where(present, weight * w, 0.0)
     fjc = fields.c0 * total  # MODEL.md eq. (2.2), FJC / eq. (6.4) mixture
+    if not model.has_gaussian:
+        return fjc
+    return jnp.where(_is_fjc(fields), fjc, gaussian)
+
+
+def strand_stiffness(i1, fields, p_u, model: ElasticModel):
+    """dW_s/dI1 = (c0/2) zeta_eff of every element, in closed form (report eq. 11, §6.9).
+
+    Equals the derivative of :func:`strand_energy_density` at fixed p_U:
+    c0 sum_pop weight k zeta(x) (see :func:`_populations`), c0/2 for neo-Hookean elements.
+
+    Parameters
+    ----------
+    i1 : array, shape (Nx, Ny, Nz)
+    fields : ElementFields
+    p_u : array, shape (Nx, Ny, Nz)
+    model : ElasticModel
+
+    Returns
+    -------
+    array, shape (Nx, Ny, Nz)
+        In kT/v0.
+    """
+    gaussian = 0.5 * fields.c0
+    if not model.has_fjc:
+        return jnp.broadcast_to(gaussian, jnp.shape(i1))
+    lam_bar = kin.mean_stretch(i1)
+    total = 0.0
+    for weight, x, _, _, k in _populations(lam_bar, fields, p_u, model):
+        present = weight > NEGLIGIBLE_WEIGHT
+        total = total + jnp.where(present, weight * k * zeta(jnp.minimum(x, EXTENSION_LIMIT)), 0.0)
+    fjc = fields.c0 * total
     if not model.has_gaussian:
         return fjc
     return jnp.where(_is_fjc(fields), fjc, gaussian)
@@ -271,7 +309,7 @@ def reference_zeta(lam_bar, fields, p_u, model: ElasticModel):
     if not model.has_fjc:
         return jnp.ones_like(lam_bar)
     total = 0.0
-    for weight, _, _, zeta0 in _populations(lam_bar, fields, p_u, model):
+    for weight, _, _, zeta0, _ in _populations(lam_bar, fields, p_u, model):
         total = total + jnp.where(weight > NEGLIGIBLE_WEIGHT, weight * zeta0, 0.0)
     return jnp.where(_is_fjc(fields), total, 1.0)
 
@@ -287,13 +325,31 @@ def max_extension(lam_bar, fields, p_u, model: ElasticModel):
     if not model.has_fjc:
         return jnp.zeros_like(lam_bar)
     largest = jnp.zeros_like(lam_bar)
-    for weight, x, _, _ in _populations(lam_bar, fields, p_u, model):
+    for weight, x, _, _, _ in _populations(lam_bar, fields, p_u, model):
         largest = jnp.maximum(largest, jnp.where(weight > NEGLIGIBLE_WEIGHT, x, 0.0))
     return jnp.where(_is_fjc(fields), largest, 0.0)
 
 
 # ---------------------------------------------------------------------------------------------
 # Energy
+
+
+def active_positions(positions, gel):
+    """Node positions with inactive nodes put back at their reference positions.
+
+    Inactive nodes carry no physics; substituting them keeps any value stored there (even NaN)
+    out of the kinematics of neighbouring inactive elements and out of every gradient.
+
+    Parameters
+    ----------
+    positions : array, shape (3, Nx+1, Ny+1, Nz+1)
+    gel : Gel
+
+    Returns
+    -------
+    array, same shape
+    """
+    return jnp.where(gel.node_mask, positions, gel.reference_positions)
 
 
 def _safe(kinematics, mask):
@@ -347,7 +403,8 @@ def gel_energy(positions, gel, p_u, temperature, model: ElasticModel):
     -------
     scalar
     """
-    return jnp.sum(element_energy(kin.element_kinematics(positions), gel, p_u, temperature, model))
+    kinematics = kin.element_kinematics(active_positions(positions, gel))
+    return jnp.sum(element_energy(kinematics, gel, p_u, temperature, model))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -404,10 +461,7 @@ def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> 
     mask = gel.element_mask
     volume, i1 = _safe(kinematics, mask)
     lam_bar = kin.mean_stretch(i1)
-    if model.has_fjc:
-        stiffness = jax.grad(lambda i: jnp.sum(strand_energy_density(i, fields, p_u, model)))(i1)
-    else:
-        stiffness = 0.5 * fields.c0
+    stiffness = strand_stiffness(i1, fields, p_u, model)
     zeta0 = reference_zeta(lam_bar, fields, p_u, model)
     phi = kin.polymer_fraction(fields.phi0, volume)
     pressure = osmotic_pressure(phi, temperature, fields.chi1) + 0.5 * fields.c0 * zeta0 * (
@@ -463,7 +517,7 @@ def gel_forces(positions, gel, p_u, temperature, model: ElasticModel):
         -dU/dr with p_U frozen, (kT/v0) Delta0^2.
     response : ElementResponse
     """
-    kinematics = kin.element_kinematics(positions)
+    kinematics = kin.element_kinematics(active_positions(positions, gel))
     response = element_response(kinematics, gel, p_u, temperature, model)
     corners = corner_forces(kinematics, response)
     # materialise the corner forces once: otherwise XLA recomputes them for every node sum

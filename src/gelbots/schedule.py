@@ -43,7 +43,7 @@ class TemperatureSchedule:
         Duration in tau0 of the linear transition after each switch (0: a step).
     region_names : tuple of str or None
         Names of the R columns, or None when the columns follow the world's region order
-        (always None for R = 1).
+        (R = 1 without names: uniform).
     """
 
     times: jax.Array
@@ -97,7 +97,7 @@ class TemperatureSchedule:
             Temperatures in °C.
         """
         temperatures = self.region_temperatures(t)
-        if self.n_regions == 1:
+        if self.n_regions == 1 and self.region_names is None:
             return jnp.broadcast_to(temperatures[0], jnp.shape(region_index))
         return temperatures[region_index]
 
@@ -112,8 +112,8 @@ class TemperatureSchedule:
         Returns
         -------
         TemperatureSchedule
-            Uniform schedules are returned unchanged; a named schedule is reordered; an unnamed
-            per-region schedule must already have one column per region.
+            Unnamed uniform schedules are returned unchanged; a named schedule is reordered; an
+            unnamed per-region schedule must already have one column per region.
 
         Raises
         ------
@@ -121,7 +121,7 @@ class TemperatureSchedule:
             If a region has no column, a column names no region, or the column count differs.
         """
         names = tuple(region_names)
-        if self.n_regions == 1:
+        if self.n_regions == 1 and self.region_names is None:
             return self
         if self.region_names is None:
             if self.n_regions != len(names):
@@ -192,8 +192,6 @@ def piecewise(times, temperatures, ramp: float = 0.0, region_names=None) -> Temp
             raise GelbotsInputError(
                 f"region_names {region_names} must name the {values.shape[1]} columns, once each"
             )
-        if values.shape[1] == 1:
-            region_names = None
     ramp = float(ramp)
     shortest = float(np.min(np.diff(t))) if t.size > 1 else np.inf
     if not (0.0 <= ramp <= shortest):
