@@ -1,0 +1,414 @@
+"""Free swelling of a cube after a temperature jump (MODEL.md §9.1, the gLSM validation).
+
+A free cube of ``size``³ elements starts as the as-prepared lattice scaled by the homogeneous
+equilibrium stretch lam(T0) (an exact equilibrium of the free cube), is relaxed at T0 (phase
+"equilibrate", which ends at once when the start is at rest), then the temperature jumps to
+T1 (phase "jump") and the gel relaxes until its largest node speed is below ``rest_speed`` or
+``t_end`` tau0 have passed. The final size is compared with the homogeneous equilibrium root
+lam(T1) of :mod:`gelbots.equilibrium`; the gLSM must converge to it (MODEL.md §9.1).
+
+Default materials (documented choice):
+
+* without loops (``loops = 0``): the thermo default of MODEL.md §11, phi0 = 0.1,
+  c0 v0 = 1e-3, FJC strands with n = 4;
+* with loops (``loops = l > 0``): a gel in which the loops unfold, phi0 = 0.2, c0 v0 = 1e-3,
+  n = 4, gamma0/b = 1, kappa = 1e3 (the walking-bot default; MODEL.md §11: "loops need larger
+  phi0"). Defaults: lam(30 °C) = 1.1748, lam(15 °C) = 1.8370 for l = 4.
+
+Each parameter can be overridden. Which equilibrium is "the" one when several stable roots
+exist (hysteresis, report Fig. 4): the stable root the relaxation reaches, i.e. the one not
+separated from the start by an unstable root (:func:`reachable_equilibrium`); lam(T0) is the
+one reachable from the as-prepared state lam = 1.
+
+Run directory (:func:`run`): ``meta.json``, ``series.h5`` + ``series.xdmf``,
+``checkpoints/``, ``stretch.png`` (size lam against time, lam(T1) dashed), ``summary.json``.
+Units: lengths in Delta0, time in tau0 (and seconds, tau0 = ``tau0_seconds``), °C.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gelbots import engine, lattice, runner
+from gelbots.engine import Numerics, State
+from gelbots.equilibrium import free_swelling_roots
+from gelbots.errors import GelbotsInputError, SimulationError
+from gelbots.io import read_frame, read_times, write_json
+from gelbots.physics.material import GelMaterial
+from gelbots.plotting.timeseries import plot_stretch_history
+
+SCENARIO = "swell-cube"
+#: Allowed temperatures, °C (liquid water; the chi(T) fit of MODEL.md §3 is for 10-40 °C).
+TEMPERATURE_RANGE = (0.0, 100.0)
+PLAIN_DEFAULTS = {"phi0": 0.1, "c0": 1e-3, "n": 4.0, "gamma_over_b": 1.0, "kappa": 1e4}
+LOOP_DEFAULTS = {"phi0": 0.2, "c0": 1e-3, "n": 4.0, "gamma_over_b": 1.0, "kappa": 1e3}
+SUMMARY_FILE = "summary.json"
+#: Adaptive explicit stepping (dt grows to 4 tau0, MODEL.md §4.6).
+DEFAULT_NUMERICS = Numerics()
+STRETCH_FIGURE = "stretch.png"
+
+
+def _require(ok: bool, name: str, value, rule: str) -> None:
+    if not ok:
+        raise GelbotsInputError(f"{name} = {value!r} {rule}")
+
+
+def check_temperature(name: str, value: float) -> float:
+    """``value`` if it lies in :data:`TEMPERATURE_RANGE` (°C), else GelbotsInputError."""
+    low, high = TEMPERATURE_RANGE
+    _require(
+        isinstance(value, int | float) and low <= value <= high,
+        name,
+        value,
+        f"must be in [{low:g}, {high:g}] °C",
+    )
+    return float(value)
+
+
+def default_material(loops: float, **overrides: float | None) -> GelMaterial:
+    """The documented default gel for a loop length, with overrides.
+
+    Parameters
+    ----------
+    loops : float
+        Kuhn segments per loop l (0: no loops).
+    **overrides : float or None
+        ``phi0``, ``c0``, ``n``, ``gamma_over_b``, ``kappa``; None keeps the default.
+
+    Returns
+    -------
+    GelMaterial
+        :data:`LOOP_DEFAULTS` when ``loops > 0``, else :data:`PLAIN_DEFAULTS`, updated.
+    """
+    _require(0.0 <= loops < math.inf, "loops", loops, "must be >= 0 (Kuhn segments per loop)")
+    base = dict(LOOP_DEFAULTS if loops > 0 else PLAIN_DEFAULTS)
+    unknown = set(overrides) - set(base)
+    if unknown:
+        raise GelbotsInputError(f"unknown material parameter(s) {sorted(unknown)}")
+    base.update({k: float(v) for k, v in overrides.items() if v is not None})
+    return GelMaterial(l=float(loops), **base)
+
+
+def reachable_equilibrium(material: GelMaterial, temperature_c: float, lam_start: float) -> float:
+    """The stable free-swelling root a gel relaxing from ``lam_start`` reaches.
+
+    Parameters
+    ----------
+    material : GelMaterial
+    temperature_c : float
+        °C.
+    lam_start : float
+        Stretch the relaxation starts from.
+
+    Returns
+    -------
+    float
+        The stable root with no unstable root between it and ``lam_start``.
+
+    Raises
+    ------
+    SimulationError
+        If no stable root exists.
+    """
+    roots = free_swelling_roots(material, temperature_c)
+    unstable = [r.lam for r in roots if not r.stable]
+    for root in sorted((r for r in roots if r.stable), key=lambda r: abs(r.lam - lam_start)):
+        low, high = sorted((root.lam, lam_start))
+        if not any(low < u < high for u in unstable):
+            return root.lam
+    raise SimulationError(f"no stable free-swelling equilibrium at {temperature_c} °C")
+
+
+@dataclass(frozen=True)
+class FreeSwellingSpec:
+    """Parameters of the free-swelling cube (validated; errors name the field).
+
+    Parameters
+    ----------
+    size : int
+        Elements per edge (>= 1); ``size``³ elements.
+    t0_c, t1_c : float
+        Temperature before and after the jump, °C, in :data:`TEMPERATURE_RANGE`.
+    loops : float
+        Kuhn segments per loop (0: no loops); selects the default material.
+    phi0, c0, n, gamma_over_b, kappa : float or None
+        Material overrides (None: the default of :func:`default_material`).
+    t_end : float
+        Longest time after the jump, tau0 (the run stops earlier at rest).
+    rest_speed : float
+        Rest criterion, max node speed in Delta0/tau0 (MODEL.md §4.6: 1e-6).
+    observe_every : float
+        Observation (frame) interval, tau0.
+    checkpoint_every : float
+        Checkpoint interval, tau0.
+    tau0_seconds : float
+        Seconds per tau0 (MODEL.md §1).
+    """
+
+    size: int = 8
+    t0_c: float = 30.0
+    t1_c: float = 15.0
+    loops: float = 4.0
+    phi0: float | None = None
+    c0: float | None = None
+    n: float | None = None
+    gamma_over_b: float | None = None
+    kappa: float | None = None
+    t_end: float = 20000.0
+    rest_speed: float = 1e-6
+    observe_every: float = 10.0
+    checkpoint_every: float = 500.0
+    tau0_seconds: float = runner.TAU0_SECONDS
+
+    def __post_init__(self) -> None:
+        _require(
+            isinstance(self.size, int) and not isinstance(self.size, bool) and self.size >= 1,
+            "size",
+            self.size,
+            "must be an integer >= 1 (elements per edge)",
+        )
+        check_temperature("T0", self.t0_c)
+        check_temperature("T1", self.t1_c)
+        _require(0.0 < self.t_end < math.inf, "t_end", self.t_end, "must be > 0 (tau0)")
+        _require(0.0 < self.rest_speed < math.inf, "rest_speed", self.rest_speed, "must be > 0")
+        for name in ("observe_every", "checkpoint_every", "tau0_seconds"):
+            value = getattr(self, name)
+            _require(0.0 < value < math.inf, name, value, "must be > 0")
+        _ = self.material  # validates the material parameters
+
+    @property
+    def material(self) -> GelMaterial:
+        """The gel material (:func:`default_material` with this spec's overrides)."""
+        return default_material(
+            self.loops,
+            phi0=self.phi0,
+            c0=self.c0,
+            n=self.n,
+            gamma_over_b=self.gamma_over_b,
+            kappa=self.kappa,
+        )
+
+    def parameters(self) -> dict[str, Any]:
+        """JSON-serialisable parameters (``FreeSwellingSpec(**spec.parameters())`` rebuilds it)."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class FreeSwellingSetup:
+    """A built free-swelling run.
+
+    Attributes
+    ----------
+    spec : FreeSwellingSpec
+    material : GelMaterial
+    lam_initial : float
+        Homogeneous equilibrium stretch at T0 (the start).
+    lam_equilibrium : float
+        Homogeneous equilibrium stretch at T1 (the target).
+    phases : tuple of runner.Phase
+        "equilibrate" (T0) and "jump" (T1).
+    initial_state : State
+    """
+
+    spec: FreeSwellingSpec
+    material: GelMaterial
+    lam_initial: float
+    lam_equilibrium: float
+    phases: tuple[runner.Phase, ...]
+    initial_state: State
+
+
+def build(spec: FreeSwellingSpec, numerics: Numerics = DEFAULT_NUMERICS) -> FreeSwellingSetup:
+    """World, phases and initial state of the free-swelling cube.
+
+    Parameters
+    ----------
+    spec : FreeSwellingSpec
+    numerics : Numerics
+
+    Returns
+    -------
+    FreeSwellingSetup
+    """
+    material = spec.material
+    lam0 = reachable_equilibrium(material, spec.t0_c, 1.0)
+    lam1 = reachable_equilibrium(material, spec.t1_c, lam0)
+    gel = lattice.box((spec.size,) * 3, material, name="cube", region="cube")
+    world = lattice.make_world(gel, spec.t0_c)
+    phases = (
+        runner.Phase("equilibrate", world, spec.t_end, spec.observe_every, spec.rest_speed),
+        runner.Phase(
+            "jump", world.with_schedule(spec.t1_c), spec.t_end, spec.observe_every, spec.rest_speed
+        ),
+    )
+    positions = [lam0 * np.asarray(gel.reference_positions)]
+    state = engine.init_state(world, numerics, positions=positions)
+    return FreeSwellingSetup(spec, material, lam0, lam1, phases, state)
+
+
+def cube_stretch(positions, volumes) -> tuple[float, float]:
+    """Two measures of a cube's size relative to the as-prepared state.
+
+    Parameters
+    ----------
+    positions : array, shape (3, N+1, N+1, N+1)
+        Node positions, Delta0.
+    volumes : array, shape (N, N, N)
+        Element volumes, Delta0^3.
+
+    Returns
+    -------
+    lam_volume : float
+        Mean of V(m)^(1/3) over the elements.
+    lam_edge : float
+        Mean over x, y, z of (mean coordinate of the + face nodes - that of the - face
+        nodes) / N.
+    """
+    x = np.asarray(positions, dtype=float)
+    size = x.shape[1] - 1
+    edges = [
+        (np.take(x[a], -1, axis=a).mean() - np.take(x[a], 0, axis=a).mean()) / size
+        for a in range(3)
+    ]
+    return float(np.mean(np.cbrt(np.asarray(volumes)))), float(np.mean(edges))
+
+
+def stretch_history(series_path: str | Path) -> dict[str, np.ndarray]:
+    """lam_volume and lam_edge (:func:`cube_stretch`) of every frame of a cube's series.
+
+    Returns
+    -------
+    dict
+        ``time`` (tau0), ``lam_volume``, ``lam_edge``: arrays (F,).
+    """
+    times, _ = read_times(series_path)
+    values = []
+    for k in range(len(times)):
+        gel = read_frame(series_path, k).gels[0]
+        values.append(cube_stretch(gel.positions, gel.element_fields["volume"]))
+    lam = np.asarray(values, dtype=float).reshape(-1, 2)
+    return {"time": times, "lam_volume": lam[:, 0], "lam_edge": lam[:, 1]}
+
+
+def summarize(setup: FreeSwellingSetup, outcome: runner.RunOutcome) -> dict[str, Any]:
+    """Final size against the equilibrium, and run statistics (the summary.json content)."""
+    state = outcome.state
+    observables = engine.observe(setup.phases[-1].world, state)
+    lam_volume, lam_edge = cube_stretch(
+        np.asarray(state.positions[0]), observables["gels"][0]["volume"]
+    )
+    target = setup.lam_equilibrium
+    t = float(state.t)
+    return {
+        "scenario": SCENARIO,
+        "parameters": setup.spec.parameters(),
+        "material": dataclasses.asdict(setup.material),
+        "lam_initial": setup.lam_initial,
+        "lam_equilibrium": target,
+        "lam_volume": lam_volume,
+        "lam_edge": lam_edge,
+        "relative_difference_volume": lam_volume / target - 1.0,
+        "relative_difference_edge": lam_edge / target - 1.0,
+        "at_rest": outcome.records[-1].at_rest,
+        "max_speed": float(observables["max_speed"]),
+        "t_final": t,
+        "t_final_seconds": t * setup.spec.tau0_seconds,
+        "steps": int(state.steps),
+        "rejections": int(state.rejections),
+        "phases": [dataclasses.asdict(r) for r in outcome.records],
+        "resumed_from": outcome.resumed_from,
+    }
+
+
+def run(
+    spec: FreeSwellingSpec,
+    run_dir: str | Path,
+    numerics: Numerics = DEFAULT_NUMERICS,
+    sinks: Sequence[Callable] = (),
+    stop: Callable[[], bool] | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+) -> dict[str, Any]:
+    """Run the free-swelling cube in a run directory and write its figure and summary.
+
+    Parameters
+    ----------
+    spec : FreeSwellingSpec
+    run_dir : path-like
+    numerics : Numerics
+    sinks : sequence of callables
+        Extra sinks (progress bar).
+    stop : callable, optional
+        Stop flag (:func:`gelbots.runner.interrupt_on_signals`).
+    resume : bool
+        Continue the run in ``run_dir`` from its newest checkpoint.
+    overwrite : bool
+        Replace a previous run in ``run_dir``.
+
+    Returns
+    -------
+    dict
+        The summary (also in ``summary.json``).
+
+    Raises
+    ------
+    gelbots.runner.RunInterrupted, gelbots.engine.StepFailure
+        As :func:`gelbots.runner.run_phases`.
+    """
+    setup = build(spec, numerics)
+    outcome = runner.run_in_directory(
+        run_dir,
+        SCENARIO,
+        spec.parameters(),
+        setup.phases,
+        setup.initial_state,
+        numerics,
+        sinks=sinks,
+        stop=stop,
+        resume=resume,
+        overwrite=overwrite,
+        checkpoint_every=spec.checkpoint_every,
+        tau0_seconds=spec.tau0_seconds,
+    )
+    history = stretch_history(outcome.series_path)
+    plot_stretch_history(
+        outcome.run_dir / STRETCH_FIGURE,
+        history["time"],
+        {
+            r"mean $V^{1/3}$": history["lam_volume"],
+            "cube edge / size": history["lam_edge"],
+        },
+        references={
+            f"equilibrium λ({spec.t1_c:g} °C) = {setup.lam_equilibrium:.5f}": (
+                setup.lam_equilibrium
+            ),
+        },
+        seconds_per_tau0=spec.tau0_seconds,
+        title=f"free cube {spec.size}³, {spec.t0_c:g} → {spec.t1_c:g} °C, l = {spec.loops:g}",
+    )
+    summary = summarize(setup, outcome) | {
+        "files": {
+            "series": "series.h5",
+            "xdmf": "series.xdmf",
+            "figure": STRETCH_FIGURE,
+            "checkpoints": runner.CHECKPOINT_DIR,
+        }
+    }
+    write_json(outcome.run_dir / SUMMARY_FILE, summary)
+    return summary
+
+
+def spec_from_mapping(parameters: Mapping[str, Any]) -> FreeSwellingSpec:
+    """Rebuild a spec from :meth:`FreeSwellingSpec.parameters` (e.g. from meta.json)."""
+    names = {f.name for f in dataclasses.fields(FreeSwellingSpec)}
+    unknown = set(parameters) - names
+    if unknown:
+        raise GelbotsInputError(f"unknown swell-cube parameter(s) {sorted(unknown)}")
+    return FreeSwellingSpec(**parameters)
