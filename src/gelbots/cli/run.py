@@ -1,0 +1,189 @@
+"""``gelbots run``, ``gelbots validate``, ``gelbots show``: scenario files from the command line."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from gelbots.cli import app
+from gelbots.errors import GelbotsInputError
+
+DEFAULT_OUT = Path("gelbots-out")
+
+SetOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        help="Override a key: --set numerics.dt=0.2 (value as a TOML literal; repeatable).",
+    ),
+]
+
+
+def describe(cfg) -> str:
+    """One-line summary of a scenario: kind, gels, regions, protocol steps."""
+    from gelbots.config import WalkingProtocol
+
+    protocol = cfg.protocol
+    if isinstance(protocol, WalkingProtocol):
+        steps = f"walking gait, {protocol.cycles} cycle(s)"
+    else:
+        steps = f"{len(protocol.steps)} step(s), cycle of {len(protocol.cycle)} x {protocol.repeat}"
+    gels = "generated bot" if cfg.scenario.kind == "gelbot" else f"{len(cfg.gels)} gel(s)"
+    regions = ", ".join(cfg.region_names())
+    plates = "plates" if cfg.plates is not None else "no plates"
+    return f"{cfg.title!r}: {cfg.scenario.kind}, {gels}, regions {regions}, {plates}, {steps}"
+
+
+class ProgressSink:
+    """Rich progress bar over simulated time, with steps/s; ``sink(t, state, observables)``."""
+
+    def __init__(self, progress, total: float, start: float = 0.0) -> None:
+        self.progress = progress
+        self.task = progress.add_task("simulating", total=total, completed=start, rate="")
+        self.started = time.perf_counter()
+        self.first_steps: int | None = None
+
+    def __call__(self, t, state, observables) -> None:
+        steps = int(state.steps)
+        if self.first_steps is None:
+            self.first_steps = steps
+        rate = (steps - self.first_steps) / max(time.perf_counter() - self.started, 1e-9)
+        self.progress.update(self.task, completed=t, rate=f"{rate:.0f} steps/s")
+
+
+def _progress_columns():
+    from rich.progress import (
+        BarColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    return (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("t = {task.completed:.4g} / {task.total:.4g} τ0"),
+        TextColumn("{task.fields[rate]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+
+
+def execute(start, quiet: bool):
+    """Run ``start(sinks, stop, on_start)`` with signal handling and an optional progress bar.
+
+    ``on_start`` adds the progress sink to ``sinks`` once the world is built (the bar needs
+    the protocol's total time), before the run reads the list.
+
+    Interrupts and numerical failures print one line on stderr and exit non-zero (128 +
+    signal number, or 1 for a failure).
+    """
+    from rich.progress import Progress
+
+    from gelbots import engine, runner
+
+    with runner.interrupt_on_signals() as stop:
+        progress = None if quiet else Progress(*_progress_columns(), transient=False)
+        sinks: list = []
+
+        def on_start(plan, built) -> None:
+            if progress is not None:
+                sinks.append(ProgressSink(progress, plan.total_time, float(built.state.t)))
+
+        try:
+            if progress is not None:
+                progress.start()
+            return start(sinks, stop, on_start)
+        except runner.RunInterrupted as stopped:
+            _stop_progress(progress)
+            typer.echo(f"stopped: {stopped}; continue with gelbots run --resume", err=True)
+            sys.exit(stopped.exit_code)
+        except engine.StepFailure as failure:
+            _stop_progress(progress)
+            typer.echo(f"simulation failed: {failure}", err=True)
+            sys.exit(1)
+        finally:
+            _stop_progress(progress)
+
+
+def _stop_progress(progress) -> None:
+    if progress is not None:
+        progress.stop()
+
+
+@app.command()
+def run(
+    file: Annotated[Path | None, typer.Argument(help="Scenario TOML file.")] = None,
+    set_: SetOption = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Run directory (default gelbots-out/<stem>).")
+    ] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace a previous run in the directory.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    resume: Annotated[
+        Path | None, typer.Option("--resume", help="Continue the run in this directory.")
+    ] = None,
+) -> None:
+    """Run a scenario file into a run directory (or continue one with --resume DIR).
+
+    The directory gets meta.json, config.resolved.toml, run.log, series.h5 + series.xdmf
+    (open the .xdmf in ParaView), checkpoints/, summary.json and figures. SIGINT/SIGTERM stop
+    the run cleanly after the current interval with a checkpoint; --resume continues it.
+    """
+    from gelbots import config, scenario_run
+
+    if resume is not None:
+        if file is not None or set_:
+            raise GelbotsInputError("--resume DIR takes no scenario file and no --set")
+        result = execute(
+            lambda sinks, stop, on_start: scenario_run.resume_scenario(
+                resume, sinks, stop, on_start
+            ),
+            quiet,
+        )
+    else:
+        if file is None:
+            raise GelbotsInputError("give a scenario file (gelbots run FILE.toml) or --resume DIR")
+        cfg = config.load_scenario(file, set_ or ())
+        run_dir = out if out is not None else DEFAULT_OUT / file.stem
+        result = execute(
+            lambda sinks, stop, on_start: scenario_run.run_scenario(
+                cfg, run_dir, overwrite, sinks, stop, on_start
+            ),
+            quiet,
+        )
+    summary = result.summary
+    typer.echo(f"{result.run_dir}: {summary['headline_metric']} = {summary['headline']:.6g}")
+
+
+@app.command()
+def validate(
+    file: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
+    set_: SetOption = None,
+) -> None:
+    """Check a scenario file: prints "ok: <summary>", or one error line and exits 2."""
+    from gelbots import config
+
+    cfg = config.load_scenario(file, set_ or ())
+    typer.echo(f"ok: {describe(cfg)}")
+
+
+@app.command()
+def show(
+    file: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
+    set_: SetOption = None,
+    json_: Annotated[bool, typer.Option("--json", help="JSON instead of TOML.")] = False,
+) -> None:
+    """Print the resolved configuration with every default filled in (TOML or --json)."""
+    from gelbots import config
+
+    data = config.config_dict(config.load_scenario(file, set_ or ()))
+    typer.echo(json.dumps(data, indent=2) if json_ else config.to_toml(data), nl=False)
