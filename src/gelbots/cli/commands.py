@@ -5,3 +5,4 @@ import gelbots.cli.chains  # noqa: F401
 import gelbots.cli.swelling  # noqa: F401
 from gelbots.cli import info  # noqa: F401
 from gelbots.cli import run  # noqa: F401
+from gelbots.cli import sweep  # noqa: F401

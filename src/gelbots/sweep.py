@@ -1,0 +1,325 @@
+"""Parameter sweeps of a scenario on dask.distributed: one run directory per point, one table.
+
+A sweep file (TOML, validated like scenarios; unknown keys are errors)::
+
+    base = "gelbot_loops.toml"        # scenario file, relative to the sweep file, or an
+                                      # inline [base] table holding a whole scenario
+    metric = "stride_mean"            # summary.json key; default: the scenario's headline
+    set = ["outputs.figures=false"]   # overrides applied to every point
+
+    [grid]                            # every combination (first key varies slowest)
+    "scenario.loop_length" = [0, 4]
+    "plates.friction" = [1e2, 1e3]
+
+    [[points]]                        # and/or explicit points
+    "scenario.loop_length" = 2
+    "plates.friction" = 3e2
+
+Every point is validated when the sweep file is loaded (a bad value is a sweep-file error).
+Each point runs as one task (:func:`run_point`) on a dask cluster (a ``LocalCluster`` of
+``n_workers`` single-threaded processes by default, or an existing scheduler) into
+``<out>/point_<k>``; it returns a row: the point's parameters, ``metric``, ``status`` ("ok",
+"failed" or "skipped"), ``error``, ``wall_time`` (s) and ``run_dir``. A failing point is
+recorded with its error and does not stop the sweep. A point whose run directory already holds
+a complete ``summary.json`` is not run again (the sweep is resumable). Results:
+``results.csv``, ``results.parquet`` and ``sweep.png`` (the metric against every axis).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, ValidationError, model_validator
+
+from gelbots import config
+from gelbots.errors import GelbotsInputError
+
+RESULTS_CSV = "results.csv"
+RESULTS_PARQUET = "results.parquet"
+PLOT_FILE = "sweep.png"
+
+
+class SweepConfig(config._Model):
+    """A sweep file: a base scenario, fixed overrides, and grid axes and/or explicit points."""
+
+    base: str | dict[str, Any] = Field(
+        description="Scenario file (relative to the sweep file) or an inline scenario table."
+    )
+    metric: str | None = Field(None, description="summary.json key; unset = headline metric.")
+    set: list[str] = Field([], description="key.path=value overrides for every point.")
+    grid: dict[str, list[Any]] = Field({}, description="Axes: key path -> values (all combos).")
+    points: list[dict[str, Any]] = Field([], description="Explicit points: key path -> value.")
+
+    @model_validator(mode="after")
+    def _has_points(self) -> SweepConfig:
+        config._rule(bool(self.grid or self.points), "give [grid] axes or [[points]]")
+        for key, values in self.grid.items():
+            config._rule(bool(values), f"grid.{key}: give at least one value")
+        return self
+
+    def point_values(self) -> list[dict[str, Any]]:
+        """Every point as {key path: value}: the grid combinations, then the points."""
+        keys = list(self.grid)
+        combos = itertools.product(*(self.grid[k] for k in keys))
+        return [dict(zip(keys, combo, strict=True)) for combo in combos] + [
+            dict(p) for p in self.points
+        ]
+
+    def axes(self) -> list[str]:
+        """Key paths that vary (grid axes, then keys only the points set)."""
+        return list(dict.fromkeys([*self.grid, *(k for p in self.points for k in p)]))
+
+
+@dataclass(frozen=True)
+class Point:
+    """One sweep point: index, parameter values, overrides and run directory."""
+
+    index: int
+    values: dict[str, Any]
+    overrides: tuple[str, ...]
+    run_dir: Path
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A loaded sweep: the base scenario data, metric, points and output directory."""
+
+    source: str
+    base: dict[str, Any]
+    metric: str
+    axes: tuple[str, ...]
+    points: tuple[Point, ...]
+    out: Path
+
+
+def _override(key: str, value: Any) -> str:
+    return f"{key}={config._toml_value(value)}"
+
+
+def _base_data(spec: SweepConfig, path: Path) -> tuple[dict, str]:
+    if isinstance(spec.base, dict):
+        return spec.base, f"{path} [base]"
+    base_path = (path.parent / spec.base).resolve()
+    return config.read_toml(base_path), str(base_path)
+
+
+def _scenario(base: dict, overrides: Sequence[str], source: str) -> config.ScenarioConfig:
+    data = copy.deepcopy(base)
+    for text in overrides:
+        config.apply_override(data, text)
+    return config.validate_data(data, source).resolved()
+
+
+def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
+    """Read and validate a sweep file and every point's scenario.
+
+    Parameters
+    ----------
+    path : path-like
+        The sweep TOML file.
+    out : path-like, optional
+        Sweep directory (default ``gelbots-out/<stem>``).
+
+    Returns
+    -------
+    Sweep
+
+    Raises
+    ------
+    GelbotsInputError
+        One line naming the file (and point) and the problem.
+    """
+    path = Path(path)
+    data = config.read_toml(path)
+    try:
+        spec = SweepConfig.model_validate(data)
+    except ValidationError as error:
+        raise GelbotsInputError(f"{path}: {config.validation_message(error)}") from None
+    base, source = _base_data(spec, path)
+    out = Path(out) if out is not None else Path("gelbots-out") / path.stem
+    points, metric = [], spec.metric
+    for k, values in enumerate(spec.point_values()):
+        overrides = (*spec.set, *(_override(key, v) for key, v in values.items()))
+        try:
+            cfg = _scenario(base, overrides, source)
+        except GelbotsInputError as error:
+            raise GelbotsInputError(f"{path}: point {k} {values}: {error}") from None
+        if metric is None:
+            from gelbots.scenario_run import HEADLINE
+
+            metric = HEADLINE[cfg.scenario.kind]
+        points.append(Point(k, values, overrides, out / f"point_{k:03d}"))
+    return Sweep(str(path), base, metric, tuple(spec.axes()), tuple(points), out)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tasks
+
+
+def _row(point: Point, metric: str, status: str, value, error: str, wall: float) -> dict:
+    return {
+        "point": point.index,
+        **point.values,
+        "metric": metric,
+        "value": value,
+        "status": status,
+        "error": error,
+        "wall_time": wall,
+        "run_dir": str(point.run_dir),
+    }
+
+
+def _metric_value(summary: dict, metric: str):
+    if metric not in summary:
+        raise GelbotsInputError(
+            f"metric {metric!r} is not in summary.json; keys are {', '.join(summary)}"
+        )
+    return summary[metric]
+
+
+def run_point(base: dict, source: str, point: Point, metric: str) -> dict:
+    """Run one sweep point into its run directory (a dask task); never raises.
+
+    Returns
+    -------
+    dict
+        The result row (status "ok" with the metric, or "failed" with the error).
+    """
+    from gelbots.scenario_run import run_scenario
+
+    started = time.perf_counter()
+    try:
+        cfg = _scenario(base, point.overrides, source)
+        result = run_scenario(cfg, point.run_dir, overwrite=True)
+        value = _metric_value(result.summary, metric)
+        return _row(point, metric, "ok", value, "", time.perf_counter() - started)
+    except Exception as error:  # noqa: BLE001 - a failed point is a result, not a crash
+        message = " ".join(f"{type(error).__name__}: {error}".split())
+        return _row(point, metric, "failed", math.nan, message, time.perf_counter() - started)
+
+
+def finished_row(point: Point, metric: str) -> dict | None:
+    """The row of a point whose run directory holds a complete summary.json, else None."""
+    import json
+
+    from gelbots.scenario_run import SUMMARY_FILE, is_complete
+
+    if not is_complete(point.run_dir):
+        return None
+    summary = json.loads((point.run_dir / SUMMARY_FILE).read_text(encoding="utf-8"))
+    return _row(point, metric, "skipped", summary.get(metric, math.nan), "", 0.0)
+
+
+def _client(scheduler: str | None, workers: int):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        return Client(scheduler), None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True)
+    return Client(cluster), cluster
+
+
+def run_sweep(sweep: Sweep, scheduler: str | None = None, workers: int = 2):
+    """Run every unfinished point on dask and write the result files.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        From :func:`load_sweep`.
+    scheduler : str, optional
+        Address of a running dask scheduler (``tcp://host:8786``); default: a LocalCluster.
+    workers : int
+        Worker processes of the LocalCluster (>= 1).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per point, in point order.
+    """
+    if workers < 1:
+        raise GelbotsInputError(f"--workers = {workers} must be >= 1")
+    sweep.out.mkdir(parents=True, exist_ok=True)
+    rows = {p.index: finished_row(p, sweep.metric) for p in sweep.points}
+    todo = [p for p in sweep.points if rows[p.index] is None]
+    if todo:
+        client, cluster = _client(scheduler, workers)
+        try:
+            futures = client.map(
+                run_point,
+                [sweep.base] * len(todo),
+                [sweep.source] * len(todo),
+                todo,
+                [sweep.metric] * len(todo),
+                pure=False,
+            )
+            for point, row in zip(todo, client.gather(futures), strict=True):
+                rows[point.index] = row
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    return write_results(sweep, [rows[p.index] for p in sweep.points])
+
+
+def write_results(sweep: Sweep, rows: list[dict]):
+    """``results.csv``, ``results.parquet`` and ``sweep.png``; returns the DataFrame."""
+    import pandas as pd
+
+    table = pd.DataFrame(rows)
+    table.to_csv(sweep.out / RESULTS_CSV, index=False)
+    parquet = table.copy()
+    for axis in sweep.axes:  # parquet columns need one type: mixed axes are written as text
+        if parquet[axis].dropna().map(type).nunique() > 1:
+            parquet[axis] = parquet[axis].astype(str)
+    parquet.to_parquet(sweep.out / RESULTS_PARQUET, index=False)
+    plot_sweep(sweep, table)
+    return table
+
+
+def plot_sweep(sweep: Sweep, table) -> Path:
+    """The metric against every axis (one panel per axis; finished points only)."""
+    import numpy as np
+
+    import gelbots.plotting  # noqa: F401  (Agg backend)
+    from gelbots.plotting.walk import save_figure
+
+    from matplotlib.figure import Figure  # isort: skip
+
+    axes = list(sweep.axes)
+    fig = Figure(figsize=(4.0 * len(axes), 3.2), dpi=110, layout="constrained")
+    done = table[table["status"] != "failed"]
+    for k, axis in enumerate(axes):
+        ax = fig.add_subplot(1, len(axes), k + 1)
+        values = done[axis] if axis in done else []
+        numeric = [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
+        if len(numeric) == len(values):
+            ax.plot(np.asarray(values, dtype=float), done["value"], "o")
+        else:
+            ax.plot([str(v) for v in values], done["value"], "o")
+        ax.set_xlabel(axis)
+        ax.set_ylabel(sweep.metric)
+        ax.grid(alpha=0.3)
+    return save_figure(fig, sweep.out / PLOT_FILE)
+
+
+__all__ = [
+    "PLOT_FILE",
+    "RESULTS_CSV",
+    "RESULTS_PARQUET",
+    "Point",
+    "Sweep",
+    "SweepConfig",
+    "finished_row",
+    "load_sweep",
+    "plot_sweep",
+    "run_point",
+    "run_sweep",
+    "write_results",
+]
