@@ -762,6 +762,7 @@ def run_in_directory(
     checkpoint_every: float = 500.0,
     keep: int = 3,
     tau0_seconds: float = TAU0_SECONDS,
+    frame_every: float | None = None,
 ) -> RunOutcome:
     """Run phases in a run directory: ``meta.json``, ``series.h5/.xdmf``, ``checkpoints/``.
 
@@ -794,6 +795,9 @@ def run_in_directory(
         Checkpoints kept.
     tau0_seconds : float
         Seconds per tau0 for the series.
+    frame_every : float, optional
+        Series frame interval in tau0 (:class:`SeriesSink` ``interval``; the end of every
+        phase is always recorded); default: every observation.
 
     Returns
     -------
@@ -822,7 +826,13 @@ def run_in_directory(
         state, last = initial_state, -math.inf
         writer = open_series(run_dir / SERIES_FILE, phases[0].world, attrs={"scenario": scenario})
     with writer:
-        series = SeriesSink(writer, phases[0].world, tau0_seconds=tau0_seconds, last_time=last)
+        series = SeriesSink(
+            writer,
+            phases[0].world,
+            interval=frame_every,
+            tau0_seconds=tau0_seconds,
+            last_time=last,
+        )
         checkpoints = CheckpointSink(
             run_dir / CHECKPOINT_DIR,
             checkpoint_every,

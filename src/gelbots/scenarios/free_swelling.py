@@ -145,7 +145,9 @@ class FreeSwellingSpec:
     rest_speed : float
         Rest criterion, max node speed in Delta0/tau0 (MODEL.md §4.6: 1e-6).
     observe_every : float
-        Observation (frame) interval, tau0.
+        Observation interval (rest and stop checks), tau0.
+    frame_every : float
+        Series frame interval, tau0 (the end of each phase is always recorded).
     checkpoint_every : float
         Checkpoint interval, tau0.
     tau0_seconds : float
@@ -164,6 +166,7 @@ class FreeSwellingSpec:
     t_end: float = 20000.0
     rest_speed: float = 1e-6
     observe_every: float = 10.0
+    frame_every: float = 10.0
     checkpoint_every: float = 500.0
     tau0_seconds: float = runner.TAU0_SECONDS
 
@@ -178,7 +181,7 @@ class FreeSwellingSpec:
         check_temperature("T1", self.t1_c)
         _require(0.0 < self.t_end < math.inf, "t_end", self.t_end, "must be > 0 (tau0)")
         _require(0.0 < self.rest_speed < math.inf, "rest_speed", self.rest_speed, "must be > 0")
-        for name in ("observe_every", "checkpoint_every", "tau0_seconds"):
+        for name in ("observe_every", "frame_every", "checkpoint_every", "tau0_seconds"):
             value = getattr(self, name)
             _require(0.0 < value < math.inf, name, value, "must be > 0")
         _ = self.material  # validates the material parameters
@@ -376,6 +379,7 @@ def run(
         overwrite=overwrite,
         checkpoint_every=spec.checkpoint_every,
         tau0_seconds=spec.tau0_seconds,
+        frame_every=spec.frame_every,
     )
     history = stretch_history(outcome.series_path)
     plot_stretch_history(
