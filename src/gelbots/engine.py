@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import partial
 
 import jax
@@ -60,7 +60,8 @@ REASONS = {
 
 @dataclass(frozen=True)
 class Numerics:
-    """Time-stepping parameters (static: changing one recompiles the step).
+    """Time-stepping parameters (validated; only ``p_u_mode``, ``force_path`` and whether
+    ``safety`` is None shape the compiled step, the values are traced).
 
     Parameters
     ----------
@@ -124,6 +125,45 @@ class Numerics:
             raise GelbotsInputError(
                 f"numerics.force_path = {self.force_path!r} is not one of {', '.join(FORCE_PATHS)}"
             )
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class _StepConfig:
+    """Numerics as seen by the compiled step: values are traced (changing them does not
+    recompile), only the code-shaping choices are static."""
+
+    dt_max: jax.Array
+    dt_min: jax.Array
+    growth: jax.Array
+    grow_after: jax.Array
+    safety: jax.Array
+    k_r0: jax.Array
+    mobility: jax.Array
+    p_u_mode: str = field(default="steady", metadata={"static": True})
+    force_path: str = field(default="analytic", metadata={"static": True})
+    capped: bool = field(default=True, metadata={"static": True})
+
+
+def _step_config(numerics) -> _StepConfig:
+    if isinstance(numerics, _StepConfig):
+        return numerics
+
+    def f64(value):
+        return jnp.asarray(float(value), dtype=jnp.float64)
+
+    return _StepConfig(
+        dt_max=f64(numerics.dt_max),
+        dt_min=f64(numerics.dt_min),
+        growth=f64(numerics.growth),
+        grow_after=jnp.asarray(int(numerics.grow_after), dtype=jnp.int64),
+        safety=f64(1.0 if numerics.safety is None else numerics.safety),
+        k_r0=f64(numerics.k_r0),
+        mobility=f64(numerics.mobility),
+        p_u_mode=numerics.p_u_mode,
+        force_path=numerics.force_path,
+        capped=numerics.safety is not None,
+    )
 
 
 @jax.tree_util.register_dataclass
@@ -268,7 +308,7 @@ def _stiffness_sum(response, gel, temperature):
     return jnp.where(gel.element_mask, k + response.phi * jnp.abs(dpdphi), 0.0)
 
 
-def _evaluate(world: World, numerics: Numerics, mode: str, positions, p_previous, dt, t):
+def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previous, dt, t):
     """Velocities, p_U, stability estimate and guards at the given positions and time."""
     model = frc.elastic_model(world)
     forces, p_u, codes, node_data = [], [], [], []
@@ -403,7 +443,7 @@ def init_state(
         fail_element=jnp.asarray(-1, dtype=jnp.int32),
         fail_reason=jnp.asarray(OK, dtype=jnp.int32),
     )
-    evaluated = _run_chunk(world, numerics, blank, t0 + 1.0, 1)
+    evaluated = _run_chunk(world, _step_config(numerics), blank, t0 + 1.0, 1)
     if int(evaluated.status) != 0:
         raise _failure(world, evaluated, "the initial configuration is invalid")
     return replace(
@@ -443,6 +483,7 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
     ----------
     world : World
     numerics : Numerics
+        (or its traced form used inside the compiled chunk)
     state : State
     t_end : scalar
         Do not step past this time (the last step lands on it exactly); at or after it, and
@@ -452,10 +493,11 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
     -------
     State
     """
+    numerics = _step_config(numerics)
     remaining = t_end - state.t
     active = (state.status == 0) & (remaining > 0.0)
-    dt_cap = state.dt
-    if numerics.safety is not None:
+    dt_cap = jnp.minimum(state.dt, numerics.dt_max)
+    if numerics.capped:
         dt_cap = jnp.minimum(dt_cap, numerics.safety * state.dt_stable)
     landing = dt_cap >= remaining
     dt_try = jnp.where(landing, remaining, dt_cap)
@@ -506,8 +548,8 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
     return jax.tree_util.tree_map(partial(jnp.where, active), chosen, state)
 
 
-@partial(jax.jit, static_argnums=(1,))
-def _run_chunk(world: World, numerics: Numerics, state: State, t_end, max_steps) -> State:
+@jax.jit
+def _run_chunk(world: World, numerics: _StepConfig, state: State, t_end, max_steps) -> State:
     def running(carry):
         i, s = carry
         return (i < max_steps) & (s.status == 0) & (s.t < t_end)
@@ -536,9 +578,8 @@ def run_chunk(world: World, state: State, t_end: float, numerics: Numerics = Num
     -------
     State
     """
-    return _run_chunk(
-        world, numerics, state, jnp.asarray(float(t_end), dtype=jnp.float64), numerics.chunk_steps
-    )
+    t_end = jnp.asarray(float(t_end), dtype=jnp.float64)
+    return _run_chunk(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
 
 
 # ---------------------------------------------------------------------------------------------
