@@ -27,10 +27,11 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+import types
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 from pydantic import (
     BaseModel,
@@ -1091,3 +1092,105 @@ def to_world(config: ScenarioConfig) -> Built:
     numerics = config.numerics.to_numerics()
     state = engine.init_state(world, numerics, positions=positions)
     return Built(world, state, protocol, numerics, config.outputs, plates, info)
+
+
+# ---------------------------------------------------------------------------------------------
+# Reference documentation
+
+#: Models of the reference, with the TOML table each one describes.
+REFERENCE_SECTIONS = (
+    ("top level", "ScenarioConfig"),
+    ("[scenario] kind = 'custom'", "CustomScenario"),
+    ("[scenario] kind = 'free_swelling'", "FreeSwellingScenario"),
+    ("[scenario] kind = 'pattern'", "PatternScenario"),
+    ("[scenario] kind = 'gelbot'", "GelBotScenario"),
+    ("[model]", "ModelChoices"),
+    ("[materials.<name>]", "MaterialConfig"),
+    ("[[gels]] kind = 'box'", "BoxGel"),
+    ("[[gels]] kind = 'blocks'", "BlocksGel"),
+    ("[[gels.blocks]]", "BlockSpec"),
+    ("[[gels]] kind = 'pattern'", "PatternGel"),
+    ("[plates]", "PlatesConfig"),
+    ("[repulsion]", "RepulsionConfig"),
+    ("[protocol] (explicit steps)", "StepsProtocol"),
+    ("[[protocol.steps]], [[protocol.cycle]]", "StepConfig"),
+    ("until_rest = { tol, cap }", "UntilRest"),
+    ("[protocol] gait = 'walking'", "WalkingProtocol"),
+    ("[numerics]", "NumericsConfig"),
+    ("[outputs]", "OutputsConfig"),
+)
+
+_CONSTRAINTS = (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
+
+
+def _constraint_text(info) -> str:
+    rules = []
+    for item in info.metadata:
+        for attribute, symbol in _CONSTRAINTS:
+            value = getattr(item, attribute, None)
+            if value is not None:
+                rules.append(f"{symbol} {value}")
+    return ", ".join(rules)
+
+
+def _default_text(info) -> str:
+    if info.is_required():
+        return "required"
+    default = info.default
+    if isinstance(default, BaseModel):
+        return "(table defaults)"
+    if default is None:
+        return "unset"
+    if isinstance(default, dict):
+        return ", ".join(f"`{k}`" for k in default) + " (defaults)"
+    return f"`{_toml_value(default)}`"
+
+
+def _describe(annotation: Any) -> str:
+    """Readable type of an annotation: float, list of int, "a" or "b", BoxGel or ..."""
+    origin, args = get_origin(annotation), get_args(annotation)
+    if origin is Annotated:
+        return _describe(args[0])
+    if origin is Literal:
+        return " or ".join(_toml_value(a) for a in args)
+    if origin in (Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args)
+    if origin is list:
+        return f"list of {_describe(args[0])}"
+    if origin is dict:
+        return f"table of {_describe(args[1])}"
+    if annotation is type(None):
+        return "unset"
+    return getattr(annotation, "__name__", str(annotation))
+
+
+def reference_markdown() -> str:
+    """The scenario reference (``docs/scenario-reference.md``), generated from the models.
+
+    Returns
+    -------
+    str
+        Markdown: one table per model with every field, its type, default, allowed range
+        and description.
+    """
+    lines = [
+        "# Scenario file reference",
+        "",
+        "Generated from the pydantic models in `gelbots.config` by "
+        "`gelbots.config.reference_markdown()`; do not edit by hand. Units: lengths in "
+        "undeformed element edges Δ0, times in τ0, temperatures in °C. Unknown keys are errors.",
+    ]
+    for table, model_name in REFERENCE_SECTIONS:
+        model = globals()[model_name]
+        lines += ["", f"## {table}", "", (model.__doc__ or "").strip().splitlines()[0], ""]
+        lines += ["| key | type | default | rule | description |", "|---|---|---|---|---|"]
+        for name, info in model.model_fields.items():
+            cells = (
+                f"`{name}`",
+                _describe(info.annotation).replace("|", "\\|"),
+                _default_text(info).replace("|", "\\|"),
+                _constraint_text(info),
+                (info.description or "").replace("|", "\\|"),
+            )
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
