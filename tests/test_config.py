@@ -1,0 +1,268 @@
+"""Scenario files: validation errors as one CLI line (exit 2), overrides, show, reference doc."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from gelbots import config
+from gelbots.cli import main
+from gelbots.errors import GelbotsInputError
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+GELBOTS = Path(sys.executable).with_name("gelbots")
+
+CUBE = """
+title = "cube"
+[materials.gel]
+phi0 = 0.1
+[[gels]]
+name = "cube"
+size = [2, 2, 2]
+material = "gel"
+[protocol]
+[[protocol.steps]]
+temperatures = { cube = 15 }
+duration = 10
+"""
+
+BOT = """
+[scenario]
+kind = "gelbot"
+[protocol]
+gait = "walking"
+cycles = 1
+"""
+
+
+def cli(argv, capsys) -> tuple[int, str, str]:
+    """Run ``gelbots <argv>`` through :func:`gelbots.cli.main`; (exit code, stdout, stderr)."""
+    old = sys.argv
+    sys.argv = ["gelbots", *argv]
+    try:
+        main()
+        code = 0
+    except SystemExit as exit_:
+        code = exit_.code if isinstance(exit_.code, int) else 1
+    finally:
+        sys.argv = old
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def write(tmp_path: Path, text: str, name: str = "scenario.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# (case, file text or None for a missing file, --set overrides, words the line must contain)
+BAD = [
+    ("syntax", CUBE + "\nsize = [1, 2\n", [], ["TOML syntax error", "line"]),
+    (
+        "unknown key",
+        CUBE.replace("phi0 = 0.1", "phi0 = 0.1\nphi = 2"),
+        [],
+        ["materials.gel", "'phi'", "allowed keys", "phi0"],
+    ),
+    (
+        "wrong type",
+        CUBE.replace("phi0 = 0.1", 'phi0 = "high"'),
+        [],
+        ["materials.gel.phi0", "valid number"],
+    ),
+    (
+        "negative size",
+        CUBE.replace("[2, 2, 2]", "[2, -2, 2]"),
+        [],
+        ["gels.0.size.1", "greater than or equal to 1"],
+    ),
+    (
+        "phi0 >= 1",
+        CUBE.replace("phi0 = 0.1", "phi0 = 1.0"),
+        [],
+        ["materials.gel.phi0", "less than 1"],
+    ),
+    ("empty protocol", CUBE.split("[[protocol.steps]]")[0], [], ["protocol", "empty"]),
+    (
+        "gap below gel",
+        CUBE + "[plates]\ngap = 1.5\n",
+        [],
+        ["gels.0", "plate gap must exceed the gel height"],
+    ),
+    ("missing file", None, [], ["no such file"]),
+    (
+        "unknown region",
+        CUBE.replace("cube = 15", "cub = 15"),
+        [],
+        ["protocol.steps.0.temperatures.cub", "unknown region", "'cube'"],
+    ),
+    (
+        "bad enum",
+        CUBE + "[numerics]\np_u_mode = 'fast'\n",
+        [],
+        ["numerics.p_u_mode", "'steady' or 'kinetic'"],
+    ),
+    (
+        "bad kind",
+        CUBE.replace('name = "cube"', 'name = "cube"\nkind = "sphere"'),
+        [],
+        ["gels.0.kind", "'box', 'blocks', 'pattern'", "sphere"],
+    ),
+    ("bad --set path", CUBE, ["title.sub=1"], ["--set", "title is a value"]),
+    ("bad --set syntax", CUBE, ["numerics.dt"], ["--set", "key.path=value"]),
+    ("bad --set value", CUBE, ["numerics.dt=[1, 2"], ["numerics.dt", "valid number"]),
+    ("bad --set index", CUBE, ["gels.5.size=[1, 1, 1]"], ["--set", "not an index"]),
+    (
+        "top below bottom",
+        CUBE + "[plates]\nbottom = 2\ntop = 1\n",
+        [],
+        ["plates", "must be > bottom"],
+    ),
+    (
+        "zero cycles",
+        BOT.replace("cycles = 1", "cycles = 0"),
+        [],
+        ["protocol.cycles", "greater than or equal to 1"],
+    ),
+    (
+        "zero repeat",
+        CUBE + "[[protocol.cycle]]\ntemperature = 20\nduration = 1\n",
+        ["protocol.repeat=0"],
+        ["protocol.repeat"],
+    ),
+    (
+        "negative friction",
+        CUBE + "[plates]\nfriction = -1\n",
+        [],
+        ["plates.friction", "greater than or equal to 0"],
+    ),
+    (
+        "unknown material",
+        CUBE.replace('material = "gel"', 'material = "steel"'),
+        [],
+        ["gels.0", "unknown material 'steel'"],
+    ),
+    (
+        "duration and until_rest",
+        CUBE.replace("duration = 10", "duration = 10\nuntil_rest = { cap = 5 }"),
+        [],
+        ["protocol.steps.0", "exactly one of duration or until_rest"],
+    ),
+    ("cold above hot", BOT + "hot = 10\n", [], ["protocol", "cold = 15.0 must be < hot = 10.0"]),
+    (
+        "temperature range",
+        CUBE.replace("cube = 15", "cube = 150"),
+        [],
+        ["protocol.steps.0.temperatures.cube", "less than or equal to 100"],
+    ),
+    (
+        "gelbot with gels",
+        BOT + CUBE.split("[protocol]")[0].replace('title = "cube"', ""),
+        [],
+        ["gels: leave [[gels]] out", "gelbot"],
+    ),
+    (
+        "dt_min above dt",
+        CUBE + "[numerics]\ndt = 0.1\ndt_min = 0.5\n",
+        [],
+        ["numerics", "dt_min = 0.5 must be <= dt = 0.1"],
+    ),
+]
+
+
+@pytest.mark.parametrize("case, text, overrides, words", BAD, ids=[b[0] for b in BAD])
+def test_bad_scenario_is_one_line_exit_2(tmp_path, capsys, case, text, overrides, words):
+    path = tmp_path / "missing.toml" if text is None else write(tmp_path, text)
+    argv = ["validate", str(path)] + [a for o in overrides for a in ("--set", o)]
+    code, out, err = cli(argv, capsys)
+    assert code == 2, (case, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    line = lines[0]
+    assert line.startswith(f"error: {path}"), line
+    for word in words:
+        assert word in line, (word, line)
+    assert "Traceback" not in err and out == ""
+
+
+def test_bad_file_in_a_subprocess_has_no_traceback(tmp_path):
+    path = write(tmp_path, CUBE.replace("phi0 = 0.1", "phi0 = -0.1"))
+    result = subprocess.run(
+        [str(GELBOTS), "run", str(path), "--out", str(tmp_path / "run")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0
+    assert "materials.gel.phi0" in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_validate_ok_and_show_round_trip(tmp_path, capsys):
+    path = write(tmp_path, CUBE)
+    code, out, _ = cli(["validate", str(path)], capsys)
+    assert code == 0 and out.startswith("ok: 'cube': custom, 1 gel(s), regions cube")
+    code, out, _ = cli(["show", str(path), "--set", "numerics.dt=0.25"], capsys)
+    assert code == 0
+    shown = tomllib.loads(out)
+    assert shown["numerics"]["dt"] == 0.25 and shown["numerics"]["dt_max"] == 4.0
+    assert config.validate_data(shown, "shown") == config.load_scenario(path, ["numerics.dt=0.25"])
+    code, out, _ = cli(["show", str(path), "--json"], capsys)
+    assert json.loads(out)["outputs"]["series_every"] == 10.0
+
+
+def test_overrides_parse_toml_literals_and_bare_strings(tmp_path):
+    path = write(tmp_path, CUBE + "[plates]\ngap = 3\n")
+    cfg = config.load_scenario(
+        path,
+        ["plates.law=coulomb", "gels.0.size=[3, 2, 2]", "outputs.figures=false", "plates.gap=4"],
+    )
+    assert cfg.plates.law == "coulomb" and cfg.gels[0].size == [3, 2, 2]
+    assert cfg.outputs.figures is False and cfg.plates.top_z() == 4.0
+    new_table = config.load_scenario(path, ["repulsion.cutoff=0.25"])
+    assert new_table.repulsion.cutoff == 0.25
+
+
+def test_gelbot_defaults_are_resolved():
+    cfg = config.validate_data(tomllib.loads(BOT), "bot").resolved()
+    assert cfg.plates.gap == "rule" and cfg.region_names() == ["L", "M", "R"]
+    shown = config.config_dict(cfg)
+    assert "materials" not in shown and shown["protocol"]["gait"] == "walking"
+
+
+def test_models_are_frozen():
+    cfg = config.validate_data(tomllib.loads(CUBE), "cube")
+    with pytest.raises(Exception):  # noqa: B017 - pydantic's frozen-instance error
+        cfg.numerics.dt = 1.0
+
+
+@pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
+def test_examples_validate(example, capsys):
+    if example.name.startswith("sweep"):
+        from gelbots.sweep import load_sweep
+
+        assert len(load_sweep(example).points) >= 2
+        return
+    code, out, err = cli(["validate", str(example)], capsys)
+    assert code == 0 and out.startswith("ok: "), err
+
+
+def test_reference_doc_lists_every_field():
+    committed = (ROOT / "docs" / "scenario-reference.md").read_text(encoding="utf-8")
+    assert committed == config.reference_markdown()
+    for _, name in config.REFERENCE_SECTIONS:
+        for field in getattr(config, name).model_fields:
+            assert f"| `{field}` |" in committed
+
+
+def test_load_errors_are_gelbots_input_errors(tmp_path):
+    with pytest.raises(GelbotsInputError, match="no such file"):
+        config.load_scenario(tmp_path / "nope.toml")
