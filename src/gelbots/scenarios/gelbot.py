@@ -1,0 +1,651 @@
+"""The three-block gel bot that walks between two plates (report §II.B, Figs. 6-8; MODEL.md §8).
+
+Geometry (MODEL.md §8.1): blocks L, M, R along x on one grid, so touching blocks share their
+nodes. L and R are ``end_size`` elements (x, y, z); M is ``middle_size`` and joined to L and R at
+mid-height (and centred in y). Loops (l Kuhn segments, report eq. 11) are only in the blocks
+named in ``loop_blocks`` (report Fig. 8: M). The bot sits between a bottom plate z = 0 and a
+top plate z = H with the gap rule
+
+    H = h_LR [lam_LR(T_hot) + f (lam_LR(T_cold) - lam_LR(T_hot))],   f = 0.5 by default,
+
+h_LR the reference height of L/R and lam_LR the free-swelling stretch of their material
+(:mod:`gelbots.equilibrium`; the collapsed branch when hot, the swollen branch when cold), so a
+swollen end block is squeezed between the plates (anchored by friction) and a shrunken one is
+free. The initial state is the reference lattice scaled by lam_LR(T_hot), centred between the
+plates (resting on the bottom plate when there is no top plate); the protocol's first step
+("equilibrate" at T_hot) relaxes it to the exact equilibrium.
+
+Units: lengths in Δ0 (1 Δ0 = 40 µm in the report), time in τ0, temperatures in °C.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from types import MappingProxyType
+from typing import TYPE_CHECKING
+
+import jax
+import numpy as np
+
+from gelbots import analysis, engine, lattice
+from gelbots.contact import FRICTION_LAWS, Plates, make_plate_hooks
+from gelbots.driver import StepRecord, drive_protocol, step_schedule
+from gelbots.equilibrium import free_swelling_stretch
+from gelbots.errors import GelbotsInputError
+from gelbots.physics.material import STRAND_MODELS, GelMaterial
+from gelbots.protocol import Protocol, walking_gait
+
+if TYPE_CHECKING:
+    from gelbots.plotting.walk import SideSnapshot
+
+BLOCKS = ("L", "M", "R")
+#: τ0 in seconds (MODEL.md §1: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s gives τ0 ≈ 11 s).
+SECONDS_PER_TAU0 = 11.0
+MICRONS_PER_UNIT = analysis.MICRONS_PER_UNIT
+#: Rest criterion of the gait steps, Δ0/τ0, and the longest step, τ0 (see docs/walking.md).
+SPEED_TOL = 3e-5
+STEP_CAP = 20000.0
+
+
+def _size(value, name: str) -> tuple[int, int, int]:
+    try:
+        size = tuple(int(v) for v in value)
+        exact = all(int(v) == v for v in value)
+    except (TypeError, ValueError):
+        raise GelbotsInputError(f"{name} = {value!r} must be 3 positive integers") from None
+    if len(size) != 3 or min(size) < 1 or not exact:
+        raise GelbotsInputError(f"{name} = {value!r} must be 3 positive integers (x, y, z)")
+    return size
+
+
+def _check(ok: bool, name: str, value, rule: str) -> None:
+    if not ok:
+        raise GelbotsInputError(f"{name} = {value!r} {rule}")
+
+
+def _finite(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+@dataclass(frozen=True)
+class GelBotDesign:
+    """Every open parameter of the walking bot (validated; errors name the field).
+
+    Defaults (see docs/walking.md): a swellable gel, so that loops unfold (MODEL.md §6.8,
+    §12.7); the loop parameters make M collapse fully on heating to T_hot.
+
+    Parameters
+    ----------
+    end_size, middle_size : tuple of 3 int
+        Elements (x, y, z) of L and R, and of M (MODEL.md §8.1: 4x4x8 and 12x4x4). M must not
+        be taller or wider (y) than the end blocks.
+    phi0, c0 : float
+        As-prepared polymer fraction and strand density c0 v0 of all blocks.
+    n : float
+        Kuhn segments of the load-bearing (folded) strand (report Fig. 4: 4).
+    loop_length : float
+        Kuhn segments l of a loop in the loop blocks (report Fig. 8: 4); 0 = no loops.
+    loop_blocks : tuple of str
+        Blocks whose strands carry loops (subset of L, M, R); () = no loops.
+    gamma_over_b, kappa : float
+        Bell sensitivity gamma0/b and closure ratio k_f0/(k_r0 b^3) of the loops (report eq. 6).
+    strand_model : {"shared-end-to-end", "report-literal"}
+        Unfolded-strand model (MODEL.md §6.8).
+    cold, hot : float
+        Swelling and collapse temperatures, °C (report: 15 and 30).
+    plate_gap : float or None
+        Distance H between the plates, Δ0; None = the gap rule with ``gap_fraction``.
+    gap_fraction : float
+        f of the gap rule, in (0, 1): where H lies between the hot and the cold L/R height.
+    friction : float
+        Plate friction: ξ_f (τ0/Δ0) for the "drag" law, μ for "coulomb". Default 1e5: with
+        the 1e3 of MODEL.md §11 the plate loads of this soft gel (c0 v0 = 1e-3) are too small to
+        anchor a block against the solvent drag of the block it pushes (docs/walking.md).
+    friction_law : {"drag", "coulomb"}
+        Load-proportional drag (MODEL.md §5) or regularised Coulomb friction.
+    coulomb_v_eps : float
+        Regularising speed of the Coulomb law, Δ0/τ0.
+    bottom_plate, top_plate : bool
+        Which plates exist. Without a top plate the bot rests on the bottom plate.
+    """
+
+    end_size: tuple[int, int, int] = (4, 4, 8)
+    middle_size: tuple[int, int, int] = (12, 4, 4)
+    phi0: float = 0.2
+    c0: float = 1e-3
+    n: float = 4.0
+    loop_length: float = 4.0
+    loop_blocks: tuple[str, ...] = ("M",)
+    gamma_over_b: float = 1.0
+    kappa: float = 1e3
+    strand_model: str = "shared-end-to-end"
+    cold: float = 15.0
+    hot: float = 30.0
+    plate_gap: float | None = None
+    gap_fraction: float = 0.5
+    friction: float = 1e5
+    friction_law: str = "drag"
+    coulomb_v_eps: float = 1e-4
+    bottom_plate: bool = True
+    top_plate: bool = True
+
+    def __post_init__(self) -> None:
+        end = _size(self.end_size, "end_size")
+        middle = _size(self.middle_size, "middle_size")
+        object.__setattr__(self, "end_size", end)
+        object.__setattr__(self, "middle_size", middle)
+        _check(middle[1] <= end[1], "middle_size", middle, f"must not be wider in y than {end}")
+        _check(middle[2] <= end[2], "middle_size", middle, f"must not be taller in z than {end}")
+        _check(_finite(self.phi0) and 0 < self.phi0 < 1, "phi0", self.phi0, "must be in (0, 1)")
+        _check(_finite(self.c0) and self.c0 > 0, "c0", self.c0, "must be > 0")
+        _check(_finite(self.n) and self.n > 1, "n", self.n, "must be a finite number > 1")
+        _check(
+            _finite(self.loop_length) and self.loop_length >= 0,
+            "loop_length",
+            self.loop_length,
+            "must be >= 0 (Kuhn segments; 0 = no loops)",
+        )
+        blocks = tuple(self.loop_blocks)
+        object.__setattr__(self, "loop_blocks", blocks)
+        unknown = [b for b in blocks if b not in BLOCKS]
+        _check(not unknown, "loop_blocks", blocks, f"must name blocks among {', '.join(BLOCKS)}")
+        _check(len(set(blocks)) == len(blocks), "loop_blocks", blocks, "names a block twice")
+        for name in ("gamma_over_b", "kappa", "coulomb_v_eps"):
+            value = getattr(self, name)
+            _check(_finite(value) and value > 0, name, value, "must be > 0")
+        _check(
+            self.strand_model in STRAND_MODELS,
+            "strand_model",
+            self.strand_model,
+            f"is not one of {', '.join(STRAND_MODELS)}",
+        )
+        for name in ("cold", "hot"):
+            value = getattr(self, name)
+            _check(_finite(value) and 0 <= value <= 100, name, value, "must be in [0, 100] °C")
+        _check(self.cold < self.hot, "cold", self.cold, f"must be < hot = {self.hot!r}")
+        _check(
+            self.plate_gap is None or (_finite(self.plate_gap) and self.plate_gap > 0),
+            "plate_gap",
+            self.plate_gap,
+            "must be > 0 (Δ0) or None (gap rule)",
+        )
+        _check(
+            _finite(self.gap_fraction) and 0 < self.gap_fraction < 1,
+            "gap_fraction",
+            self.gap_fraction,
+            "must be in (0, 1)",
+        )
+        _check(
+            _finite(self.friction) and self.friction >= 0,
+            "friction",
+            self.friction,
+            "must be >= 0 (0 = frictionless)",
+        )
+        _check(
+            self.friction_law in FRICTION_LAWS,
+            "friction_law",
+            self.friction_law,
+            f"is not one of {', '.join(FRICTION_LAWS)}",
+        )
+        for name in ("bottom_plate", "top_plate"):
+            _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be bool")
+
+    @property
+    def has_loops(self) -> bool:
+        """Whether some block carries loops."""
+        return self.loop_length > 0 and bool(self.loop_blocks)
+
+    def material(self, block: str) -> GelMaterial:
+        """Material of one block (loops only in ``loop_blocks``)."""
+        loops = self.loop_length if block in self.loop_blocks else 0.0
+        return GelMaterial(
+            phi0=self.phi0,
+            c0=self.c0,
+            n=self.n,
+            l=loops,
+            gamma_over_b=self.gamma_over_b,
+            kappa=self.kappa,
+            strand_model=self.strand_model,
+        )
+
+    def with_(self, **changes) -> GelBotDesign:
+        """A copy with some parameters changed (validated again)."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise GelbotsInputError(f"unknown design parameter(s) {', '.join(unknown)}")
+        values = {f.name: getattr(self, f.name) for f in fields(self)} | changes
+        return GelBotDesign(**values)
+
+    def to_dict(self) -> dict:
+        """JSON-friendly dict of every parameter."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        for name in ("end_size", "middle_size", "loop_blocks"):
+            out[name] = list(out[name])
+        return out
+
+
+@dataclass(frozen=True)
+class GelBotInfo:
+    """What :func:`build_gelbot` derived from a design.
+
+    Attributes
+    ----------
+    design : GelBotDesign
+    gel : Gel
+        The bot (regions L, M, R).
+    layout : GelLayout
+        Its mask and regions, for :mod:`gelbots.analysis`.
+    stretch_hot, stretch_cold : mapping of str to float
+        Free-swelling stretch of every block's material at T_hot (collapsed branch) and T_cold
+        (swollen branch).
+    plate_gap : float
+        H, Δ0 (from the rule or the design).
+    bottom_z, top_z : float or None
+        Plate heights, Δ0 (None: no plate).
+    initial_positions : ndarray, shape (3, Nx+1, Ny+1, Nz+1)
+        Start positions (reference scaled by lam_LR(T_hot), placed between the plates), Δ0.
+    """
+
+    design: GelBotDesign
+    gel: lattice.Gel
+    layout: analysis.GelLayout
+    stretch_hot: Mapping[str, float]
+    stretch_cold: Mapping[str, float]
+    plate_gap: float
+    bottom_z: float | None
+    top_z: float | None
+    initial_positions: np.ndarray
+
+    def heights(self, block: str) -> tuple[float, float]:
+        """Free-swelling height of a block when hot and when cold, Δ0."""
+        h = (self.design.middle_size if block == "M" else self.design.end_size)[2]
+        return h * self.stretch_hot[block], h * self.stretch_cold[block]
+
+    def to_dict(self) -> dict:
+        """JSON-friendly summary (design, stretches, heights, plates)."""
+        return {
+            "design": self.design.to_dict(),
+            "stretch_hot": dict(self.stretch_hot),
+            "stretch_cold": dict(self.stretch_cold),
+            "height_hot": {b: self.heights(b)[0] for b in BLOCKS},
+            "height_cold": {b: self.heights(b)[1] for b in BLOCKS},
+            "plate_gap": self.plate_gap,
+            "bottom_z": self.bottom_z,
+            "top_z": self.top_z,
+        }
+
+
+def bot_gel(design: GelBotDesign) -> lattice.Gel:
+    """The L, M, R blocks on one grid (M at mid-height and centred in y), Δ0 = 1."""
+    ex, ey, ez = design.end_size
+    mx, my, mz = design.middle_size
+    dy, dz = (ey - my) // 2, (ez - mz) // 2
+    parts = [
+        lattice.Block(design.end_size, (0, 0, 0), design.material("L"), "L"),
+        lattice.Block(design.middle_size, (ex, dy, dz), design.material("M"), "M"),
+        lattice.Block(design.end_size, (ex + mx, 0, 0), design.material("R"), "R"),
+    ]
+    return lattice.blocks(parts, name="gelbot")
+
+
+def gap_rule(design: GelBotDesign, stretch_hot: float, stretch_cold: float) -> float:
+    """H = h_LR [lam_hot + f (lam_cold - lam_hot)] (MODEL.md §8.1), Δ0."""
+    h = design.end_size[2]
+    return h * (stretch_hot + design.gap_fraction * (stretch_cold - stretch_hot))
+
+
+def _stretches(design: GelBotDesign) -> tuple[dict, dict]:
+    hot, cold = {}, {}
+    for block in BLOCKS:
+        material = design.material(block)
+        hot[block] = free_swelling_stretch(material, design.hot, branch="collapsed")
+        cold[block] = free_swelling_stretch(material, design.cold, branch="swollen")
+    return hot, cold
+
+
+def _initial_positions(gel, scale: float, bottom_z, top_z, gap: float) -> np.ndarray:
+    """Reference positions scaled by ``scale`` about the left face, centred in the gap."""
+    x = np.array(gel.reference_positions, dtype=float) * scale
+    z = x[2]
+    if top_z is None:
+        floor = 0.0 if bottom_z is None else bottom_z
+        x[2] = z - z.min() + floor
+    else:
+        bottom = 0.0 if bottom_z is None else bottom_z
+        middle = bottom + 0.5 * gap if bottom_z is not None else top_z - 0.5 * gap
+        x[2] = z - 0.5 * (z.min() + z.max()) + middle
+    return x
+
+
+def build_gelbot(design: GelBotDesign) -> tuple[lattice.World, Plates, GelBotInfo]:
+    """World, plates and derived data of a gel bot design.
+
+    Parameters
+    ----------
+    design : GelBotDesign
+
+    Returns
+    -------
+    world : World
+        One gel (regions L, M, R) with the plate hooks; its schedule holds T_hot everywhere,
+        in the two-row form of :func:`gelbots.driver.step_schedule` (no recompilation later).
+    plates : Plates
+        Bottom plate at z = 0 and top plate at z = H (either may be absent).
+    info : GelBotInfo
+    """
+    gel = bot_gel(design)
+    hot, cold = _stretches(design)
+    gap = design.plate_gap
+    if gap is None:
+        gap = gap_rule(design, hot["L"], cold["L"])
+    bottom_z = 0.0 if design.bottom_plate else None
+    top_z = gap if design.top_plate else None
+    plates = Plates(
+        bottom_z=bottom_z,
+        top_z=top_z,
+        friction=design.friction,
+        law=design.friction_law,
+        v_eps=design.coulomb_v_eps,
+    )
+    velocity_hook, projection_hook = make_plate_hooks(plates)
+    first = next(walking_gait(design.cold, design.hot, cycles=0).step_plans())
+    world = lattice.make_world(
+        gel,
+        temperature=step_schedule(first, 0.0),
+        node_velocity=velocity_hook,
+        project=projection_hook,
+    )
+    layout = analysis.GelLayout(
+        np.asarray(gel.element_mask), np.asarray(gel.region_id), gel.region_names
+    )
+    info = GelBotInfo(
+        design=design,
+        gel=gel,
+        layout=layout,
+        stretch_hot=MappingProxyType(hot),
+        stretch_cold=MappingProxyType(cold),
+        plate_gap=float(gap),
+        bottom_z=bottom_z,
+        top_z=top_z,
+        initial_positions=_initial_positions(gel, hot["L"], bottom_z, top_z, gap),
+    )
+    return world, plates, info
+
+
+def default_protocol(
+    design: GelBotDesign,
+    cycles: int = 4,
+    speed_tol: float = SPEED_TOL,
+    step_cap: float = STEP_CAP,
+    reverse: bool = False,
+) -> Protocol:
+    """The walking gait (MODEL.md §8.2) with until-rest steps, for a design's temperatures.
+
+    Parameters
+    ----------
+    design : GelBotDesign
+        Gives T_cold and T_hot.
+    cycles : int
+        Repetitions of report steps 2-6.
+    speed_tol : float
+        Rest criterion max |v| < speed_tol, Δ0/τ0.
+    step_cap : float
+        Longest step, τ0 (MODEL.md §8.2: 3-5 τ1 ≈ 50-100 τ0 for 4-element blocks).
+    reverse : bool
+        Mirror the gait (L <-> R): the bot walks towards -x.
+
+    Returns
+    -------
+    Protocol
+    """
+    gait = walking_gait(
+        design.cold,
+        design.hot,
+        cycles=cycles,
+        step_time=step_cap,
+        until_rest=True,
+        speed_tol=speed_tol,
+    )
+    return gait.mirrored() if reverse else gait
+
+
+# ---------------------------------------------------------------------------------------------
+# Running
+
+
+@dataclass(frozen=True, eq=False)
+class WalkResult:
+    """Time series of a walking run (F frames: the initial state, every observation time and
+    every step end).
+
+    Attributes
+    ----------
+    info : GelBotInfo
+        Design, gel, layout, plates.
+    records : tuple of StepRecord
+        The protocol steps as run.
+    times : ndarray, shape (F,)
+        Frame times, τ0.
+    positions : ndarray, shape (F, 3, Nx+1, Ny+1, Nz+1)
+        Node positions, Δ0.
+    on_bottom, on_top : bool ndarray, shape (F, Nx+1, Ny+1, Nz+1)
+        Node on the bottom / top plate.
+    normal_force : ndarray, shape (F, Nx+1, Ny+1, Nz+1)
+        Plate reaction N on every node, (kT/v0) Δ0².
+    phi, p_u, temperature : ndarray, shape (F, Nx, Ny, Nz)
+        Polymer fraction, unfolded fraction of the looped strands, temperature (°C).
+    max_speed : ndarray, shape (F,)
+        Largest node speed, Δ0/τ0.
+    state : State
+        Final state.
+    wall_time : float
+        Seconds spent in :func:`run_gelbot`.
+    """
+
+    info: GelBotInfo
+    records: tuple[StepRecord, ...]
+    times: np.ndarray
+    positions: np.ndarray
+    on_bottom: np.ndarray
+    on_top: np.ndarray
+    normal_force: np.ndarray
+    phi: np.ndarray
+    p_u: np.ndarray
+    temperature: np.ndarray
+    max_speed: np.ndarray
+    state: engine.State
+    wall_time: float
+
+    @property
+    def steps(self) -> tuple[tuple, ...]:
+        """Steps as ``(t_start, t_end, name, temperatures, cycle)`` (analysis format)."""
+        return tuple(r.interval() for r in self.records)
+
+    @property
+    def step_end_frames(self) -> np.ndarray:
+        """Frame index at the end of every step, shape (S,)."""
+        return analysis.step_frames(self.times, self.steps)[:, 1]
+
+    @property
+    def centroid(self) -> np.ndarray:
+        """Bot centroid per frame, shape (F, 3), Δ0."""
+        return analysis.bot_centroid(self.positions, self.info.layout)
+
+    @property
+    def block_centroids(self) -> np.ndarray:
+        """Centroid of L, M, R per frame, shape (F, 3, 3) (frame, block, xyz), Δ0."""
+        return analysis.region_centroids(self.positions, self.info.layout)
+
+    def metrics(self, seconds_per_tau0: float | None = SECONDS_PER_TAU0) -> analysis.WalkMetrics:
+        """Strides, per-step displacements, slip and anchoring (:func:`analysis.walk_metrics`)."""
+        return analysis.walk_metrics(
+            self.times,
+            self.positions,
+            self.info.layout,
+            self.steps,
+            on_bottom=self.on_bottom,
+            on_top=self.on_top,
+            seconds_per_tau0=seconds_per_tau0,
+            microns_per_unit=MICRONS_PER_UNIT,
+        )
+
+    @property
+    def strides(self) -> np.ndarray:
+        """Stride of every cycle (bot centroid), shape (C,), Δ0."""
+        return analysis.stride_per_cycle(self.times, self.centroid[:, 0], self.steps)
+
+    def block_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Whether each block touches the bottom / top plate at every step end, (S, 3) each."""
+        return analysis.plate_contacts(
+            self.on_bottom, self.on_top, self.info.layout, self.step_end_frames
+        )
+
+    def snapshots(self, cycle: int = 0) -> list[SideSnapshot]:
+        """Side views after the initial steps and after every step of one cycle (Figs. 7-8)."""
+        from gelbots.plotting.walk import gait_snapshots
+
+        shading = self.p_u if self.info.design.has_loops else None
+        return gait_snapshots(
+            self.times,
+            self.positions,
+            self.info.layout,
+            self.steps,
+            bottom_z=self.info.bottom_z,
+            top_z=self.info.top_z,
+            shading=shading,
+            cycle=cycle,
+        )
+
+
+@dataclass
+class _Recorder:
+    """Sink that keeps the frames a :class:`WalkResult` needs (numpy copies)."""
+
+    frames: dict = field(default_factory=lambda: {k: [] for k in _FRAME_KEYS})
+
+    def __call__(self, t, state, observables) -> None:
+        gel = observables["gels"][0]
+        aux = observables["aux"]
+        self.frames["times"].append(float(t))
+        self.frames["positions"].append(np.asarray(jax.device_get(state.positions[0])))
+        self.frames["on_bottom"].append(np.asarray(aux["on_bottom"][0], dtype=bool))
+        self.frames["on_top"].append(np.asarray(aux["on_top"][0], dtype=bool))
+        self.frames["normal_force"].append(np.asarray(aux["normal_force"][0]))
+        self.frames["phi"].append(np.asarray(gel["phi"]))
+        self.frames["p_u"].append(np.asarray(gel["p_u"]))
+        self.frames["temperature"].append(np.asarray(gel["temperature"]))
+        self.frames["max_speed"].append(float(observables["max_speed"]))
+
+    def arrays(self) -> dict:
+        return {k: np.asarray(v) for k, v in self.frames.items()}
+
+
+_FRAME_KEYS = (
+    "times",
+    "positions",
+    "on_bottom",
+    "on_top",
+    "normal_force",
+    "phi",
+    "p_u",
+    "temperature",
+    "max_speed",
+)
+
+
+def run_gelbot(
+    design: GelBotDesign,
+    protocol: Protocol | None = None,
+    numerics: engine.Numerics | None = None,
+    sinks: Sequence[Callable] = (),
+    progress: Callable[[StepRecord, int], None] | None = None,
+    observe_every: float | None = 10.0,
+) -> WalkResult:
+    """Build a bot, run a protocol on it, and return its time series.
+
+    Parameters
+    ----------
+    design : GelBotDesign
+    protocol : Protocol, optional
+        Default: :func:`default_protocol` (4 cycles, until rest).
+    numerics : Numerics, optional
+        Default: :func:`default_numerics`.
+    sinks : sequence of callables
+        Extra ``sink(t, state, observables)`` (e.g. an HDF5 writer); they also get the initial
+        state.
+    progress : callable, optional
+        ``progress(record, n_steps)`` after every step (n_steps: steps of the protocol).
+    observe_every : float or None
+        Observation interval within a step, τ0 (frames are also taken at every step end).
+
+    Returns
+    -------
+    WalkResult
+
+    Raises
+    ------
+    StepFailure
+        If the time step collapses (the exception carries the last good state).
+    """
+    started = time.perf_counter()
+    protocol = default_protocol(design) if protocol is None else protocol
+    numerics = default_numerics() if numerics is None else numerics
+    world, _, info = build_gelbot(design)
+    state = engine.init_state(world, numerics, positions=[info.initial_positions])
+    recorder = _Recorder()
+    all_sinks = (recorder, *sinks)
+    observables = engine.observe(world, state)
+    for sink in all_sinks:
+        sink(float(state.t), state, observables)
+    n_steps = sum(1 for _ in protocol.steps())
+
+    def on_step_end(record, _state):
+        if progress is not None:
+            progress(record, n_steps)
+
+    run = drive_protocol(
+        world,
+        state,
+        protocol,
+        numerics,
+        sinks=all_sinks,
+        observe_every=observe_every,
+        on_step_end=on_step_end,
+    )
+    return WalkResult(
+        info=info,
+        records=run.records,
+        state=run.state,
+        wall_time=time.perf_counter() - started,
+        **recorder.arrays(),
+    )
+
+
+def default_numerics() -> engine.Numerics:
+    """Time stepping of the walking runs.
+
+    dt up to 4 τ0 (MODEL.md §11: forward Euler stable up to about 4 τ0 at c0 v0 = 1e-3) and at
+    most twice the conservative stability estimate of MODEL.md §4.6. dt_max = 8 τ0 is unstable
+    (rejected steps, a different stride).
+    """
+    return engine.Numerics(dt=0.5, dt_max=4.0, safety=2.0)
+
+
+__all__ = [
+    "BLOCKS",
+    "MICRONS_PER_UNIT",
+    "SECONDS_PER_TAU0",
+    "GelBotDesign",
+    "GelBotInfo",
+    "WalkResult",
+    "bot_gel",
+    "build_gelbot",
+    "default_numerics",
+    "default_protocol",
+    "gap_rule",
+    "run_gelbot",
+]
