@@ -5,6 +5,7 @@ import gelbots.cli.chains  # noqa: F401
 import gelbots.cli.pattern  # noqa: F401
 import gelbots.cli.swell_cube  # noqa: F401
 import gelbots.cli.swelling  # noqa: F401
+import gelbots.cli.walk  # noqa: F401
 from gelbots.cli import (
     info,  # noqa: F401
     run,  # noqa: F401

@@ -1,0 +1,417 @@
+"""``gelbots walk``: the three-block gel bot that walks between two plates (report Figs. 6-8).
+
+By default it runs the bot without loops and with loops (l = 4 in M) for 4 cycles of the
+6-step gait (MODEL.md §8.2), one after the other, and writes into the run directory (default
+``gelbots-out/walk``; a non-empty one is refused unless ``--overwrite``):
+
+* ``summary.json``: per run the stride per cycle, the mean stride (cycles 2.. when there are
+  at least two: cycle 1 starts from the state after the initial steps; the cycles used are
+  listed), per-step displacements, slip and anchoring (:mod:`gelbots.analysis`), time per
+  cycle in τ0 and in seconds (τ0 = 11 s, MODEL.md §1), seconds per µm walked (1 Δ0 = 40 µm);
+  the ratio of the mean strides loops / no loops; the designs and plate geometry;
+* ``walk.png`` (centroid x vs time), ``strides.png`` (stride per cycle, report values dashed),
+  ``gait.png`` (side views after every step of the first cycle, like report Figs. 7-8),
+  ``walk.gif`` (or ``walk.mp4``: side-view animation of the loops run, or of the only run);
+* ``noloops.h5/.xdmf`` and ``loops.h5/.xdmf`` (ParaView series: positions; per element phi,
+  p_U, T, region; per node the plate load), ``meta.json`` (provenance).
+
+It prints a table of the strides, their means, the ratio and the wall times.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from gelbots.cli import app
+from gelbots.cli.swelling import parse_number
+from gelbots.errors import GelbotsInputError
+
+DEFAULT_OUT = Path("gelbots-out/walk")
+RUN_LABELS = {"noloops": "no loops", "loops": "loops"}
+RUN_CHOICES = {"both": ("noloops", "loops"), "noloops": ("noloops",), "loops": ("loops",)}
+ANIMATIONS = ("gif", "mp4")
+OBSERVE_EVERY = 250.0  # τ0 between frames inside a step (frames also at every step end)
+ANIMATION_FRAMES = 120
+
+
+# ---------------------------------------------------------------------------------------------
+# Argument parsing
+
+
+def parse_size(option: str, text: str) -> tuple[int, int, int]:
+    """``4x4x8`` -> (4, 4, 8); GelbotsInputError naming ``option`` otherwise."""
+    parts = str(text).lower().replace("×", "x").split("x")
+    try:
+        size = tuple(int(p) for p in parts)
+    except ValueError:
+        raise GelbotsInputError(
+            f"{option} = {text!r} must look like 4x4x8 (elements x, y, z)"
+        ) from None
+    if len(size) != 3 or min(size) < 1:
+        raise GelbotsInputError(f"{option} = {text!r} must be 3 positive integers like 4x4x8")
+    return size
+
+
+def parse_blocks(option: str, text: str) -> tuple[str, ...]:
+    """``L,M,R`` -> ("L", "M", "R")."""
+    blocks = tuple(b.strip().upper() for b in str(text).split(",") if b.strip())
+    bad = [b for b in blocks if b not in ("L", "M", "R")]
+    if not blocks or bad:
+        raise GelbotsInputError(f"{option} = {text!r} must name blocks among L, M, R (e.g. M)")
+    if len(set(blocks)) != len(blocks):
+        raise GelbotsInputError(f"{option} = {text!r} names a block twice")
+    return blocks
+
+
+def parse_count(option: str, text: str, minimum: int) -> int:
+    """An integer >= ``minimum``."""
+    value = parse_number(option, text)
+    if not (math.isfinite(value) and value == int(value) and value >= minimum):
+        raise GelbotsInputError(f"{option} = {text!r} must be an integer >= {minimum}")
+    return int(value)
+
+
+def parse_positive(option: str, text: str, allow_zero: bool = False) -> float:
+    """A finite number > 0 (or >= 0)."""
+    value = parse_number(option, text)
+    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        raise GelbotsInputError(f"{option} = {text!r} must be {'>= 0' if allow_zero else '> 0'}")
+    return value
+
+
+def _choice(option: str, value: str, allowed) -> str:
+    if value not in allowed:
+        raise GelbotsInputError(f"{option} = {value!r} is not one of {', '.join(allowed)}")
+    return value
+
+
+def _designs(options: dict) -> dict:
+    """The GelBotDesign of every requested run (errors name the CLI option)."""
+    from gelbots.scenarios.gelbot import GelBotDesign
+
+    runs = RUN_CHOICES[options["runs"]]
+    if "loops" in runs and options["loop_length"] <= 0:
+        raise GelbotsInputError("--loop-length must be > 0 for the loops run (or --runs noloops)")
+    try:
+        base = GelBotDesign(
+            end_size=options["end_size"],
+            middle_size=options["middle_size"],
+            loop_length=options["loop_length"],
+            loop_blocks=options["loop_blocks"],
+            cold=options["cold"],
+            hot=options["hot"],
+            plate_gap=options["plate_gap"],
+            gap_fraction=options["gap_fraction"],
+            friction=options["friction"],
+            friction_law=options["friction_law"],
+            bottom_plate=options["plates"],
+            top_plate=options["plates"] and options["top_plate"],
+        )
+    except GelbotsInputError as error:
+        raise GelbotsInputError(f"bad bot design: {error}") from None
+    return {name: base if name == "loops" else base.with_(loop_blocks=()) for name in runs}
+
+
+# ---------------------------------------------------------------------------------------------
+# Output
+
+
+class _SeriesSink:
+    """Sink writing every observed frame of a run to an HDF5/XDMF series."""
+
+    def __init__(self, writer, region_id, seconds_per_tau0: float):
+        self.writer = writer
+        self.region = np.asarray(region_id, dtype=np.int32)
+        self.seconds_per_tau0 = seconds_per_tau0
+
+    def __call__(self, t, state, observables) -> None:
+        gel = observables["gels"][0]
+        self.writer.append(
+            t,
+            [np.asarray(state.positions[0])],
+            [
+                {
+                    "phi": gel["phi"],
+                    "p_U": gel["p_u"],
+                    "T": gel["temperature"],
+                    "region": self.region,
+                }
+            ],
+            [{"plate_load": np.asarray(observables["aux"]["normal_force"][0])}],
+            time_seconds=t * self.seconds_per_tau0,
+        )
+
+
+def _mean_stride(strides: np.ndarray) -> tuple[float, list[int]]:
+    """Mean stride over cycles 2.. (1-based) when there are two or more, else cycle 1."""
+    cycles = list(range(2, strides.size + 1)) if strides.size >= 2 else [1] * strides.size
+    values = strides[[c - 1 for c in cycles]]
+    return (float(np.mean(values)) if values.size else math.nan), sorted(set(cycles))
+
+
+def run_summary(name: str, result, wall_time: float) -> dict:
+    """summary.json entry of one run."""
+    from gelbots.scenarios.gelbot import MICRONS_PER_UNIT, SECONDS_PER_TAU0
+
+    metrics = result.metrics(seconds_per_tau0=SECONDS_PER_TAU0)
+    strides = np.asarray(metrics.strides)
+    mean, used = _mean_stride(strides)
+    cycle_s = np.asarray(metrics.cycle_durations) * SECONDS_PER_TAU0
+    cycle_mean_s = float(np.mean(cycle_s[[c - 1 for c in used]])) if used else math.nan
+    per_um = cycle_mean_s / (mean * MICRONS_PER_UNIT) if mean and math.isfinite(mean) else None
+    return {
+        "label": RUN_LABELS[name],
+        "stride_per_cycle": strides.tolist(),
+        "stride_per_cycle_um": (strides * MICRONS_PER_UNIT).tolist(),
+        "stride_mean": mean,
+        "stride_mean_um": mean * MICRONS_PER_UNIT,
+        "stride_mean_cycles": used,
+        "stride_mean_note": "cycle 1 is excluded (start-up transient) when there are >= 2 cycles",
+        "time_per_cycle_tau0": list(metrics.cycle_durations),
+        "time_per_cycle_s": cycle_s.tolist(),
+        "seconds_per_um": per_um,
+        "wall_time_s": wall_time,
+        "bot": result.info.to_dict(),
+        "protocol_steps": [r.to_dict() for r in result.records],
+        "metrics": metrics.to_dict(),
+    }
+
+
+def _write_figures(out: Path, results: dict, animation: str) -> list[Path]:
+    from gelbots.plotting.animation import animation_snapshots, write_animation
+    from gelbots.plotting.walk import REPORT_STRIDES, WalkRun, plot_gait, plot_strides, plot_walk
+    from gelbots.scenarios.gelbot import SECONDS_PER_TAU0
+
+    runs = [
+        WalkRun(RUN_LABELS[name], r.times, r.centroid[:, 0], r.steps) for name, r in results.items()
+    ]
+    written = [plot_walk(out / "walk.png", runs, seconds_per_tau0=SECONDS_PER_TAU0)]
+    strides = {RUN_LABELS[name]: r.strides for name, r in results.items()}
+    if any(s.size for s in strides.values()):
+        written.append(plot_strides(out / "strides.png", strides, references=REPORT_STRIDES))
+    snapshots = {RUN_LABELS[name]: r.snapshots(cycle=0) for name, r in results.items()}
+    written.append(plot_gait(out / "gait.png", snapshots, shading_label="p_U"))
+    name = "loops" if "loops" in results else next(iter(results))
+    result = results[name]
+    frames = animation_snapshots(
+        result.times,
+        result.positions,
+        result.info.layout,
+        result.steps,
+        bottom_z=result.info.bottom_z,
+        top_z=result.info.top_z,
+        shading=result.p_u if result.info.design.has_loops else None,
+        max_frames=ANIMATION_FRAMES,
+    )
+    written.append(
+        write_animation(out / f"walk.{animation}", frames, seconds_per_tau0=SECONDS_PER_TAU0)
+    )
+    return written
+
+
+def _print_table(console, summary: dict, wall_total: float) -> None:
+    from rich.table import Table
+
+    first = next(iter(summary["runs"].values()))
+    used = ", ".join(str(c) for c in first["stride_mean_cycles"])
+    table = Table(title=f"gel bot walk: stride per cycle (Δ0; 1 Δ0 = 40 µm); mean of cycles {used}")
+    table.add_column("run")
+    n = max(len(r["stride_per_cycle"]) for r in summary["runs"].values())
+    for c in range(n):
+        table.add_column(f"cycle {c + 1}", justify="right")
+    table.add_column("mean", justify="right")
+    table.add_column("µm", justify="right")
+    table.add_column("h per cycle", justify="right")
+    table.add_column("wall s", justify="right")
+    for run in summary["runs"].values():
+        strides = [f"{s:.2f}" for s in run["stride_per_cycle"]]
+        hours = np.mean(run["time_per_cycle_s"]) / 3600 if run["time_per_cycle_s"] else math.nan
+        table.add_row(
+            run["label"],
+            *strides,
+            *([""] * (n - len(strides))),
+            f"{run['stride_mean']:.2f}",
+            f"{run['stride_mean_um']:.0f}",
+            f"{hours:.1f}",
+            f"{run['wall_time_s']:.1f}",
+        )
+    console.print(table)
+    ratio = summary.get("ratio_loops_to_noloops")
+    if ratio is not None:
+        console.print(f"stride ratio loops / no loops: {ratio:.2f} (report: 7.0 / 3.2 = 2.2)")
+    console.print(f"total wall time {wall_total:.1f} s", highlight=False)
+
+
+# ---------------------------------------------------------------------------------------------
+# The command
+
+
+def _run_one(name, design, protocol, out: Path, progress):
+    from gelbots.io import SeriesWriter
+    from gelbots.scenarios.gelbot import SECONDS_PER_TAU0, bot_gel, run_gelbot
+
+    gel = bot_gel(design)
+    task = None
+    if progress is not None:
+        total = sum(1 for _ in protocol.steps())
+        task = progress.add_task(f"{RUN_LABELS[name]}: starting", total=total)
+
+    def on_step(record, n_steps):
+        if progress is not None:
+            where = "start" if record.cycle < 0 else f"cycle {record.cycle + 1}"
+            progress.update(
+                task,
+                advance=1,
+                description=f"{RUN_LABELS[name]}: {where}, {record.name} (t = {record.t_end:.0f} τ0)",
+            )
+
+    with SeriesWriter(
+        out / f"{name}.h5",
+        np.asarray(gel.element_mask),
+        gel_names=[f"gelbot ({RUN_LABELS[name]})"],
+        flush_every=200,
+        attrs={"scenario": "gelbot walk", "run": name},
+    ) as writer:
+        sink = _SeriesSink(writer, gel.region_id, SECONDS_PER_TAU0)
+        return run_gelbot(
+            design, protocol, sinks=(sink,), progress=on_step, observe_every=OBSERVE_EVERY
+        )
+
+
+@app.command()
+def walk(
+    cycles: str = typer.Option("4", "--cycles", help="Gait cycles (report steps 2-6), >= 1."),
+    loop_length: str = typer.Option(
+        "4", "--loop-length", help="Kuhn segments l of a loop in the loop blocks (loops run)."
+    ),
+    loop_blocks: str = typer.Option(
+        "M", "--loop-blocks", help="Blocks with loops in the loops run, e.g. M or L,M,R."
+    ),
+    cold: str = typer.Option("15", "--cold", help="Swelling temperature T_cold, °C."),
+    hot: str = typer.Option("30", "--hot", help="Collapse temperature T_hot, °C."),
+    friction: str = typer.Option(
+        "1e5", "--friction", help="Plate friction: ξ_f (τ0/Δ0) for drag, μ for coulomb."
+    ),
+    friction_law: str = typer.Option("drag", "--friction-law", help="drag or coulomb."),
+    plate_gap: str = typer.Option(
+        "rule", "--plate-gap", help="Plate gap H in Δ0, or 'rule' (MODEL.md §8.1)."
+    ),
+    gap_fraction: str = typer.Option(
+        "0.5", "--gap-fraction", help="f of the gap rule H = h [λ_hot + f (λ_cold - λ_hot)]."
+    ),
+    end_size: str = typer.Option("4x4x8", "--end-size", help="L and R blocks, elements x×y×z."),
+    middle_size: str = typer.Option("12x4x4", "--middle-size", help="M block, elements x×y×z."),
+    speed_tol: str = typer.Option(
+        "3e-5", "--speed-tol", help="Rest criterion of every step, max node speed in Δ0/τ0."
+    ),
+    step_cap: str = typer.Option("20000", "--step-cap", help="Longest step, τ0."),
+    reverse: bool = typer.Option(False, "--reverse", help="Mirrored gait: walk towards -x."),
+    plates: bool = typer.Option(True, "--plates/--no-plates", help="Remove both plates."),
+    top_plate: bool = typer.Option(
+        True, "--top-plate/--no-top-plate", help="Keep or remove the top plate."
+    ),
+    runs: str = typer.Option("both", "--runs", help="both, loops or noloops."),
+    animation: str = typer.Option("gif", "--animation", help="gif or mp4."),
+    out: Annotated[Path, typer.Option("--out", help="Run directory.")] = DEFAULT_OUT,
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a previous run there."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bars and no table."),
+) -> None:
+    """Walk the three-block gel bot between two plates, without and with loops (Figs. 6-8).
+
+    Writes summary.json, walk.png, strides.png, gait.png, walk.gif (or .mp4), the ParaView
+    series noloops.h5/.xdmf and loops.h5/.xdmf, and meta.json into --out.
+    """
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from gelbots.io import create_run_dir, write_json, write_meta
+    from gelbots.scenarios.gelbot import (
+        MICRONS_PER_UNIT,
+        SECONDS_PER_TAU0,
+        default_protocol,
+    )
+
+    started = time.perf_counter()
+    gap_text = str(plate_gap).strip().lower()
+    options = {
+        "runs": _choice("--runs", runs, tuple(RUN_CHOICES)),
+        "end_size": parse_size("--end-size", end_size),
+        "middle_size": parse_size("--middle-size", middle_size),
+        "loop_length": parse_positive("--loop-length", loop_length, allow_zero=True),
+        "loop_blocks": parse_blocks("--loop-blocks", loop_blocks),
+        "cold": parse_number("--cold", cold),
+        "hot": parse_number("--hot", hot),
+        "plate_gap": None if gap_text == "rule" else parse_positive("--plate-gap", plate_gap),
+        "gap_fraction": parse_number("--gap-fraction", gap_fraction),
+        "friction": parse_positive("--friction", friction, allow_zero=True),
+        "friction_law": _choice("--friction-law", friction_law, ("drag", "coulomb")),
+        "plates": plates,
+        "top_plate": top_plate,
+    }
+    n_cycles = parse_count("--cycles", cycles, 1)
+    tol = parse_positive("--speed-tol", speed_tol)
+    cap = parse_positive("--step-cap", step_cap)
+    animation = _choice("--animation", animation, ANIMATIONS)
+    designs = _designs(options)
+    protocols = {
+        name: default_protocol(d, cycles=n_cycles, speed_tol=tol, step_cap=cap, reverse=reverse)
+        for name, d in designs.items()
+    }
+    try:
+        run_dir = create_run_dir(out, overwrite=overwrite)
+    except OSError as error:
+        raise GelbotsInputError(f"--out = {str(out)!r} cannot be created: {error}") from None
+    write_meta(
+        run_dir,
+        {
+            "command": "gelbots walk",
+            "designs": {name: d.to_dict() for name, d in designs.items()},
+            "cycles": n_cycles,
+            "speed_tol": tol,
+            "step_cap": cap,
+            "reverse": reverse,
+        },
+    )
+
+    console = Console(quiet=quiet)
+    results, summary_runs = {}, {}
+    progress = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} steps"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=quiet,
+    )
+    with progress:
+        for name, design in designs.items():
+            t0 = time.perf_counter()
+            results[name] = _run_one(name, design, protocols[name], run_dir, progress)
+            summary_runs[name] = run_summary(name, results[name], time.perf_counter() - t0)
+    summary = {
+        "length_unit_um": MICRONS_PER_UNIT,
+        "seconds_per_tau0": SECONDS_PER_TAU0,
+        "tau0_note": "τ0 = 11 s: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s (MODEL.md §1)",
+        "cycles": n_cycles,
+        "reverse": reverse,
+        "report_strides": {"noloops": 3.2, "loops": 7.0},
+        "runs": summary_runs,
+        "ratio_loops_to_noloops": None,
+    }
+    if "loops" in summary_runs and "noloops" in summary_runs:
+        base = summary_runs["noloops"]["stride_mean"]
+        if base and math.isfinite(base):
+            summary["ratio_loops_to_noloops"] = summary_runs["loops"]["stride_mean"] / base
+    write_json(run_dir / "summary.json", summary)
+    written = _write_figures(run_dir, results, animation)
+    wall_total = time.perf_counter() - started
+    _print_table(console, summary, wall_total)
+    for path in [run_dir / "summary.json", *written]:
+        console.print(f"wrote {path}", soft_wrap=True, highlight=False)
