@@ -112,6 +112,7 @@ def test_interrupt_then_resume_is_bit_identical(setup, uninterrupted, tmp_path):
         run(setup, tmp_path, stop=flag, sinks=[interrupter])
     error = caught.value
     assert error.exit_code == 143 and "SIGTERM" in str(error)
+    assert runner.RunInterrupted(error.state, signal.SIGINT, None).exit_code == 130
     assert is_valid_checkpoint(error.checkpoint)
     stopped_at = float(error.state.t)
     assert 0.0 < stopped_at < float(full.t)

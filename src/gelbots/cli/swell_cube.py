@@ -173,6 +173,9 @@ def swell_cube(
     t_end: Annotated[
         float, typer.Option(help="Longest time after the jump, τ0 (stops earlier at rest).")
     ] = 20000.0,
+    rest_speed: Annotated[
+        float, typer.Option(help="Rest criterion: max node speed, Δ0/τ0.")
+    ] = free_swelling.FreeSwellingSpec.rest_speed,
     out: Annotated[Path, typer.Option(help="Run directory.")] = DEFAULT_OUT,
     overwrite: Annotated[bool, typer.Option(help="Replace a previous run in --out.")] = False,
     resume: Annotated[
@@ -195,6 +198,7 @@ def swell_cube(
             gamma_over_b=gamma,
             kappa=kappa,
             t_end=t_end,
+            rest_speed=rest_speed,
         )
     summary = run_with_progress(
         lambda sinks, stop: free_swelling.run(

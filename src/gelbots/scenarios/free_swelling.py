@@ -143,7 +143,9 @@ class FreeSwellingSpec:
     t_end : float
         Longest time after the jump, tau0 (the run stops earlier at rest).
     rest_speed : float
-        Rest criterion, max node speed in Delta0/tau0 (MODEL.md §4.6: 1e-6).
+        Rest criterion, max node speed in Delta0/tau0. Default 1e-8, tighter than the 1e-6 of
+        MODEL.md §4.6: the 8³ default cube then matches the equilibrium root to 6e-8
+        (1e-6 gives 6e-6) for 40 % more simulated time.
     observe_every : float
         Observation interval (rest and stop checks), tau0.
     frame_every : float
@@ -164,7 +166,7 @@ class FreeSwellingSpec:
     gamma_over_b: float | None = None
     kappa: float | None = None
     t_end: float = 20000.0
-    rest_speed: float = 1e-6
+    rest_speed: float = 1e-8
     observe_every: float = 10.0
     frame_every: float = 10.0
     checkpoint_every: float = 500.0
