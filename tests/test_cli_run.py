@@ -1,0 +1,193 @@
+"""``gelbots run``: every example in a shortened form; SIGTERM/SIGKILL and exact ``--resume``."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_config import CUBE, cli, write
+
+from gelbots import config, scenario_run
+from gelbots.io import latest_checkpoint, load_checkpoint, read_times
+from gelbots.runner import CHECKPOINT_DIR
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+GELBOTS = Path(sys.executable).with_name("gelbots")
+
+QUICK = ["outputs.figures=true", "outputs.series_every=5"]
+BOT = ["scenario.end_size=[2, 2, 4]", "scenario.middle_size=[2, 2, 2]", "protocol.cycles=1"]
+SHORT = {
+    "free_cube.toml": [
+        "gels.0.size=[2, 2, 2]",
+        "protocol.steps.0.until_rest.cap=5",
+        "protocol.steps.1.until_rest.cap=15",
+    ],
+    "patterned_gel.toml": [
+        "gels.0.sections=2",
+        "gels.0.section_size=[1, 1, 1]",
+        "protocol.steps.0.duration=5",
+        "protocol.steps.1.until_rest.cap=10",
+    ],
+    "gelbot_noloops.toml": [*BOT, "protocol.step_time=4"],
+    "gelbot_loops.toml": [*BOT, "protocol.step_time=4"],
+    "two_gels_contact.toml": [
+        "gels.0.size=[1, 1, 1]",
+        "gels.1.size=[1, 1, 1]",
+        "gels.1.origin=[1.4, 0, 0]",
+        "protocol.steps.0.until_rest.cap=4",
+    ],
+}
+HEADLINES = {
+    "free_cube.toml": "lam_final",
+    "patterned_gel.toml": "stretch_ratio_loops_plain",
+    "gelbot_noloops.toml": "stride_mean",
+    "gelbot_loops.toml": "stride_mean",
+    "two_gels_contact.toml": "mean_stretch",
+}
+
+
+def test_every_example_has_a_short_form():
+    scenarios = {p.name for p in EXAMPLES.glob("*.toml") if not p.name.startswith("sweep")}
+    assert scenarios == set(SHORT)
+
+
+@pytest.mark.parametrize("name", sorted(SHORT))
+def test_example_runs_shortened(name, tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["run", str(EXAMPLES / name), "--out", str(out), "--quiet"]
+    for item in [*SHORT[name], *QUICK]:
+        argv += ["--set", item]
+    code, stdout, stderr = cli(argv, capsys)
+    assert code == 0, stderr
+    assert stdout.startswith(f"{out}: {HEADLINES[name]} = ")
+    for file in ("meta.json", "config.resolved.toml", "run.log", "series.h5", "series.xdmf"):
+        assert (out / file).is_file(), file
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete" and np.isfinite(summary["headline"])
+    figure = "walk.png" if "gelbot" in name else "stretch.png"
+    assert (out / figure).is_file()
+    assert latest_checkpoint(out / CHECKPOINT_DIR) is not None
+    resolved = config.validate_data(
+        config.tomllib.loads((out / "config.resolved.toml").read_text()), "resolved"
+    )
+    assert resolved == config.load_scenario(EXAMPLES / name, [*SHORT[name], *QUICK])
+
+
+def test_free_cube_reaches_equilibrium(tmp_path):
+    cfg = config.load_scenario(
+        EXAMPLES / "free_cube.toml", [*SHORT["free_cube.toml"][:2], "outputs.figures=false"]
+    )
+    summary = scenario_run.run_scenario(cfg, tmp_path / "run").summary
+    assert abs(summary["relative_difference"]) < 1e-3
+
+
+def test_existing_run_directory_is_refused(tmp_path, capsys):
+    path = write(tmp_path, CUBE)
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "meta.json").write_text("{}")
+    code, _, err = cli(["run", str(path), "--out", str(tmp_path / "run"), "--quiet"], capsys)
+    assert code == 2 and "--overwrite" in err
+
+
+# ---------------------------------------------------------------------------------------------
+# Interrupt and resume
+
+LONG = [
+    "gels.0.size=[2, 2, 2]",
+    "protocol.steps.0.duration=300",
+    "outputs.series_every=2",
+    "outputs.checkpoint_every=4",
+    "outputs.figures=false",
+]
+
+
+def _env(cache: Path) -> dict:
+    return os.environ | {
+        "JAX_COMPILATION_CACHE_DIR": str(cache),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+        "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
+    }
+
+
+def _start(scenario: Path, out: Path, cache: Path) -> subprocess.Popen:
+    argv = [str(GELBOTS), "run", str(scenario), "--out", str(out), "--quiet"]
+    for item in LONG:
+        argv += ["--set", item]
+    return subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(cache)
+    )
+
+
+def _wait_for_checkpoint(process: subprocess.Popen, out: Path, timeout: float = 90.0) -> None:
+    deadline = time.monotonic() + timeout
+    while latest_checkpoint(out / CHECKPOINT_DIR) is None:
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "no checkpoint appeared"
+        time.sleep(0.05)
+
+
+def _resume(out: Path, cache: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(GELBOTS), "run", "--resume", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        env=_env(cache),
+    )
+
+
+def _final_positions(out: Path) -> np.ndarray:
+    arrays, metadata = load_checkpoint(latest_checkpoint(out / CHECKPOINT_DIR))
+    assert metadata["reason"] == "complete"
+    return arrays["positions"]["gel0"]
+
+
+@pytest.fixture(scope="module")
+def long_scenario(tmp_path_factory):
+    """The long cube run, uninterrupted (in this process): (scenario file, final positions)."""
+    base = tmp_path_factory.mktemp("long")
+    scenario = write(base, CUBE)
+    out = base / "reference"
+    scenario_run.run_scenario(config.load_scenario(scenario, LONG), out)
+    return scenario, _final_positions(out), read_times(out / "series.h5")[0]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_interrupted_run_resumes_exactly(long_scenario, tmp_path, sig):
+    scenario, reference, reference_times = long_scenario
+    out, cache = tmp_path / "run", tmp_path.parent / "jax-cache"
+    process = _start(scenario, out, cache)
+    _wait_for_checkpoint(process, out)
+    process.send_signal(sig)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode != 0
+    if sig == signal.SIGTERM:
+        assert process.returncode == 128 + signal.SIGTERM, stderr
+        assert "stopped: interrupted by SIGTERM" in stderr and "--resume" in stderr
+        _, metadata = load_checkpoint(latest_checkpoint(out / CHECKPOINT_DIR))
+        assert metadata["reason"] == "interrupted"
+        assert (out / "config.resolved.toml").is_file()
+    assert not (out / "summary.json").exists()
+    resumed = _resume(out, cache)
+    assert resumed.returncode == 0, resumed.stderr
+    np.testing.assert_array_equal(_final_positions(out), reference)
+    times = read_times(out / "series.h5")[0]
+    if sig == signal.SIGTERM:
+        np.testing.assert_array_equal(times, reference_times)
+    else:  # frames buffered but not flushed when the process was killed are lost
+        assert set(times) <= set(reference_times) and times[-1] == reference_times[-1]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["resumed_from"] is not None
+
+
+def test_resume_needs_a_run_directory(tmp_path, capsys):
+    code, _, err = cli(["run", "--resume", str(tmp_path)], capsys)
+    assert code == 2 and "not a run directory" in err
