@@ -1,0 +1,86 @@
+"""Sweeps on a real dask LocalCluster: all rows, a failing point recorded, resumable."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+import pytest
+from test_config import CUBE, cli, write
+
+from gelbots.errors import GelbotsInputError
+from gelbots.sweep import finished_row, load_sweep
+
+SWEEP = """
+base = "cube.toml"
+set = ["outputs.figures=false", "protocol.steps.0.duration=4"]
+
+[grid]
+"materials.gel.phi0" = [0.1, 0.15]
+
+# forward Euler with dt = 1000 inverts an element; dt may not halve below 600 -> failure
+[[points]]
+"materials.gel.phi0" = 0.1
+"protocol.steps.0.duration" = 1000.0
+"numerics.safety" = "off"
+"numerics.dt" = 1000.0
+"numerics.dt_max" = 1000.0
+"numerics.dt_min" = 600.0
+"""
+
+
+def test_sweep_records_failures_and_resumes(tmp_path, capsys):
+    write(tmp_path, CUBE, "cube.toml")
+    path = write(tmp_path, SWEEP, "sweep.toml")
+    out = tmp_path / "sweep"
+    code, stdout, stderr = cli(["sweep", str(path), "--workers", "2", "--out", str(out)], capsys)
+    assert code == 0, stderr
+    assert "3 points: 2 ok, 1 failed, 0 skipped" in stdout
+    assert "point 2 failed: StepFailure" in stderr
+    table = pd.read_csv(out / "results.csv")
+    assert list(table["status"]) == ["ok", "ok", "failed"]
+    assert list(table["materials.gel.phi0"]) == [0.1, 0.15, 0.1]
+    assert table["value"][1] > table["value"][0] > 1.0
+    assert "dt_min" in table["error"][2] and math.isnan(table["value"][2])
+    assert (table["wall_time"] > 0).all()
+    assert pd.read_parquet(out / "results.parquet").shape == table.shape
+    assert (out / "sweep.png").is_file() and (out / "point_000" / "summary.json").is_file()
+
+    again = load_sweep(path, out)
+
+    assert [finished_row(p, again.metric) is not None for p in again.points] == [
+        True,
+        True,
+        False,
+    ]
+
+
+def test_rerun_skips_finished_points(tmp_path, capsys):
+    write(tmp_path, CUBE, "cube.toml")
+    path = write(tmp_path, SWEEP.split("# forward")[0], "sweep.toml")
+    out = tmp_path / "sweep"
+    code, _, err = cli(["sweep", str(path), "--workers", "1", "--out", str(out)], capsys)
+    assert code == 0, err
+    code, stdout, _ = cli(["sweep", str(path), "--out", str(out)], capsys)
+    assert code == 0 and "2 points: 0 ok, 0 failed, 2 skipped" in stdout
+    assert list(pd.read_csv(out / "results.csv")["status"]) == ["skipped", "skipped"]
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        (SWEEP.replace("[grid]", "[grids]"), ["unknown key 'grids'"]),
+        ('base = "cube.toml"\n', ["give [grid] axes or [[points]]"]),
+        (SWEEP.replace("[0.1, 0.15]", "[0.1, 1.5]"), ["point 1", "materials.gel.phi0"]),
+        (SWEEP.replace('"cube.toml"', '"nope.toml"'), ["nope.toml: no such file"]),
+    ],
+)
+def test_bad_sweep_file_is_one_line(tmp_path, capsys, text, words):
+    write(tmp_path, CUBE, "cube.toml")
+    path = write(tmp_path, text, "sweep.toml")
+    code, _, err = cli(["sweep", str(path), "--out", str(tmp_path / "s")], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    for word in words:
+        assert word in err
+    with pytest.raises(GelbotsInputError):
+        load_sweep(path)
