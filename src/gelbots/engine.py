@@ -29,6 +29,7 @@ Time in tau0 (Lambda0 = 1), lengths in Delta0, forces in (kT/v0) Delta0^2.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -292,13 +293,24 @@ def _element_codes(kinematics, response, gel):
 
 def _first_failure(element_code, velocities):
     """(code, flat element index) of the first bad element of a gel; a non-finite node
-    velocity in otherwise fine elements gives BAD_VELOCITY at element 0."""
+    velocity in otherwise fine elements gives BAD_VELOCITY at element 0.
+
+    The index search (a slow variadic reduction on CPU) runs only when something is bad.
+    """
     flat = element_code.reshape(-1)
-    first = jnp.argmax(flat > 0)
-    element_bad = flat[first] > 0
+    element_bad = jnp.max(flat) > 0
+
+    def locate(_):
+        first = jnp.argmax(flat > 0)
+        return flat[first].astype(jnp.int32), first.astype(jnp.int32)
+
+    def nothing(_):
+        return jnp.int32(OK), jnp.int32(0)
+
+    code, element = jax.lax.cond(element_bad, locate, nothing, None)
     node_bad = ~jnp.all(jnp.isfinite(velocities))
-    code = jnp.where(element_bad, flat[first], jnp.where(node_bad, BAD_VELOCITY, OK))
-    return code.astype(jnp.int32), jnp.where(element_bad, first, 0).astype(jnp.int32)
+    code = jnp.where(element_bad, code, jnp.where(node_bad, BAD_VELOCITY, OK))
+    return code.astype(jnp.int32), element
 
 
 def _stiffness_sum(response, gel, temperature):
@@ -544,8 +556,21 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
         fail_element=evaluation.fail_element,
         fail_reason=evaluation.code,
     )
-    chosen = jax.tree_util.tree_map(partial(jnp.where, reject), rejected, accepted)
-    return jax.tree_util.tree_map(partial(jnp.where, active), chosen, state)
+    accept = active & ~reject
+    # big arrays: one select each (accepted trial or old state); scalars: rejected/accepted/old
+    arrays = ("positions", "velocities", "p_u")
+    new = {
+        name: jax.tree_util.tree_map(
+            partial(jnp.where, accept), getattr(accepted, name), getattr(state, name)
+        )
+        for name in arrays
+    }
+    for f in dataclasses.fields(State):
+        if f.name not in arrays:
+            old = getattr(state, f.name)
+            value = jnp.where(reject, getattr(rejected, f.name), getattr(accepted, f.name))
+            new[f.name] = jnp.where(active, value, old)
+    return State(**new)
 
 
 @jax.jit

@@ -1,0 +1,97 @@
+"""Throughput of the full explicit gLSM step: element-steps per second for free cubes.
+
+One compiled chunk of ``--steps`` step attempts (kinematics, p_U, forces, drag, guards,
+stability estimate, forward Euler, adaptive-dt bookkeeping) is timed after a warm-up call;
+the compile time is that of :func:`gelbots.engine.init_state`, which compiles the chunk. Models: ``neo`` (neo-Hookean, phi0 = 0.1, c0 = 1e-3) and ``loops`` (FJC with loops,
+n = l = 4, phi0 = 0.3, c0 = 5e-4, steady p_U, shared-end-to-end strands), 20 °C.
+
+Usage::
+
+    python benchmarks/engine_throughput.py --sizes 8 16 32 64 --steps 200
+
+Prints a table and, last, one JSON line with all results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+
+import jax
+
+from gelbots import engine, lattice
+from gelbots.physics.material import GelMaterial
+
+MODELS = {
+    "neo": GelMaterial(phi0=0.1, c0=1e-3, n=math.inf),
+    "loops": GelMaterial(phi0=0.3, c0=5e-4, n=4.0, l=4.0, gamma_over_b=1.0, kappa=1e4),
+}
+
+
+def measure(model: str, size: int, steps: int, repeats: int = 3) -> dict:
+    """Compile and run one chunk of ``steps`` attempts on a size^3 cube; return timings
+    (wall and CPU time: the best of ``repeats`` runs)."""
+    world = lattice.make_world(lattice.box((size, size, size), MODELS[model]), temperature=20.0)
+    numerics = engine.Numerics(dt=0.2, dt_max=0.2, chunk_steps=steps, grow_after=10**9)
+    start = time.perf_counter()
+    state = jax.block_until_ready(engine.init_state(world, numerics))  # compiles the chunk
+    compile_s = time.perf_counter() - start
+    t_end = 1e12
+    jax.block_until_ready(engine.run_chunk(world, state, t_end, numerics))  # warm-up
+    wall, cpu = math.inf, math.inf
+    for _ in range(repeats):  # best of: the machine may be shared
+        w, c = time.perf_counter(), time.process_time()
+        result = jax.block_until_ready(engine.run_chunk(world, state, t_end, numerics))
+        wall, cpu = min(wall, time.perf_counter() - w), min(cpu, time.process_time() - c)
+    if int(result.steps) != steps:
+        raise RuntimeError(f"{model} {size}^3: {int(result.steps)} of {steps} steps accepted")
+    element_steps = size**3 * steps
+    return {
+        "model": model,
+        "size": size,
+        "elements": size**3,
+        "steps": steps,
+        "compile_s": compile_s,
+        "run_s": wall,
+        "cpu_s": cpu,
+        "ms_per_step": 1e3 * wall / steps,
+        "element_steps_per_s": element_steps / wall,
+        "element_steps_per_cpu_s": element_steps / cpu,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 32, 64])
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--models", nargs="+", choices=sorted(MODELS), default=["neo", "loops"])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    rows = [measure(m, s, args.steps, args.repeats) for m in args.models for s in args.sizes]
+    header = (
+        f"{'model':<6} {'elements':>9} {'compile s':>9} {'ms/step':>9} "
+        f"{'el-steps/s':>11} {'el-steps/cpu-s':>14}"
+    )
+    print(header)
+    print("-" * len(header))
+    for r in rows:
+        print(
+            f"{r['model']:<6} {r['size']:>6}^3 {r['compile_s']:>9.2f} {r['ms_per_step']:>9.3f} "
+            f"{r['element_steps_per_s']:>11.3g} {r['element_steps_per_cpu_s']:>14.3g}"
+        )
+    info = {
+        "device": str(jax.devices()[0]),
+        "cpu_count": os.cpu_count(),
+        "machine": platform.machine(),
+        "jax": jax.__version__,
+        "load_average_1min": os.getloadavg()[0],
+    }
+    print(json.dumps({"benchmark": "engine_throughput", **info, "results": rows}))
+
+
+if __name__ == "__main__":
+    main()
