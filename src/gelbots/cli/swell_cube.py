@@ -165,11 +165,16 @@ def swell_cube(
     loops: Annotated[
         float, typer.Option(help="Kuhn segments per loop l (0: no loops, thermo gel).")
     ] = 4.0,
-    phi0: Annotated[float | None, typer.Option(help="Polymer fraction φ0 (default).")] = None,
-    c0: Annotated[float | None, typer.Option(help="Strand density c0·v0 (default).")] = None,
+    phi0: Annotated[
+        float | None,
+        typer.Option(help="Polymer fraction φ0 (default 0.2 with loops, 0.1 without)."),
+    ] = None,
+    c0: Annotated[float | None, typer.Option(help="Strand density c0·v0 (default 1e-3).")] = None,
     n: Annotated[float | None, typer.Option(help="Kuhn segments per strand (default 4).")] = None,
     gamma: Annotated[float | None, typer.Option(help="Bell sensitivity γ0/b (default 1).")] = None,
-    kappa: Annotated[float | None, typer.Option(help="Closure ratio κ (default 1e3).")] = None,
+    kappa: Annotated[
+        float | None, typer.Option(help="Closure ratio κ (default 1e3 with loops).")
+    ] = None,
     t_end: Annotated[
         float, typer.Option(help="Longest time after the jump, τ0 (stops earlier at rest).")
     ] = 20000.0,
