@@ -307,6 +307,10 @@ class CheckpointSink:
         Number of checkpoints kept (>= 1).
     metadata : mapping, optional
         Static JSON-serialisable metadata (scenario name, parameters, ...).
+    before_save : callable, optional
+        Called with no argument before every checkpoint, e.g. the series writer's ``flush``,
+        so that a checkpoint never refers to frames that are only in memory (after a
+        ``kill -9`` the series on disk then reaches at least the checkpoint time).
     """
 
     def __init__(
@@ -315,6 +319,7 @@ class CheckpointSink:
         interval: float,
         keep: int = 3,
         metadata: Mapping[str, Any] | None = None,
+        before_save: Callable[[], Any] | None = None,
     ) -> None:
         if not (0.0 < interval <= math.inf):
             raise GelbotsInputError(f"checkpoint interval = {interval!r} must be > 0 (tau0)")
@@ -326,6 +331,7 @@ class CheckpointSink:
         self.keep = int(keep)
         self.metadata = dict(metadata or {})
         self.progress: dict[str, Any] = {}
+        self.before_save = before_save
         self._due = self.interval
         self.last_path: Path | None = None
 
@@ -348,6 +354,8 @@ class CheckpointSink:
         pathlib.Path
             The written file.
         """
+        if self.before_save is not None:
+            self.before_save()
         t, steps = float(state.t), int(state.steps)
         metadata = self.metadata | {
             "t": t,
@@ -838,6 +846,7 @@ def run_in_directory(
             checkpoint_every,
             keep,
             {"scenario": scenario, "parameters": dict(parameters)},
+            before_save=series.flush,
         )
         if not resume:
             series.record(float(state.t), state, engine.observe(phases[0].world, state))
