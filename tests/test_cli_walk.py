@@ -23,6 +23,7 @@ TINY = [
     "400",
     "--speed-tol",
     "1e-3",
+    "--no-compile-cache",
 ]
 
 
@@ -101,7 +102,8 @@ def test_walk_writes_the_run_directory(monkeypatch, capsys, tmp_path):
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(monkeypatch, capsys, tmp_path, args, fragment):
-    code, _, stderr = run(monkeypatch, capsys, *args, "--out", str(tmp_path / "x"))
+    out = ["--out", str(tmp_path / "x"), "--no-compile-cache"]
+    code, _, stderr = run(monkeypatch, capsys, *args, *out)
     assert code == 2
     assert fragment in stderr and len(stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()

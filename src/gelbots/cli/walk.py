@@ -21,6 +21,7 @@ It prints a table of the strides, their means, the ratio and the wall times.
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 from typing import Annotated
@@ -117,6 +118,18 @@ def _designs(options: dict) -> dict:
     except GelbotsInputError as error:
         raise GelbotsInputError(f"bad bot design: {error}") from None
     return {name: base if name == "loops" else base.with_(loop_blocks=()) for name in runs}
+
+
+def _enable_compile_cache() -> None:
+    """Keep compiled programs on disk (JAX persistent cache) so a second walk skips most of the
+    compile time; an already configured cache directory (JAX_COMPILATION_CACHE_DIR) is kept."""
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    jax.config.update("jax_compilation_cache_dir", os.path.join(root, "gelbots", "jax"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -322,6 +335,11 @@ def walk(
     out: Annotated[Path, typer.Option("--out", help="Run directory.")] = DEFAULT_OUT,
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a previous run there."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars and no table."),
+    compile_cache: bool = typer.Option(
+        True,
+        "--compile-cache/--no-compile-cache",
+        help="Keep compiled programs in ~/.cache/gelbots/jax (faster later runs).",
+    ),
 ) -> None:
     """Walk the three-block gel bot between two plates, without and with loops (Figs. 6-8).
 
@@ -364,6 +382,8 @@ def walk(
         name: default_protocol(d, cycles=n_cycles, speed_tol=tol, step_cap=cap, reverse=reverse)
         for name, d in designs.items()
     }
+    if compile_cache:
+        _enable_compile_cache()
     try:
         run_dir = create_run_dir(out, overwrite=overwrite)
     except OSError as error:
