@@ -40,30 +40,27 @@ from gelbots import engine, lattice, runner
 from gelbots.engine import Numerics, State
 from gelbots.equilibrium import free_swelling_roots
 from gelbots.errors import GelbotsInputError, SimulationError
-from gelbots.io import read_frame, read_times, write_json
+from gelbots.io import read_frame, read_times
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.timeseries import plot_stretch_history
+from gelbots.scenarios._common import check_known, require, run_spec, run_statistics, write_summary
 
 SCENARIO = "swell-cube"
 #: Allowed temperatures, °C (liquid water; the chi(T) fit of MODEL.md §3 is for 10-40 °C).
 TEMPERATURE_RANGE = (0.0, 100.0)
 PLAIN_DEFAULTS = {"phi0": 0.1, "c0": 1e-3, "n": 4.0, "gamma_over_b": 1.0, "kappa": 1e4}
 LOOP_DEFAULTS = {"phi0": 0.2, "c0": 1e-3, "n": 4.0, "gamma_over_b": 1.0, "kappa": 1e3}
-SUMMARY_FILE = "summary.json"
+#: The spec fields that override the default material (:func:`default_material`).
+MATERIAL_FIELDS = tuple(PLAIN_DEFAULTS)
 #: Adaptive explicit stepping (dt grows to 4 tau0, MODEL.md §4.6).
 DEFAULT_NUMERICS = Numerics()
 STRETCH_FIGURE = "stretch.png"
 
 
-def _require(ok: bool, name: str, value, rule: str) -> None:
-    if not ok:
-        raise GelbotsInputError(f"{name} = {value!r} {rule}")
-
-
 def check_temperature(name: str, value: float) -> float:
     """``value`` if it lies in :data:`TEMPERATURE_RANGE` (°C), else GelbotsInputError."""
     low, high = TEMPERATURE_RANGE
-    _require(
+    require(
         isinstance(value, int | float) and low <= value <= high,
         name,
         value,
@@ -87,7 +84,7 @@ def default_material(loops: float, **overrides: float | None) -> GelMaterial:
     GelMaterial
         :data:`LOOP_DEFAULTS` when ``loops > 0``, else :data:`PLAIN_DEFAULTS`, updated.
     """
-    _require(0.0 <= loops < math.inf, "loops", loops, "must be >= 0 (Kuhn segments per loop)")
+    require(0.0 <= loops < math.inf, "loops", loops, "must be >= 0 (Kuhn segments per loop)")
     base = dict(LOOP_DEFAULTS if loops > 0 else PLAIN_DEFAULTS)
     unknown = set(overrides) - set(base)
     if unknown:
@@ -173,7 +170,7 @@ class FreeSwellingSpec:
     tau0_seconds: float = runner.TAU0_SECONDS
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             isinstance(self.size, int) and not isinstance(self.size, bool) and self.size >= 1,
             "size",
             self.size,
@@ -181,24 +178,17 @@ class FreeSwellingSpec:
         )
         check_temperature("T0", self.t0_c)
         check_temperature("T1", self.t1_c)
-        _require(0.0 < self.t_end < math.inf, "t_end", self.t_end, "must be > 0 (tau0)")
-        _require(0.0 < self.rest_speed < math.inf, "rest_speed", self.rest_speed, "must be > 0")
+        require(0.0 < self.t_end < math.inf, "t_end", self.t_end, "must be > 0 (tau0)")
+        require(0.0 < self.rest_speed < math.inf, "rest_speed", self.rest_speed, "must be > 0")
         for name in ("observe_every", "frame_every", "checkpoint_every", "tau0_seconds"):
             value = getattr(self, name)
-            _require(0.0 < value < math.inf, name, value, "must be > 0")
+            require(0.0 < value < math.inf, name, value, "must be > 0")
         _ = self.material  # validates the material parameters
 
     @property
     def material(self) -> GelMaterial:
         """The gel material (:func:`default_material` with this spec's overrides)."""
-        return default_material(
-            self.loops,
-            phi0=self.phi0,
-            c0=self.c0,
-            n=self.n,
-            gamma_over_b=self.gamma_over_b,
-            kappa=self.kappa,
-        )
+        return default_material(self.loops, **{k: getattr(self, k) for k in MATERIAL_FIELDS})
 
     def parameters(self) -> dict[str, Any]:
         """JSON-serialisable parameters (``FreeSwellingSpec(**spec.parameters())`` rebuilds it)."""
@@ -310,7 +300,6 @@ def summarize(setup: FreeSwellingSetup, outcome: runner.RunOutcome) -> dict[str,
         np.asarray(state.positions[0]), observables["gels"][0]["volume"]
     )
     target = setup.lam_equilibrium
-    t = float(state.t)
     return {
         "scenario": SCENARIO,
         "parameters": setup.spec.parameters(),
@@ -323,13 +312,7 @@ def summarize(setup: FreeSwellingSetup, outcome: runner.RunOutcome) -> dict[str,
         "relative_difference_edge": lam_edge / target - 1.0,
         "at_rest": outcome.records[-1].at_rest,
         "max_speed": float(observables["max_speed"]),
-        "t_final": t,
-        "t_final_seconds": t * setup.spec.tau0_seconds,
-        "steps": int(state.steps),
-        "rejections": int(state.rejections),
-        "phases": [dataclasses.asdict(r) for r in outcome.records],
-        "resumed_from": outcome.resumed_from,
-    }
+    } | run_statistics(outcome, setup.spec.tau0_seconds)
 
 
 def run(
@@ -368,21 +351,7 @@ def run(
         As :func:`gelbots.runner.run_phases`.
     """
     setup = build(spec, numerics)
-    outcome = runner.run_in_directory(
-        run_dir,
-        SCENARIO,
-        spec.parameters(),
-        setup.phases,
-        setup.initial_state,
-        numerics,
-        sinks=sinks,
-        stop=stop,
-        resume=resume,
-        overwrite=overwrite,
-        checkpoint_every=spec.checkpoint_every,
-        tau0_seconds=spec.tau0_seconds,
-        frame_every=spec.frame_every,
-    )
+    outcome = run_spec(SCENARIO, spec, setup, run_dir, numerics, sinks, stop, resume, overwrite)
     history = stretch_history(outcome.series_path)
     plot_stretch_history(
         outcome.run_dir / STRETCH_FIGURE,
@@ -399,22 +368,10 @@ def run(
         seconds_per_tau0=spec.tau0_seconds,
         title=f"free cube {spec.size}³, {spec.t0_c:g} → {spec.t1_c:g} °C, l = {spec.loops:g}",
     )
-    summary = summarize(setup, outcome) | {
-        "files": {
-            "series": "series.h5",
-            "xdmf": "series.xdmf",
-            "figure": STRETCH_FIGURE,
-            "checkpoints": runner.CHECKPOINT_DIR,
-        }
-    }
-    write_json(outcome.run_dir / SUMMARY_FILE, summary)
-    return summary
+    return write_summary(outcome, summarize(setup, outcome), figure=STRETCH_FIGURE)
 
 
 def spec_from_mapping(parameters: Mapping[str, Any]) -> FreeSwellingSpec:
     """Rebuild a spec from :meth:`FreeSwellingSpec.parameters` (e.g. from meta.json)."""
-    names = {f.name for f in dataclasses.fields(FreeSwellingSpec)}
-    unknown = set(parameters) - names
-    if unknown:
-        raise GelbotsInputError(f"unknown swell-cube parameter(s) {sorted(unknown)}")
+    check_known(FreeSwellingSpec, parameters, "swell-cube")
     return FreeSwellingSpec(**parameters)

@@ -31,28 +31,23 @@ import numpy as np
 
 from gelbots import engine, lattice, runner
 from gelbots.engine import Numerics, State
-from gelbots.errors import GelbotsInputError
-from gelbots.io import read_frame, read_times, write_json
+from gelbots.io import read_frame, read_times
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.shapes3d import Gel3DPanel, gel_3d_figure
 from gelbots.plotting.timeseries import plot_stretch_history, save_stacked
+from gelbots.scenarios._common import check_known, require, run_spec, run_statistics, write_summary
 from gelbots.scenarios.free_swelling import (
     DEFAULT_NUMERICS,
+    MATERIAL_FIELDS,
     check_temperature,
     default_material,
     reachable_equilibrium,
 )
 
 SCENARIO = "pattern"
-SUMMARY_FILE = "summary.json"
 SHAPES_FIGURE = "pattern_3d.png"
 SECTIONS_FIGURE = "sections.png"
 KINDS = ("no loops", "loops")
-
-
-def _require(ok: bool, name: str, value, rule: str) -> None:
-    if not ok:
-        raise GelbotsInputError(f"{name} = {value!r} {rule}")
 
 
 @dataclass(frozen=True)
@@ -105,14 +100,14 @@ class PatternSpec:
     tau0_seconds: float = runner.TAU0_SECONDS
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             isinstance(self.sections, int) and self.sections >= 1,
             "sections",
             self.sections,
             "must be an integer >= 1",
         )
         size = tuple(self.section_size)
-        _require(
+        require(
             len(size) == 3 and all(isinstance(s, int) and s >= 1 for s in size),
             "section_size",
             self.section_size,
@@ -121,7 +116,7 @@ class PatternSpec:
         object.__setattr__(self, "section_size", size)
         check_temperature("T0", self.t0_c)
         check_temperature("T1", self.t1_c)
-        _require(0.0 < self.loops < math.inf, "loops", self.loops, "must be > 0 (Kuhn segments)")
+        require(0.0 < self.loops < math.inf, "loops", self.loops, "must be > 0 (Kuhn segments)")
         for name in (
             "t_equilibrate",
             "t_end",
@@ -132,20 +127,13 @@ class PatternSpec:
             "tau0_seconds",
         ):
             value = getattr(self, name)
-            _require(0.0 < value < math.inf, name, value, "must be > 0")
+            require(0.0 < value < math.inf, name, value, "must be > 0")
         _ = self.materials  # validates the material parameters
 
     @property
     def materials(self) -> tuple[GelMaterial, GelMaterial]:
         """(loop material, the same gel without loops)."""
-        loop = default_material(
-            self.loops,
-            phi0=self.phi0,
-            c0=self.c0,
-            n=self.n,
-            gamma_over_b=self.gamma_over_b,
-            kappa=self.kappa,
-        )
+        loop = default_material(self.loops, **{k: getattr(self, k) for k in MATERIAL_FIELDS})
         return loop, loop.with_(l=0.0)
 
     def section_has_loops(self, k: int) -> bool:
@@ -159,10 +147,7 @@ class PatternSpec:
 
 def spec_from_mapping(parameters: Mapping[str, Any]) -> PatternSpec:
     """Rebuild a spec from :meth:`PatternSpec.parameters` (e.g. from meta.json)."""
-    names = {f.name for f in dataclasses.fields(PatternSpec)}
-    unknown = set(parameters) - names
-    if unknown:
-        raise GelbotsInputError(f"unknown pattern parameter(s) {sorted(unknown)}")
+    check_known(PatternSpec, parameters, "pattern")
     values = dict(parameters)
     if "section_size" in values:
         values["section_size"] = tuple(values["section_size"])
@@ -330,7 +315,6 @@ def summarize(setup: PatternSetup, outcome: runner.RunOutcome) -> dict[str, Any]
                 "volume_change": b["volume"] / a["volume"],
             }
         )
-    t = float(outcome.state.t)
     return {
         "scenario": SCENARIO,
         "parameters": spec.parameters(),
@@ -349,13 +333,7 @@ def summarize(setup: PatternSetup, outcome: runner.RunOutcome) -> dict[str, Any]
             _kind_mean(initial, "length", True) / _kind_mean(initial, "length", False)
         ),
         "at_rest": all(r.at_rest for r in outcome.records),
-        "t_final": t,
-        "t_final_seconds": t * spec.tau0_seconds,
-        "steps": int(outcome.state.steps),
-        "rejections": int(outcome.state.rejections),
-        "phases": [dataclasses.asdict(r) for r in outcome.records],
-        "resumed_from": outcome.resumed_from,
-    }
+    } | run_statistics(outcome, spec.tau0_seconds)
 
 
 def _kind_field(setup: PatternSetup) -> np.ndarray:
@@ -446,21 +424,7 @@ def run(
         As :func:`gelbots.runner.run_phases`.
     """
     setup = build(spec, numerics)
-    outcome = runner.run_in_directory(
-        run_dir,
-        SCENARIO,
-        spec.parameters(),
-        setup.phases,
-        setup.initial_state,
-        numerics,
-        sinks=sinks,
-        stop=stop,
-        resume=resume,
-        overwrite=overwrite,
-        checkpoint_every=spec.checkpoint_every,
-        tau0_seconds=spec.tau0_seconds,
-        frame_every=spec.frame_every,
-    )
+    outcome = run_spec(SCENARIO, spec, setup, run_dir, numerics, sinks, stop, resume, overwrite)
     write_shapes_figure(setup, outcome, outcome.run_dir / SHAPES_FIGURE)
     history = section_history(spec, outcome.series_path)
     eq = setup.equilibria
@@ -478,14 +442,5 @@ def run(
         ylabel="section length / reference length",
         title=f"patterned gel, {spec.sections} sections, {spec.t0_c:g} → {spec.t1_c:g} °C",
     )
-    summary = summarize(setup, outcome) | {
-        "files": {
-            "series": "series.h5",
-            "xdmf": "series.xdmf",
-            "shapes": SHAPES_FIGURE,
-            "sections": SECTIONS_FIGURE,
-            "checkpoints": runner.CHECKPOINT_DIR,
-        }
-    }
-    write_json(outcome.run_dir / SUMMARY_FILE, summary)
-    return summary
+    summary = summarize(setup, outcome)
+    return write_summary(outcome, summary, shapes=SHAPES_FIGURE, sections=SECTIONS_FIGURE)
