@@ -19,7 +19,14 @@ from typing import Annotated, Any
 import typer
 
 from gelbots.cli import app
-from gelbots.cli.swell_cube import recorded_parameters, run_with_progress
+from gelbots.cli._progress import (
+    OutOption,
+    OverwriteOption,
+    QuietOption,
+    ResumeOption,
+    run_scenario,
+    scenario_spec,
+)
 from gelbots.errors import GelbotsInputError
 from gelbots.scenarios import pattern
 
@@ -79,32 +86,25 @@ def pattern_command(
     t_end: Annotated[
         float, typer.Option(help="Longest time after cooling, τ0 (stops earlier at rest).")
     ] = 20000.0,
-    out: Annotated[Path, typer.Option(help="Run directory.")] = DEFAULT_OUT,
-    overwrite: Annotated[bool, typer.Option(help="Replace a previous run in --out.")] = False,
-    resume: Annotated[
-        bool, typer.Option(help="Continue the run in --out (parameters from its meta.json).")
-    ] = False,
-    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+    out: OutOption = DEFAULT_OUT,
+    overwrite: OverwriteOption = False,
+    resume: ResumeOption = False,
+    quiet: QuietOption = False,
 ) -> None:
     """Patterned gel (report Fig. 1): loop sections swell more than the others on cooling."""
-    if resume:
-        spec = pattern.spec_from_mapping(recorded_parameters(out, pattern.SCENARIO))
-    else:
-        spec = pattern.PatternSpec(
+    spec = scenario_spec(
+        pattern,
+        out,
+        resume,
+        lambda: pattern.PatternSpec(
             sections=sections,
             section_size=parse_section_size(section_size),
             t0_c=t0,
             t1_c=t1,
             loops=loops,
             t_end=t_end,
-        )
-    summary = run_with_progress(
-        lambda sinks, stop: pattern.run(
-            spec, out, sinks=sinks, stop=stop, resume=resume, overwrite=overwrite
         ),
-        spec.t_equilibrate + spec.t_end,
-        spec.tau0_seconds,
-        spec.rest_speed,
-        quiet,
     )
+    t_total = spec.t_equilibrate + spec.t_end
+    summary = run_scenario(pattern, spec, out, t_total, resume, overwrite, quiet)
     _print_summary(summary, out)
