@@ -186,11 +186,16 @@ class UniaxialState:
 # input validation
 
 
-def _check_temperature(value, name: str = "temperature_c") -> float:
+def _check_number(value, name: str, suffix: str = "") -> float:
+    """``float(value)``, or GelbotsInputError ``"<name> = <value> must be a number<suffix>"``."""
     try:
-        t = float(value)
+        return float(value)
     except (TypeError, ValueError):
-        raise GelbotsInputError(f"{name} = {value!r} must be a number (°C)") from None
+        raise GelbotsInputError(f"{name} = {value!r} must be a number{suffix}") from None
+
+
+def _check_temperature(value, name: str = "temperature_c") -> float:
+    t = _check_number(value, name, " (°C)")
     if not math.isfinite(t) or t <= -273.15:
         raise GelbotsInputError(f"{name} = {value!r} must be a finite temperature above -273.15 °C")
     return t
@@ -211,10 +216,7 @@ def _check_temperatures(values, name: str = "temperatures") -> np.ndarray:
 def _check_p_u(p_u, material: GelMaterial):
     if p_u is None:
         return None
-    try:
-        value = float(p_u)
-    except (TypeError, ValueError):
-        raise GelbotsInputError(f"p_u = {p_u!r} must be a number in [0, 1] or None") from None
+    value = _check_number(p_u, "p_u", " in [0, 1] or None")
     if not 0.0 <= value <= 1.0:
         raise GelbotsInputError(f"p_u = {p_u!r} must be in [0, 1]")
     return value
@@ -224,6 +226,12 @@ def _check_material(material) -> GelMaterial:
     if not isinstance(material, GelMaterial):
         raise GelbotsInputError(f"material must be a GelMaterial, got {type(material).__name__}")
     return material
+
+
+def _check_inputs(material, temperature_c, p_u) -> tuple[GelMaterial, float, float | None]:
+    """The checked (material, temperature in °C, forced p_U or None) of a solver."""
+    material = _check_material(material)
+    return material, _check_temperature(temperature_c), _check_p_u(p_u, material)
 
 
 def _check_grid_points(points) -> int:
@@ -338,10 +346,7 @@ def free_swelling_bounds(
     else:
         hi = limit * (1.0 - LIMIT_MARGIN)
     if lam_max is not None:
-        try:
-            cap = float(lam_max)
-        except (TypeError, ValueError):
-            raise GelbotsInputError(f"lam_max = {lam_max!r} must be a number") from None
+        cap = _check_number(lam_max, "lam_max")
         if not cap > lo:
             raise GelbotsInputError(f"lam_max = {lam_max!r} must exceed lam_min = {lo:.4g}")
         hi = min(hi, cap)
@@ -439,9 +444,7 @@ def free_swelling_roots(
     tuple of SwellingRoot
         In increasing lam; stable ones have d sigma/d lam > 0.
     """
-    material = _check_material(material)
-    t = _check_temperature(temperature_c)
-    p_u = _check_p_u(p_u, material)
+    material, t, p_u = _check_inputs(material, temperature_c, p_u)
     problem = _FreeSwellingProblem(material, p_u, lam_max, _check_grid_points(grid_points))
     return problem.roots(np.array([t]))[0]
 
@@ -696,14 +699,9 @@ def constrained_swelling_roots(
     tuple of SwellingRoot
         ``lam`` is lam_z, in increasing order.
     """
-    material = _check_material(material)
-    t = _check_temperature(temperature_c)
-    p_u = _check_p_u(p_u, material)
+    material, t, p_u = _check_inputs(material, temperature_c, p_u)
     points = _check_grid_points(grid_points)
-    try:
-        lam_s = float(lateral_stretch)
-    except (TypeError, ValueError):
-        raise GelbotsInputError(f"lateral_stretch = {lateral_stretch!r} must be a number") from None
+    lam_s = _check_number(lateral_stretch, "lateral_stretch")
     if not (math.isfinite(lam_s) and lam_s > 0):
         raise GelbotsInputError(f"lateral_stretch = {lateral_stretch!r} must be > 0")
     phi0 = material.phi0
@@ -834,13 +832,8 @@ def uniaxial_stress_state(
     SimulationError
         If the followed branch ends before s is reached (the gel jumps under load).
     """
-    material = _check_material(material)
-    t = _check_temperature(temperature_c)
-    p_u = _check_p_u(p_u, material)
-    try:
-        s_target = float(stress)
-    except (TypeError, ValueError):
-        raise GelbotsInputError(f"stress = {stress!r} must be a number (kT/v0)") from None
+    material, t, p_u = _check_inputs(material, temperature_c, p_u)
+    s_target = _check_number(stress, "stress", " (kT/v0)")
     if not math.isfinite(s_target):
         raise GelbotsInputError(f"stress = {stress!r} must be finite")
     lam0 = free_swelling_stretch(material, t, branch=branch, p_u=p_u)
