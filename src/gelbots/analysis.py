@@ -35,7 +35,8 @@ MICRONS_PER_UNIT = 40.0  # report: the undeformed element edge Δ0 is 40 µm
 _TIME_TOLERANCE = 1e-9  # relative tolerance when matching step times to frame times
 
 
-def _require(ok: bool, message: str) -> None:
+def require(ok: bool, message: str) -> None:
+    """GelbotsInputError(message) unless ``ok`` (also for the plotting modules)."""
     if not ok:
         raise GelbotsInputError(message)
 
@@ -66,21 +67,21 @@ class GelLayout:
         mask = np.asarray(self.mask)
         ids = np.asarray(self.region_ids)
         names = tuple(self.region_names)
-        _require(mask.ndim == 3, f"mask must have shape (Nx, Ny, Nz); got {mask.shape}")
-        _require(mask.dtype == bool, f"mask must be a bool array; got dtype {mask.dtype}")
-        _require(bool(mask.any()), "mask has no active element")
-        _require(
+        require(mask.ndim == 3, f"mask must have shape (Nx, Ny, Nz); got {mask.shape}")
+        require(mask.dtype == bool, f"mask must be a bool array; got dtype {mask.dtype}")
+        require(bool(mask.any()), "mask has no active element")
+        require(
             ids.shape == mask.shape,
             f"region_ids shape {ids.shape} must equal the mask shape {mask.shape}",
         )
-        _require(
+        require(
             np.issubdtype(ids.dtype, np.integer),
             f"region_ids must be integers; got dtype {ids.dtype}",
         )
-        _require(len(names) > 0, "region_names is empty")
-        _require(len(set(names)) == len(names), f"region_names {names} are not distinct")
+        require(len(names) > 0, "region_names is empty")
+        require(len(set(names)) == len(names), f"region_names {names} are not distinct")
         active = ids[mask]
-        _require(
+        require(
             bool(np.all((active >= 0) & (active < len(names)))),
             f"region_ids of active elements must be in [0, {len(names) - 1}] "
             f"(one per region name); got [{active.min()}, {active.max()}]",
@@ -161,7 +162,7 @@ def as_step_intervals(steps: Iterable[Sequence]) -> tuple[StepInterval, ...]:
     """
     out = []
     for index, entry in enumerate(steps):
-        _require(
+        require(
             len(entry) == 5,
             f"steps[{index}] must be (t_start, t_end, label, temperatures, cycle); got {entry!r}",
         )
@@ -173,16 +174,16 @@ def as_step_intervals(steps: Iterable[Sequence]) -> tuple[StepInterval, ...]:
             MappingProxyType(dict(temperatures)),
             int(cycle),
         )
-        _require(
+        require(
             math.isfinite(step.t_start) and math.isfinite(step.t_end),
             f"steps[{index}] ({step.label!r}): times must be finite",
         )
-        _require(
+        require(
             step.t_end >= step.t_start,
             f"steps[{index}] ({step.label!r}): t_end = {step.t_end:g} < t_start = {step.t_start:g}",
         )
         if out:
-            _require(
+            require(
                 step.t_start >= out[-1].t_end - _time_tol(step.t_start),
                 f"steps[{index}] ({step.label!r}) starts at {step.t_start:g} before the previous "
                 f"step ends ({out[-1].t_end:g}); steps must be in time order",
@@ -191,7 +192,7 @@ def as_step_intervals(steps: Iterable[Sequence]) -> tuple[StepInterval, ...]:
     seen: list[int] = []
     for step in out:
         if not seen or seen[-1] != step.cycle:
-            _require(
+            require(
                 step.cycle not in seen,
                 f"the steps of cycle {step.cycle} are not contiguous in the step list",
             )
@@ -209,23 +210,23 @@ def _time_tol(t: float) -> float:
 
 def _times(times) -> np.ndarray:
     t = np.asarray(times, dtype=float)
-    _require(t.ndim == 1, f"times must have shape (F,); got {t.shape}")
-    _require(t.size > 0, "times is empty: a series needs at least one frame")
-    _require(bool(np.all(np.isfinite(t))), "times must be finite")
-    _require(bool(np.all(np.diff(t) > 0)), "times must be strictly increasing")
+    require(t.ndim == 1, f"times must have shape (F,); got {t.shape}")
+    require(t.size > 0, "times is empty: a series needs at least one frame")
+    require(bool(np.all(np.isfinite(t))), "times must be finite")
+    require(bool(np.all(np.diff(t) > 0)), "times must be strictly increasing")
     return t
 
 
 def _positions(positions, layout: GelLayout, n_frames: int | None = None) -> np.ndarray:
     r = np.asarray(positions, dtype=float)
     expected = (3, *layout.node_shape)
-    _require(
+    require(
         r.ndim in (4, 5) and r.shape[-4:] == expected,
         f"positions must have shape (3, X, Y, Z) or (F, 3, X, Y, Z) with (3, X, Y, Z) = "
         f"{expected}; got {r.shape}",
     )
     if n_frames is not None:
-        _require(
+        require(
             r.ndim == 5 and r.shape[0] == n_frames,
             f"positions must have shape (F, 3, X, Y, Z) with F = {n_frames} frames; got {r.shape}",
         )
@@ -235,10 +236,8 @@ def _positions(positions, layout: GelLayout, n_frames: int | None = None) -> np.
 def _contact(flags, name: str, layout: GelLayout, n_frames: int) -> np.ndarray:
     c = np.asarray(flags)
     expected = (n_frames, *layout.node_shape)
-    _require(
-        c.shape == expected, f"{name} must have shape (F, X, Y, Z) = {expected}; got {c.shape}"
-    )
-    _require(c.dtype == bool, f"{name} must be a bool array; got dtype {c.dtype}")
+    require(c.shape == expected, f"{name} must have shape (F, X, Y, Z) = {expected}; got {c.shape}")
+    require(c.dtype == bool, f"{name} must be a bool array; got dtype {c.dtype}")
     return c
 
 
@@ -260,7 +259,7 @@ def element_centres(positions) -> np.ndarray:
         Centre of every element (active or not), Δ0.
     """
     r = np.asarray(positions, dtype=float)
-    _require(
+    require(
         r.ndim >= 4 and r.shape[-4] == 3 and min(r.shape[-3:]) >= 2,
         f"positions must have shape (..., 3, X, Y, Z) with X, Y, Z >= 2; got {r.shape}",
     )
@@ -343,7 +342,7 @@ def frame_index_at(times, t: float) -> int:
     """
     times = _times(times)
     tol = _time_tol(t)
-    _require(
+    require(
         times[0] - tol <= t <= times[-1] + tol,
         f"time {t:g} τ0 is outside the recorded times [{times[0]:g}, {times[-1]:g}] τ0",
     )
@@ -419,7 +418,7 @@ def cycle_durations(steps) -> np.ndarray:
 def _series_values(times, values, name: str) -> tuple[np.ndarray, np.ndarray]:
     t = _times(times)
     v = np.asarray(values, dtype=float)
-    _require(
+    require(
         v.ndim >= 1 and v.shape[0] == t.size,
         f"{name} must have one row per frame, shape (F, ...) with F = {t.size}; got {v.shape}",
     )
@@ -466,7 +465,7 @@ def stride_per_cycle(times, centroid_x, steps) -> np.ndarray:
         the first cycle the state just before it), Δ0. Empty if the protocol has no cycle.
     """
     t, x = _series_values(times, centroid_x, "centroid_x")
-    _require(x.ndim == 1, f"centroid_x must have shape (F,); got {x.shape}")
+    require(x.ndim == 1, f"centroid_x must have shape (F,); got {x.shape}")
     out = np.zeros(0)
     gait = cycles(steps)
     if gait:
@@ -543,11 +542,11 @@ def plate_contacts(on_bottom, on_top, layout: GelLayout, frames) -> tuple[np.nda
         Some node of the block is on the plate at that frame.
     """
     bottom = np.asarray(on_bottom)
-    _require(bottom.ndim == 4, f"on_bottom must have shape (F, X, Y, Z); got {bottom.shape}")
+    require(bottom.ndim == 4, f"on_bottom must have shape (F, X, Y, Z); got {bottom.shape}")
     bottom = _contact(bottom, "on_bottom", layout, bottom.shape[0])
     top = _contact(on_top, "on_top", layout, bottom.shape[0])
     index = np.asarray(frames, dtype=int).reshape(-1)
-    _require(
+    require(
         bool(np.all((index >= 0) & (index < bottom.shape[0]))),
         f"frames must be in [0, {bottom.shape[0] - 1}]; got {index.tolist()}",
     )
@@ -581,9 +580,9 @@ def equilibrium_reached(speeds, tol: float) -> bool:
     -------
     bool
     """
-    _require(tol > 0 and math.isfinite(tol), f"tol = {tol!r} must be a positive finite speed")
+    require(tol > 0 and math.isfinite(tol), f"tol = {tol!r} must be a positive finite speed")
     v = np.abs(np.asarray(speeds, dtype=float))
-    _require(v.size > 0, "speeds is empty")
+    require(v.size > 0, "speeds is empty")
     return bool(np.all(np.isfinite(v)) and v.max() < tol)
 
 
@@ -604,8 +603,8 @@ def swelling_ratio(volumes, reference) -> np.ndarray:
     """
     v = np.asarray(volumes, dtype=float)
     ref = np.asarray(reference, dtype=float)
-    _require(bool(np.all(ref > 0)), "reference volumes must be > 0")
-    _require(bool(np.all(v >= 0)), "volumes must be >= 0")
+    require(bool(np.all(ref > 0)), "reference volumes must be > 0")
+    require(bool(np.all(v >= 0)), "volumes must be >= 0")
     return np.cbrt(v / ref)
 
 
@@ -781,12 +780,12 @@ def walk_metrics(
     t = _times(times)
     r = _positions(positions, layout, t.size)
     intervals = as_step_intervals(steps)
-    _require((on_bottom is None) == (on_top is None), "give both on_bottom and on_top, or neither")
-    _require(
+    require((on_bottom is None) == (on_top is None), "give both on_bottom and on_top, or neither")
+    require(
         seconds_per_tau0 is None or (math.isfinite(seconds_per_tau0) and seconds_per_tau0 > 0),
         f"seconds_per_tau0 = {seconds_per_tau0!r} must be a positive number of seconds",
     )
-    _require(
+    require(
         math.isfinite(microns_per_unit) and microns_per_unit > 0,
         f"microns_per_unit = {microns_per_unit!r} must be a positive length in µm",
     )

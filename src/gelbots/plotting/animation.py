@@ -17,12 +17,12 @@ import numpy as np
 from PIL import Image
 
 import gelbots.plotting  # noqa: F401  (Agg backend)
-from gelbots.analysis import GelLayout, as_step_intervals, bot_centroid
-from gelbots.errors import GelbotsInputError
+from gelbots.analysis import GelLayout, as_step_intervals, bot_centroid, require
 from gelbots.io.atomic import atomic_path
 from gelbots.plotting.walk import (
     SideSnapshot,
     SideViewFrame,
+    check_series,
     draw_side_view,
     face_colors,
     side_view_columns,
@@ -37,11 +37,6 @@ from matplotlib.figure import Figure  # isort: skip
 MAX_FRAMES = 200
 _MACRO_BLOCK = 16  # H.264 wants frame sizes divisible by 16 (no rescaling by ffmpeg)
 _SUFFIXES = (".gif", ".mp4")
-
-
-def _require(ok: bool, message: str) -> None:
-    if not ok:
-        raise GelbotsInputError(message)
 
 
 def subsample(n_frames: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -59,8 +54,8 @@ def subsample(n_frames: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
     ndarray of int
         Increasing indices, first 0 and last ``n_frames - 1``.
     """
-    _require(n_frames >= 1, "no frames to animate")
-    _require(max_frames >= 2, f"max_frames = {max_frames} must be >= 2")
+    require(n_frames >= 1, "no frames to animate")
+    require(max_frames >= 2, f"max_frames = {max_frames} must be >= 2")
     if n_frames <= max_frames:
         return np.arange(n_frames)
     return np.unique(np.round(np.linspace(0, n_frames - 1, max_frames)).astype(int))
@@ -101,19 +96,8 @@ def animation_snapshots(
     list of SideSnapshot
     """
     t = np.asarray(times, dtype=float)
-    r = np.asarray(positions, dtype=float)
-    _require(t.ndim == 1 and t.size > 0, f"times must have shape (F,), F >= 1; got {t.shape}")
-    _require(
-        r.ndim == 5 and r.shape[0] == t.size,
-        f"positions must have shape (F, 3, X, Y, Z) with F = {t.size}; got {r.shape}",
-    )
-    if shading is not None:
-        shading = np.asarray(shading, dtype=float)
-        _require(
-            shading.shape == (t.size, *layout.shape),
-            f"shading must have shape (F, Nx, Ny, Nz) = {(t.size, *layout.shape)}; "
-            f"got {shading.shape}",
-        )
+    require(t.ndim == 1 and t.size > 0, f"times must have shape (F,), F >= 1; got {t.shape}")
+    r, shading = check_series(positions, layout, t.size, shading)
     intervals = as_step_intervals(steps)
     starts = np.array([s.t_start for s in intervals])
     out = []
@@ -190,9 +174,9 @@ def render_frames(
     ndarray of uint8, shape (H, W, 3)
         The same (H, W) for every frame, both multiples of 16.
     """
-    _require(len(snapshots) > 0, "no frames to animate")
+    require(len(snapshots) > 0, "no frames to animate")
     layout = snapshots[0].layout
-    _require(
+    require(
         all(s.layout.shape == layout.shape for s in snapshots),
         "all snapshots of an animation must have the same gel layout",
     )
@@ -277,8 +261,8 @@ def write_animation(
     """
     path = Path(path)
     suffix = path.suffix.lower()
-    _require(suffix in _SUFFIXES, f"animation path {path} must end in .gif or .mp4")
-    _require(fps > 0, f"fps = {fps!r} must be > 0")
+    require(suffix in _SUFFIXES, f"animation path {path} must end in .gif or .mp4")
+    require(fps > 0, f"fps = {fps!r} must be > 0")
     chosen = [snapshots[i] for i in subsample(len(snapshots), max_frames)]
     images = render_frames(
         chosen, width_px, seconds_per_tau0=seconds_per_tau0, vmin=vmin, vmax=vmax

@@ -18,7 +18,7 @@ import matplotlib
 import numpy as np
 
 import gelbots.plotting  # noqa: F401  (Agg backend)
-from gelbots.errors import GelbotsInputError
+from gelbots.analysis import require
 from gelbots.plotting.walk import block_color, save_figure
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # isort: skip
@@ -38,11 +38,6 @@ _FACE_CORNERS = {
     (2, 1): ((0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)),  # z+
 }
 _AXIS_SHADE = (0.82, 0.68, 1.0)  # brightness of faces normal to x, y, z
-
-
-def _require(ok: bool, message: str) -> None:
-    if not ok:
-        raise GelbotsInputError(message)
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,16 +63,16 @@ class Gel3DPanel:
 
     def __post_init__(self) -> None:
         mask = np.asarray(self.mask)
-        _require(
+        require(
             mask.ndim == 3 and mask.dtype == bool,
             f"mask must be a bool array (Nx, Ny, Nz); got {mask.dtype} {mask.shape}",
         )
-        _require(bool(mask.any()), f"panel {self.title!r}: mask has no active element")
+        require(bool(mask.any()), f"panel {self.title!r}: mask has no active element")
         r = np.asarray(self.positions, dtype=float)
         expected = (3, *(n + 1 for n in mask.shape))
-        _require(r.shape == expected, f"positions must have shape {expected}; got {r.shape}")
+        require(r.shape == expected, f"positions must have shape {expected}; got {r.shape}")
         values = np.asarray(self.values, dtype=float)
-        _require(
+        require(
             values.shape == mask.shape,
             f"values must have the element shape {mask.shape}; got {values.shape}",
         )
@@ -145,7 +140,7 @@ def _color_scale(panels, categories, cmap, vmin, vmax):
     """Colormap and norm shared by all panels (discrete block colours for categories)."""
     values = np.concatenate([p.values[p.mask] for p in panels])
     if categories:
-        _require(
+        require(
             bool(np.all((values == np.round(values)) & (values >= 0) & (values < len(categories)))),
             f"with categories {list(categories)} the values must be integers in "
             f"[0, {len(categories) - 1}]",
@@ -157,7 +152,7 @@ def _color_scale(panels, categories, cmap, vmin, vmax):
     high = float(np.max(values)) if vmax is None else vmax
     if high <= low:
         high = low + 1.0
-    _require(cmap in matplotlib.colormaps, f"cmap = {cmap!r} is not a matplotlib colormap")
+    require(cmap in matplotlib.colormaps, f"cmap = {cmap!r} is not a matplotlib colormap")
     return matplotlib.colormaps[cmap], Normalize(low, high)
 
 
@@ -195,7 +190,7 @@ def gel_3d_figure(
     -------
     matplotlib.figure.Figure
     """
-    _require(len(panels) > 0, "no panels to draw")
+    require(len(panels) > 0, "no panels to draw")
     colormap, norm = _color_scale(panels, categories, cmap, vmin, vmax)
     faces = [face_polygons(p.positions, p.mask) for p in panels]
     points = np.concatenate([polygons.reshape(-1, 3) for polygons, _, _ in faces])

@@ -26,9 +26,9 @@ from gelbots.analysis import (
     as_step_intervals,
     bot_centroid,
     cycles,
+    require,
     step_frames,
 )
-from gelbots.errors import GelbotsInputError
 from gelbots.io.atomic import atomic_path
 
 from matplotlib.axes import Axes  # isort: skip
@@ -49,9 +49,35 @@ _PLAIN_SHADE = 0.85  # block colour strength without a shading field
 _SHADE_RANGE = (0.25, 1.0)  # colour strength for field values vmin .. vmax
 
 
-def _require(ok: bool, message: str) -> None:
-    if not ok:
-        raise GelbotsInputError(message)
+def check_series(positions, layout: GelLayout, n_frames: int, shading=None):
+    """A series' node positions and optional shading field as float arrays, checked.
+
+    Parameters
+    ----------
+    positions : array, shape (F, 3, X, Y, Z)
+        Node positions per frame, Δ0.
+    layout : GelLayout
+    n_frames : int
+        F, the number of frames.
+    shading : array, shape (F, Nx, Ny, Nz), optional
+
+    Returns
+    -------
+    positions, shading : ndarray (shading None when not given)
+    """
+    r = np.asarray(positions, dtype=float)
+    require(
+        r.ndim == 5 and r.shape[0] == n_frames,
+        f"positions must have shape (F, 3, X, Y, Z) with F = {n_frames}; got {r.shape}",
+    )
+    if shading is not None:
+        shading = np.asarray(shading, dtype=float)
+        require(
+            shading.shape == (n_frames, *layout.shape),
+            f"shading must have shape (F, Nx, Ny, Nz) = {(n_frames, *layout.shape)}; "
+            f"got {shading.shape}",
+        )
+    return r, shading
 
 
 def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
@@ -71,7 +97,7 @@ def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
     """
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower()
-    _require(fmt in ("png", "pdf", "svg"), f"figure path {path} must end in .png, .pdf or .svg")
+    require(fmt in ("png", "pdf", "svg"), f"figure path {path} must end in .png, .pdf or .svg")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=fmt)
     return path
@@ -123,8 +149,8 @@ class WalkRun:
     def __post_init__(self) -> None:
         t = np.asarray(self.times, dtype=float)
         x = np.asarray(self.centroid_x, dtype=float)
-        _require(t.ndim == 1 and t.size > 0, f"run {self.label!r}: times must be (F,), F >= 1")
-        _require(
+        require(t.ndim == 1 and t.size > 0, f"run {self.label!r}: times must be (F,), F >= 1")
+        require(
             x.shape == t.shape,
             f"run {self.label!r}: centroid_x shape {x.shape} must equal times shape {t.shape}",
         )
@@ -210,7 +236,7 @@ def walk_figure(
     -------
     matplotlib.figure.Figure
     """
-    _require(len(runs) > 0, "no runs to plot")
+    require(len(runs) > 0, "no runs to plot")
     fig = _new_figure(9.0, 4.9)
     ax = fig.add_subplot(1, 1, 1)
     t_min = min(float(run.times[0]) for run in runs)
@@ -266,15 +292,15 @@ def plot_walk(path: str | os.PathLike, runs: Sequence[WalkRun], **options) -> Pa
 
 def _stride_runs(runs) -> list[tuple[str, np.ndarray]]:
     items = list(runs.items()) if isinstance(runs, Mapping) else list(runs)
-    _require(len(items) > 0, "no runs to plot")
+    require(len(items) > 0, "no runs to plot")
     out = []
     for entry in items:
-        _require(len(entry) == 2, f"each run must be (label, strides); got {entry!r}")
+        require(len(entry) == 2, f"each run must be (label, strides); got {entry!r}")
         label, strides = entry
         s = np.asarray(strides, dtype=float)
-        _require(s.ndim == 1, f"run {label!r}: strides must have shape (C,); got {s.shape}")
+        require(s.ndim == 1, f"run {label!r}: strides must have shape (C,); got {s.shape}")
         out.append((str(label), s))
-    _require(any(s.size for _, s in out), "no run has a completed cycle")
+    require(any(s.size for _, s in out), "no run has a completed cycle")
     return out
 
 
@@ -394,12 +420,12 @@ class SideSnapshot:
     def __post_init__(self) -> None:
         r = np.asarray(self.positions, dtype=float)
         expected = (3, *self.layout.node_shape)
-        _require(r.shape == expected, f"positions must have shape {expected}; got {r.shape}")
-        _require(bool(np.all(np.isfinite(r))), "positions must be finite")
+        require(r.shape == expected, f"positions must have shape {expected}; got {r.shape}")
+        require(bool(np.all(np.isfinite(r))), "positions must be finite")
         object.__setattr__(self, "positions", r)
         if self.shading is not None:
             f = np.asarray(self.shading, dtype=float)
-            _require(
+            require(
                 f.shape == self.layout.shape,
                 f"shading must have the element shape {self.layout.shape}; got {f.shape}",
             )
@@ -515,7 +541,7 @@ class SideViewFrame:
 
 def side_view_frame(snapshots: Sequence[SideSnapshot], margin: float = 1.0) -> SideViewFrame:
     """Axis ranges that hold every snapshot (gel and plates) with a margin, Δ0."""
-    _require(len(snapshots) > 0, "no snapshots")
+    require(len(snapshots) > 0, "no snapshots")
     xs = [s.positions[0][_node_mask(s.layout)] for s in snapshots]
     zs = [s.positions[2][_node_mask(s.layout)] for s in snapshots]
     plates = [z for s in snapshots for z in (s.bottom_z, s.top_z) if z is not None]
@@ -610,7 +636,7 @@ def gait_figure(
         each column's first snapshot, the triangle the current centroid x.
     """
     runs = dict(snapshots) if isinstance(snapshots, Mapping) else {"": list(snapshots)}
-    _require(len(runs) > 0 and all(len(s) > 0 for s in runs.values()), "no snapshots to draw")
+    require(len(runs) > 0 and all(len(s) > 0 for s in runs.values()), "no snapshots to draw")
     frame = side_view_frame([s for column in runs.values() for s in column])
     x_span = frame.x_range[1] - frame.x_range[0]
     z_span = frame.z_range[1] - frame.z_range[0]
@@ -703,21 +729,10 @@ def gait_snapshots(
         One per selected step, in time order.
     """
     intervals = as_step_intervals(steps)
-    r = np.asarray(positions, dtype=float)
-    _require(
-        r.ndim == 5 and r.shape[0] == np.size(times),
-        f"positions must have shape (F, 3, X, Y, Z) with F = {np.size(times)}; got {r.shape}",
-    )
-    if shading is not None:
-        shading = np.asarray(shading, dtype=float)
-        _require(
-            shading.shape == (r.shape[0], *layout.shape),
-            f"shading must have shape (F, Nx, Ny, Nz) = {(r.shape[0], *layout.shape)}; "
-            f"got {shading.shape}",
-        )
+    r, shading = check_series(positions, layout, np.size(times), shading)
     ends = step_frames(times, intervals)[:, 1]
     available = sorted({step.cycle for step in intervals if step.cycle >= 0})
-    _require(
+    require(
         not available or cycle in available,
         f"cycle = {cycle} is not in the protocol (cycles {available})",
     )
