@@ -29,11 +29,10 @@ import operator
 import numpy as np
 
 from gelbots.errors import GelbotsInputError
+from gelbots.physics._validate import require_choice
 from gelbots.physics._xp import array_namespace
 from gelbots.physics.langevin import inverse_langevin, langevin_derivative
-
-DENSITY_MODELS = ("saddle", "exact")
-CLOSURE_MODELS = ("gaussian", "exact")
+from gelbots.physics.material import CLOSURE_MODELS, DENSITY_MODELS
 
 # Largest relative extension x_n used by the steady state: p_U -> 1 there (MODEL.md §6.2).
 X_MAX = 1.0 - 1e-12
@@ -49,11 +48,6 @@ _LN2 = math.log(2.0)
 
 # ---------------------------------------------------------------------------------------------
 # Validation helpers (plain Python: model names and segment counts are static).
-
-
-def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise GelbotsInputError(f"{name} = {value!r} is not one of {', '.join(allowed)}")
 
 
 def _static_int(name: str, value, minimum: int, model: str) -> int:
@@ -224,7 +218,7 @@ def log_end_to_end_density(R, N, b=1.0, model="saddle"):
         ln(P_N(R)) with P_N in (length unit)^-3 (b^-3 for b = 1), broadcast shape; -inf for
         R >= N b.
     """
-    _check_choice("density_model", model, DENSITY_MODELS)
+    require_choice("density_model", model, DENSITY_MODELS)
     xp = array_namespace(R, N, b)
     if model == "exact":
         return _log_density_exact(R, _static_int("N", N, 3, "exact"), b, xp)
@@ -282,7 +276,7 @@ def loop_closure_density(l, model="gaussian"):
     array or float
         b^3 P_l(0) (P_l(0) in b^-3), shape of ``l``.
     """
-    _check_choice("closure_model", model, CLOSURE_MODELS)
+    require_choice("closure_model", model, CLOSURE_MODELS)
     xp = array_namespace(l)
     value = _log_loop_closure(l, model, xp)
     return math.exp(value) if model == "exact" else xp.exp(value)
@@ -327,8 +321,8 @@ def contact_probability(R, n, l, b=1.0, density_model="saddle", closure_model="g
     array
         b^3 P_c, broadcast shape; 0 for R >= n b.
     """
-    _check_choice("density_model", density_model, DENSITY_MODELS)
-    _check_choice("closure_model", closure_model, CLOSURE_MODELS)
+    require_choice("density_model", density_model, DENSITY_MODELS)
+    require_choice("closure_model", closure_model, CLOSURE_MODELS)
     xp = array_namespace(R, n, l, b)
     log_pc = _log_contact(R, n, l, b, density_model, closure_model, xp)
     return xp.exp(log_pc)
@@ -399,8 +393,8 @@ def _log_rate_ratio(lam_bar, n, l, gamma_over_b, kappa, density_model, closure_m
     ``extra`` are further inputs of the caller that choose the array namespace.
     Returns (z, log_kr, l_is_zero, xp).
     """
-    _check_choice("density_model", density_model, DENSITY_MODELS)
-    _check_choice("closure_model", closure_model, CLOSURE_MODELS)
+    require_choice("density_model", density_model, DENSITY_MODELS)
+    require_choice("closure_model", closure_model, CLOSURE_MODELS)
     xp = array_namespace(lam_bar, n, l, gamma_over_b, kappa, *extra)
     lam = xp.asarray(lam_bar, dtype=float)
     if density_model == "exact":

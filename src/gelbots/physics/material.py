@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import Literal
 
-from gelbots.errors import GelbotsInputError
+from gelbots.physics._validate import require, require_choice
 
 StrandModel = Literal["shared-end-to-end", "report-literal"]
 DensityModel = Literal["saddle", "exact"]
@@ -69,26 +69,26 @@ class GelMaterial:
     chi1: float = 0.518
 
     def __post_init__(self) -> None:
-        _require(0.0 < self.phi0 < 1.0, "phi0", self.phi0, "must be in (0, 1)")
-        _require(self.c0 > 0.0 and math.isfinite(self.c0), "c0", self.c0, "must be > 0")
-        _require(self.n > 0.0, "n", self.n, "must be > 0 (math.inf for neo-Hookean strands)")
-        _require(self.l >= 0.0 and math.isfinite(self.l), "l", self.l, "must be >= 0")
-        _require(
+        require(0.0 < self.phi0 < 1.0, "phi0", self.phi0, "must be in (0, 1)")
+        require(self.c0 > 0.0 and math.isfinite(self.c0), "c0", self.c0, "must be > 0")
+        require(self.n > 0.0, "n", self.n, "must be > 0 (math.inf for neo-Hookean strands)")
+        require(self.l >= 0.0 and math.isfinite(self.l), "l", self.l, "must be >= 0")
+        require(
             0.0 <= self.loop_fraction <= 1.0,
             "loop_fraction",
             self.loop_fraction,
             "must be in [0, 1]",
         )
         if self.n_plain is not None:
-            _require(self.n_plain > 0.0, "n_plain", self.n_plain, "must be > 0")
-        _require(self.gamma_over_b > 0.0, "gamma_over_b", self.gamma_over_b, "must be > 0")
-        _require(self.kappa > 0.0, "kappa", self.kappa, "must be > 0")
-        _require(math.isfinite(self.chi1), "chi1", self.chi1, "must be finite")
-        _require_choice("strand_model", self.strand_model, STRAND_MODELS)
-        _require_choice("density_model", self.density_model, DENSITY_MODELS)
-        _require_choice("closure_model", self.closure_model, CLOSURE_MODELS)
+            require(self.n_plain > 0.0, "n_plain", self.n_plain, "must be > 0")
+        require(self.gamma_over_b > 0.0, "gamma_over_b", self.gamma_over_b, "must be > 0")
+        require(self.kappa > 0.0, "kappa", self.kappa, "must be > 0")
+        require(math.isfinite(self.chi1), "chi1", self.chi1, "must be finite")
+        require_choice("strand_model", self.strand_model, STRAND_MODELS)
+        require_choice("density_model", self.density_model, DENSITY_MODELS)
+        require_choice("closure_model", self.closure_model, CLOSURE_MODELS)
         if self.l > 0:
-            _require(
+            require(
                 math.isfinite(self.n), "n", self.n, "must be finite when l > 0 (loops need FJC)"
             )
 
@@ -105,13 +105,3 @@ class GelMaterial:
     def with_(self, **changes) -> GelMaterial:
         """A copy with some parameters changed (validated again)."""
         return replace(self, **changes)
-
-
-def _require(ok: bool, name: str, value, rule: str) -> None:
-    if not ok:
-        raise GelbotsInputError(f"{name} = {value!r} {rule}")
-
-
-def _require_choice(name: str, value, allowed) -> None:
-    if value not in allowed:
-        raise GelbotsInputError(f"{name} = {value!r} is not one of {', '.join(allowed)}")
