@@ -541,12 +541,6 @@ class PhaseRecord:
     at_rest: bool
 
 
-def _emit(world: World, state: State, sinks) -> None:
-    observables = engine.observe(world, state)
-    for sink in sinks:
-        sink(float(state.t), state, observables)
-
-
 def advance(
     world: World,
     state: State,
@@ -601,8 +595,7 @@ def advance(
             state = engine.simulate(world, state, target, numerics)
         else:
             state, at_rest = engine.run_until_rest(world, state, rest_speed, target, numerics)
-        if sinks:
-            _emit(world, state, sinks)
+        engine._emit(world, state, sinks)  # observe and call the sinks (none: nothing)
     return state, at_rest, False
 
 
