@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 import gelbots  # noqa: F401  (float64)
+from gelbots.driver import step_schedule
 from gelbots.errors import GelbotsInputError
 from gelbots.protocol import (
     INITIAL,
     Protocol,
     ProtocolStep,
-    region_temperatures_at,
-    temperature_table,
+    temperature_schedule,
     walking_gait,
 )
 
@@ -23,6 +23,10 @@ GAIT_CYCLE = [(15, 15, 30), (15, 15, 15), (30, 15, 15), (30, 30, 15), (15, 30, 1
 
 def targets(protocol):
     return [plan.temperatures for plan in protocol.step_plans()]
+
+
+def region_temperatures_at(t, schedule):
+    return schedule.region_temperatures(t)
 
 
 def test_gait_follows_the_report_table_and_repeats():
@@ -99,10 +103,11 @@ def test_mirrored_rejects_bad_swaps():
 
 def test_table_times_and_temperatures_inside_each_step():
     gait = walking_gait(cycles=2, step_time=10.0)
-    table = temperature_table(gait)
+    table = temperature_schedule(gait)
     rows = GAIT_START + 2 * GAIT_CYCLE
-    np.testing.assert_allclose(np.asarray(table.start_times), 10.0 * np.arange(len(rows)))
-    assert float(table.end_time) == 10.0 * len(rows) and table.regions == ("L", "M", "R")
+    np.testing.assert_allclose(np.asarray(table.times), 10.0 * np.arange(len(rows)))
+    assert sum(p.max_duration for p in gait.step_plans()) == 10.0 * len(rows)
+    assert table.region_names == ("L", "M", "R")
     for k, row in enumerate(rows):
         for t in (10.0 * k, 10.0 * k + 3.0, 10.0 * k + 9.99):
             np.testing.assert_allclose(np.asarray(region_temperatures_at(t, table)), row)
@@ -112,7 +117,7 @@ def test_table_times_and_temperatures_inside_each_step():
 
 def test_ramps_are_linear_and_jit_vmap_agree():
     gait = walking_gait(cycles=1, step_time=10.0, ramp=4.0)
-    table = temperature_table(gait)
+    table = temperature_schedule(gait)
     at = jax.jit(region_temperatures_at)
     # step 1 (cool L) starts at t = 10: L goes 30 -> 15 over 4 tau0, M and R stay 30
     for dt, t_l in ((0.0, 30.0), (1.0, 26.25), (2.0, 22.5), (4.0, 15.0), (7.0, 15.0)):
@@ -129,7 +134,7 @@ def test_ramps_are_linear_and_jit_vmap_agree():
 def test_until_rest_steps_give_plans_and_one_step_tables():
     gait = walking_gait(cycles=1, step_time=80.0, until_rest=True, speed_tol=1e-5, ramp=2.0)
     with pytest.raises(GelbotsInputError, match=r"initial step 0 \('equilibrate'\).*until rest"):
-        temperature_table(gait)
+        temperature_schedule(gait)
     plans = list(gait.step_plans())
     assert all(p.until_rest and p.speed_tol == 1e-5 and p.max_duration == 80.0 for p in plans)
     traces = []
@@ -140,13 +145,13 @@ def test_until_rest_steps_give_plans_and_one_step_tables():
         return region_temperatures_at(t, table)
 
     cool_m = plans[2]  # L cold already; M 30 -> 15 over 2 tau0 from t = 100
-    table = cool_m.table(start_time=100.0)
-    assert float(table.end_time) == 180.0
+    table = step_schedule(cool_m, 100.0)
+    assert 100.0 + cool_m.max_duration == 180.0
     np.testing.assert_allclose(np.asarray(temperature(99.0, table)), [15.0, 30.0, 30.0])
     np.testing.assert_allclose(np.asarray(temperature(101.0, table)), [15.0, 22.5, 30.0])
     np.testing.assert_allclose(np.asarray(temperature(150.0, table)), [15.0, 15.0, 30.0])
     np.testing.assert_allclose(
-        np.asarray(temperature(7.0, plans[3].table(6.0))), [15.0, 15.0, 22.5]
+        np.asarray(temperature(7.0, step_schedule(plans[3], 6.0))), [15.0, 15.0, 22.5]
     )
     assert len(traces) == 1  # every step's table has the same structure: one compilation
 
@@ -162,8 +167,21 @@ def test_unnamed_regions_keep_their_temperature():
         cycles=2,
     )
     assert targets(protocol) == [(20, 21, 22), (40, 21, 22), (40, 21, 5), (40, 21, 5), (40, 21, 5)]
-    table = temperature_table(protocol)
-    np.testing.assert_allclose(np.asarray(table.start_times), [0.0, 1.0, 2.0, 4.0, 5.0])
+    table = temperature_schedule(protocol)
+    np.testing.assert_allclose(np.asarray(table.times), [0.0, 1.0, 2.0, 4.0, 5.0])
+
+
+def test_one_schedule_needs_one_ramp_time():
+    protocol = Protocol(
+        regions=("a",),
+        initial=[ProtocolStep("start", {"a": 20}, duration=5.0)],
+        cycle=[
+            ProtocolStep("up", {"a": 30}, duration=5.0, ramp=1.0),
+            ProtocolStep("down", {"a": 20}, duration=5.0, ramp=2.0),
+        ],
+    )
+    with pytest.raises(GelbotsInputError, match="one ramp time"):
+        temperature_schedule(protocol)
 
 
 def test_cycle_only_protocol():

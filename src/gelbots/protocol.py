@@ -5,11 +5,12 @@ Each :class:`ProtocolStep` sets the temperature of some regions (the others keep
 fixed time or until the gel comes to rest, optionally with a linear ramp from the previous
 temperatures. Two ways to run one:
 
-* all steps of fixed duration: :func:`temperature_table` gives a :class:`TemperatureTable`
-  (a JAX pytree) and :func:`region_temperatures_at` evaluates T_region(t) inside a jitted loop;
-* with until-rest steps: a Python driver walks :meth:`Protocol.step_plans`, runs each
-  :class:`StepPlan` with its own one-step table (:meth:`StepPlan.table`) and stops it at rest
-  (after the ramp) or at its cap.
+* all steps of fixed duration (and one ramp time): :func:`temperature_schedule` gives the whole
+  protocol as one :class:`gelbots.schedule.TemperatureSchedule` (a JAX pytree, T_region(t) by
+  :meth:`~gelbots.schedule.TemperatureSchedule.region_temperatures` inside jitted code);
+* with until-rest steps: :func:`gelbots.driver.drive_protocol` walks
+  :meth:`Protocol.step_plans`, runs each :class:`StepPlan` with its own one-step schedule
+  (:func:`gelbots.driver.step_schedule`) and stops it at rest (after the ramp) or at its cap.
 
 Units: temperatures in °C, times in τ0, speeds in Δ0/τ0.
 """
@@ -19,14 +20,11 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from functools import partial
 from numbers import Real
 from types import MappingProxyType
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
-
+from gelbots import schedule
 from gelbots.errors import GelbotsInputError
 
 INITIAL = -1  # cycle index of the initial (non-repeated) steps
@@ -114,67 +112,6 @@ class ScheduledStep(NamedTuple):
     step: ProtocolStep
 
 
-@partial(
-    jax.tree_util.register_dataclass,
-    data_fields=["start_times", "temperatures", "ramps", "initial", "end_time"],
-    meta_fields=["regions"],
-)
-@dataclass(frozen=True, eq=False)
-class TemperatureTable:
-    """Piecewise temperature schedule for jitted code (a JAX pytree).
-
-    Step k starts at ``start_times[k]`` and ramps linearly over ``ramps[k]`` from the targets
-    of step k − 1 (``initial`` for k = 0) to ``temperatures[k]``, then holds them.
-
-    Attributes
-    ----------
-    start_times : array (K,)
-        Start time of each step, τ0, non-decreasing.
-    temperatures : array (K, n_regions)
-        Target temperatures, °C; columns in the order of ``regions``.
-    ramps : array (K,)
-        Ramp durations, τ0.
-    initial : array (n_regions,)
-        Temperatures before the first step's ramp, °C.
-    end_time : scalar
-        End of the last step, τ0.
-    regions : tuple of str
-        Region names (static).
-    """
-
-    start_times: jax.Array
-    temperatures: jax.Array
-    ramps: jax.Array
-    initial: jax.Array
-    end_time: jax.Array
-    regions: tuple[str, ...]
-
-
-@jax.jit
-def region_temperatures_at(t, table: TemperatureTable):
-    """Temperature of every region at time t (pure jnp, jit- and vmap-able).
-
-    Parameters
-    ----------
-    t : scalar
-        Time, τ0. Before the first step: ``table.initial``; after the end: the last targets.
-    table : TemperatureTable
-        The schedule.
-
-    Returns
-    -------
-    array (n_regions,)
-        Temperatures, °C.
-    """
-    k = jnp.clip(jnp.searchsorted(table.start_times, t, side="right") - 1, 0, None)
-    previous = jnp.where(k > 0, table.temperatures[jnp.maximum(k - 1, 0)], table.initial)
-    ramp = table.ramps[k]
-    elapsed = t - table.start_times[k]
-    ramped = jnp.clip(elapsed / jnp.where(ramp > 0.0, ramp, 1.0), 0.0, 1.0)
-    fraction = jnp.where(ramp > 0.0, ramped, jnp.where(elapsed >= 0.0, 1.0, 0.0))
-    return previous + fraction * (table.temperatures[k] - previous)
-
-
 @dataclass(frozen=True)
 class StepPlan:
     """A step with its temperatures resolved, for a driver that runs one step at a time.
@@ -209,18 +146,6 @@ class StepPlan:
     max_duration: float
     until_rest: bool
     speed_tol: float | None
-
-    def table(self, start_time: float = 0.0) -> TemperatureTable:
-        """One-step table of this step started at ``start_time`` (τ0); same shapes for every
-        step, so a jitted chunk runner compiles once."""
-        return _make_table(
-            self.regions,
-            [start_time],
-            [self.temperatures],
-            [self.ramp],
-            self.start_temperatures,
-            start_time + self.max_duration,
-        )
 
 
 @dataclass(frozen=True)
@@ -368,18 +293,21 @@ class Protocol:
             )
 
 
-def temperature_table(protocol: Protocol) -> TemperatureTable:
-    """The whole schedule of a fixed-duration protocol as a :class:`TemperatureTable`.
+def temperature_schedule(protocol: Protocol) -> schedule.TemperatureSchedule:
+    """The whole schedule of a fixed-duration protocol as one temperature schedule.
 
     Parameters
     ----------
     protocol : Protocol
-        Every step must have a fixed duration.
+        Every step must have a fixed duration, and every step after the first the same ramp
+        (a :class:`~gelbots.schedule.TemperatureSchedule` has one ramp time).
 
     Returns
     -------
-    TemperatureTable
-        K = number of scheduled steps; the first step starts at t = 0.
+    TemperatureSchedule
+        One row per scheduled step (``times`` = step starts, the first at t = 0; ``values`` =
+        the targets, columns named by ``protocol.regions``), ramping from the previous step's
+        targets; before t = 0 and after the end, the first and the last targets.
     """
     plans = list(protocol.step_plans())
     for plan in plans:
@@ -389,15 +317,18 @@ def temperature_table(protocol: Protocol) -> TemperatureTable:
                 f"{where} step {plan.index} ({plan.name!r}) runs until rest: a fixed table "
                 "needs fixed durations; run it step by step with Protocol.step_plans()"
             )
+    ramps = sorted({plan.ramp for plan in plans[1:]})
+    if len(ramps) > 1:
+        raise GelbotsInputError(
+            f"the steps ramp over {ramps} τ0: one schedule has one ramp time; run the steps "
+            "one by one with Protocol.step_plans() (gelbots.driver.drive_protocol)"
+        )
     durations = [plan.max_duration for plan in plans]
-    starts = [sum(durations[:k]) for k in range(len(plans))]
-    return _make_table(
-        protocol.regions,
-        starts,
+    return schedule.piecewise(
+        [sum(durations[:k]) for k in range(len(plans))],
         [plan.temperatures for plan in plans],
-        [plan.ramp for plan in plans],
-        plans[0].start_temperatures,
-        sum(durations),
+        ramp=ramps[0] if ramps else 0.0,
+        region_names=protocol.regions,
     )
 
 
@@ -473,17 +404,6 @@ def walking_gait(
             switch("heat", "R"),
         ),
         cycles=cycles,
-    )
-
-
-def _make_table(regions, starts, temperatures, ramps, initial, end_time) -> TemperatureTable:
-    return TemperatureTable(
-        start_times=jnp.asarray(starts, dtype=jnp.float64),
-        temperatures=jnp.asarray(temperatures, dtype=jnp.float64),
-        ramps=jnp.asarray(ramps, dtype=jnp.float64),
-        initial=jnp.asarray(initial, dtype=jnp.float64),
-        end_time=jnp.asarray(end_time, dtype=jnp.float64),
-        regions=tuple(regions),
     )
 
 
