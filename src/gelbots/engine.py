@@ -46,16 +46,18 @@ from gelbots.lattice import World
 
 P_U_MODES = ("steady", "kinetic")
 FORCE_PATHS = ("analytic", "autodiff")
+INTEGRATORS = ("explicit", "implicit", "auto")
 PHI_LIMIT = 0.99
 
 # Failure codes of a rejected trial step.
-OK, NON_FINITE, INVERTED, DENSE, OVERSTRETCHED, BAD_VELOCITY = 0, 1, 2, 3, 4, 5
+OK, NON_FINITE, INVERTED, DENSE, OVERSTRETCHED, BAD_VELOCITY, NO_CONVERGENCE = range(7)
 REASONS = {
     NON_FINITE: "non-finite element volume or invariant (NaN)",
     INVERTED: "inverted element (V <= 0)",
     DENSE: f"polymer fraction phi >= {PHI_LIMIT}",
     OVERSTRETCHED: "strand fully extended (x >= 1 - 1e-9)",
     BAD_VELOCITY: "non-finite node velocity (NaN or inf force)",
+    NO_CONVERGENCE: "implicit (Newton-Krylov) solve did not converge; at the worst node",
 }
 
 
@@ -88,6 +90,11 @@ class Numerics:
         Step attempts per compiled chunk (one host round trip per chunk).
     force_path : {"analytic", "autodiff"}
         Hand-written forces (fast) or -jax.grad of the energy (reference).
+    integrator : {"explicit", "implicit", "auto"}
+        Forward Euler (this module), backward Euler (:mod:`gelbots.implicit`), or the rule
+        of :func:`gelbots.implicit.choose_integrator`, applied once per run.
+    implicit : gelbots.implicit.ImplicitOptions or None
+        Settings of the implicit integrator (None: its defaults).
     """
 
     dt: float = 0.5
@@ -101,6 +108,8 @@ class Numerics:
     mobility: float = 1.0
     chunk_steps: int = 256
     force_path: str = "analytic"
+    integrator: str = "explicit"
+    implicit: object | None = None
 
     def __post_init__(self) -> None:
         checks = (
@@ -125,6 +134,10 @@ class Numerics:
         if self.force_path not in FORCE_PATHS:
             raise GelbotsInputError(
                 f"numerics.force_path = {self.force_path!r} is not one of {', '.join(FORCE_PATHS)}"
+            )
+        if self.integrator not in INTEGRATORS:
+            raise GelbotsInputError(
+                f"numerics.integrator = {self.integrator!r} is not one of {', '.join(INTEGRATORS)}"
             )
 
 
@@ -331,10 +344,7 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previ
         p = _unfolded_fraction(kinematics, gel, p_previous[g], dt, mode, numerics, model)
         response = frc.element_response(kinematics, gel, p, temperature, model)
         if numerics.force_path == "analytic":
-            corners = frc.corner_forces(kinematics, response)
-            keys = tuple(corners)
-            values = jax.lax.optimization_barrier(tuple(corners[k] for k in keys))
-            f = kin.assemble_corners(dict(zip(keys, values, strict=True)))
+            f = kin.assemble_corners(frc.spring_corner_forces(x, kinematics, response))
         else:
             f = frc.gel_forces_autodiff(x, gel, p, temperature, model)
         mask = gel.element_mask
@@ -388,6 +398,48 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previ
         fail_gel.astype(jnp.int32),
         fail_element.astype(jnp.int32),
     )
+
+
+def traced_numerics(numerics):
+    """Numerics as the compiled step sees them (values traced, code-shaping choices static).
+
+    Parameters
+    ----------
+    numerics : Numerics
+        (an already traced one is returned as is)
+    """
+    return _step_config(numerics)
+
+
+def evaluate(world: World, numerics, positions, p_previous, dt, t, mode: str | None = None):
+    """Steps 2-4 of MODEL.md §4.8 at given positions and time (jit-friendly; for other
+    integrators, :mod:`gelbots.implicit`, and batched runs, :mod:`gelbots.batch`).
+
+    Parameters
+    ----------
+    world : World
+    numerics : Numerics or its traced form (:func:`traced_numerics`)
+    positions : tuple of arrays (3, Nx+1, Ny+1, Nz+1)
+        Node positions per gel, Delta0 (the ``project`` hook is not applied).
+    p_previous : tuple of arrays (Nx, Ny, Nz)
+        Unfolded fraction at the start of the step (kinetic mode).
+    dt : scalar
+        Step that leads to ``positions``, tau0 (kinetic p_U update).
+    t : scalar
+        Time of ``positions``, tau0 (temperatures).
+    mode : {"steady", "kinetic"} or None
+        p_U mode (default: that of ``numerics``).
+
+    Returns
+    -------
+    evaluation
+        With ``velocities`` (tuple of (3, Nx+1, Ny+1, Nz+1), Delta0/tau0, constraints and
+        hooks applied), ``p_u`` (tuple of (Nx, Ny, Nz)), ``dt_stable`` (tau0), ``code``
+        (failure code, 0 = fine; :data:`REASONS`), ``fail_gel``, ``fail_element``.
+    """
+    config = _step_config(numerics)
+    mode = config.p_u_mode if mode is None else mode
+    return _evaluate(world, config, mode, positions, p_previous, dt, t)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -589,7 +641,9 @@ def _run_chunk(world: World, numerics: _StepConfig, state: State, t_end, max_ste
 def run_chunk(world: World, state: State, t_end: float, numerics: Numerics = Numerics()) -> State:
     """Up to ``numerics.chunk_steps`` step attempts toward ``t_end`` in one compiled call.
 
-    Stops early at ``t_end`` or on failure (``state.status == 1``); no Python runs per step.
+    The attempts are forward Euler (:func:`step`) or, with ``numerics.integrator`` "implicit"
+    (or "auto" choosing it for the interval to ``t_end``), backward Euler
+    (:func:`gelbots.implicit.run_chunk`). Stops early at ``t_end`` or on failure (``state.status == 1``); no Python runs per step.
 
     Parameters
     ----------
@@ -603,8 +657,24 @@ def run_chunk(world: World, state: State, t_end: float, numerics: Numerics = Num
     -------
     State
     """
+    numerics = _resolve_integrator(numerics, state, float(t_end) - float(state.t))
+    if numerics.integrator == "implicit":
+        from gelbots import implicit  # imported here: implicit builds on this module
+
+        return implicit.run_chunk(world, state, t_end, numerics)
     t_end = jnp.asarray(float(t_end), dtype=jnp.float64)
     return _run_chunk(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
+
+
+def _resolve_integrator(numerics: Numerics, state: State, scale: float) -> Numerics:
+    """``integrator = "auto"`` replaced by the choice of
+    :func:`gelbots.implicit.choose_integrator` for a requested time scale (tau0)."""
+    if numerics.integrator != "auto":
+        return numerics
+    from gelbots import implicit
+
+    choice = implicit.choose_integrator(numerics, float(state.dt_stable), scale)
+    return replace(numerics, integrator=choice)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -771,6 +841,7 @@ def _drive(world, state, t_end, numerics, sinks, observe_every, stop):
         raise GelbotsInputError(f"observe_every = {observe_every!r} must be > 0")
     sinks = _as_sinks(sinks)
     t_start = float(state.t)
+    numerics = _resolve_integrator(numerics, state, observe_every or t_end - t_start)
     k = 1
     while float(state.t) < t_end and not stop(state):
         target = t_end
@@ -898,11 +969,13 @@ def stable_time_step(state: State) -> float:
 
 __all__ = [
     "FORCE_PATHS",
+    "INTEGRATORS",
     "P_U_MODES",
     "REASONS",
     "Numerics",
     "State",
     "StepFailure",
+    "evaluate",
     "init_state",
     "max_node_speed",
     "mobility",
@@ -913,4 +986,5 @@ __all__ = [
     "stable_time_step",
     "step",
     "total_free_energy",
+    "traced_numerics",
 ]
