@@ -344,7 +344,7 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previ
         p = _unfolded_fraction(kinematics, gel, p_previous[g], dt, mode, numerics, model)
         response = frc.element_response(kinematics, gel, p, temperature, model)
         if numerics.force_path == "analytic":
-            f = kin.assemble_corners(frc.spring_corner_forces(x, kinematics, response))
+            f = kin.assemble_corners(frc.corner_forces(x, kinematics, response))
         else:
             f = frc.gel_forces_autodiff(x, gel, p, temperature, model)
         mask = gel.element_mask

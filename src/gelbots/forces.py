@@ -38,8 +38,10 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from gelbots import kinematics as kin
+from gelbots import tables
 from gelbots.physics.chains import unfolded_fraction_steady, unfolded_fraction_update
 from gelbots.physics.flory_huggins import (
     mixing_free_energy,
@@ -73,6 +75,11 @@ class ElasticModel:
         next to looped ones (f_L < 1); absent populations are not computed.
     exact_segments : tuple (n, l) or None
         Integer (n, l) of the looped strands for the "exact" chain models.
+    loop_materials : tuple of (n, l, gamma_over_b, kappa)
+        The distinct loop materials, in the order of their p_U tables.
+    use_tables : bool
+        Steady p_U and zeta from the interpolation tables of :mod:`gelbots.tables` (fast,
+        about 1e-12 accurate) instead of the direct evaluation.
     """
 
     strand_model: str = "shared-end-to-end"
@@ -83,11 +90,23 @@ class ElasticModel:
     has_loops: bool = False
     has_plain: bool = False
     exact_segments: tuple[int, int] | None = None
+    loop_materials: tuple[tuple[float, float, float, float], ...] = ()
+    use_tables: bool = True
 
 
-def elastic_model(world) -> ElasticModel:
-    """The :class:`ElasticModel` of a :class:`~gelbots.lattice.World`."""
+def elastic_model(world, use_tables: bool = True) -> ElasticModel:
+    """The :class:`ElasticModel` of a :class:`~gelbots.lattice.World`.
+
+    Parameters
+    ----------
+    world : World
+    use_tables : bool
+        Interpolate the steady p_U and zeta (default) or evaluate them directly.
+    """
     materials = world.materials
+    loop_materials = tuple(
+        dict.fromkeys((m.n, m.l, m.gamma_over_b, m.kappa) for m in materials if m.has_loops)
+    )
     return ElasticModel(
         strand_model=world.strand_model,
         density_model=world.density_model,
@@ -97,6 +116,8 @@ def elastic_model(world) -> ElasticModel:
         has_loops=world.has_loops,
         has_plain=any(math.isfinite(m.n) and m.loop_fraction < 1.0 for m in materials),
         exact_segments=world.exact_segments,
+        loop_materials=loop_materials,
+        use_tables=use_tables,
     )
 
 
@@ -147,16 +168,36 @@ def steady_unfolded_fraction(lam_bar, fields, model: ElasticModel):
     if not model.has_loops:
         return jnp.zeros_like(lam_bar)
     lam, n, l, loop, folded_possible = _loop_arguments(lam_bar, fields, model)
-    p_u = unfolded_fraction_steady(
-        lam,
-        n,
-        l,
-        fields.gamma_over_b,
-        fields.kappa,
-        density_model=model.density_model,
-        closure_model=model.closure_model,
-    )
+    if model.use_tables:
+        p_u = _tabulated_unfolded_fraction(lam, n, fields, model)
+    else:
+        p_u = unfolded_fraction_steady(
+            lam,
+            n,
+            l,
+            fields.gamma_over_b,
+            fields.kappa,
+            density_model=model.density_model,
+            closure_model=model.closure_model,
+        )
     return jnp.where(loop, jnp.where(folded_possible, p_u, 1.0), 0.0)
+
+
+def _tabulated_unfolded_fraction(lam, n, fields, model: ElasticModel):
+    """Steady p_U from the per-material tables of :mod:`gelbots.tables`, at x_n = lam/sqrt(n)."""
+    coefficients = [
+        tables.unfolded_fraction_table(*m, model.density_model, model.closure_model)
+        for m in model.loop_materials
+    ]
+    row = None
+    if len(coefficients) > 1:
+        row = sum(
+            k
+            * ((fields.n == m[0]) & (fields.l == m[1]) & (fields.gamma_over_b == m[2]))
+            * (fields.kappa == m[3])
+            for k, m in enumerate(model.loop_materials)
+        )
+    return tables.interpolate(np.concatenate(coefficients, axis=1), lam / jnp.sqrt(n), row)
 
 
 def kinetic_unfolded_fraction(p_u, lam_bar, dt, k_r0, fields, model: ElasticModel):
@@ -282,10 +323,12 @@ def strand_stiffness(i1, fields, p_u, model: ElasticModel):
     if not model.has_fjc:
         return jnp.broadcast_to(gaussian, jnp.shape(i1))
     lam_bar = kin.mean_stretch(i1)
+    zeta_function = tables.table_zeta if model.use_tables else zeta
     total = 0.0
     for weight, x, _, _, k in _populations(lam_bar, fields, p_u, model):
         present = weight > NEGLIGIBLE_WEIGHT
-        total = total + jnp.where(present, weight * k * zeta(jnp.minimum(x, EXTENSION_LIMIT)), 0.0)
+        factor = zeta_function(jnp.minimum(x, EXTENSION_LIMIT))
+        total = total + jnp.where(present, weight * k * factor, 0.0)
     fjc = fields.c0 * total
     if not model.has_gaussian:
         return fjc
@@ -478,11 +521,24 @@ def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> 
     )
 
 
-def corner_forces(kinematics, response: ElementResponse) -> dict:
+def _diagonal_neighbours(p):
+    """The 4 corners joined to corner p by a face or body diagonal (MODEL.md §4.2)."""
+    a, b, c = p
+    return ((1 - a, 1 - b, c), (1 - a, b, 1 - c), (a, 1 - b, 1 - c), (1 - a, 1 - b, 1 - c))
+
+
+def corner_forces(positions, kinematics, response: ElementResponse) -> dict:
     """Force on every element corner, F_p(m) = -alpha dI1/dr_p + P_eff dV/dr_p (eqs. 4.1-4.2).
+
+    In spring form: I1 = (1/12) sum over the 12 face and 4 body diagonals |r_p - r_q|^2
+    (MODEL.md §4.2) gives dI1/dr_p = (1/6) sum_q (r_p - r_q) over the 4 diagonal neighbours q
+    of p, and dV/dr_p = (1/4) sum_k s_k cof_k (MODEL.md eq. 4.2). Each corner then needs 5
+    positions and the 3 cofactors, not the full Walsh transform.
 
     Parameters
     ----------
+    positions : array, shape (3, Nx+1, Ny+1, Nz+1)
+        Node positions the kinematics were computed from.
     kinematics : ElementKinematics
     response : ElementResponse
 
@@ -490,15 +546,16 @@ def corner_forces(kinematics, response: ElementResponse) -> dict:
     -------
     dict (a, b, c) -> array (3, Nx, Ny, Nz)
     """
-    alpha = response.stiffness
+    corners = {p: kin.corner(positions, *p) for p in kin.CORNERS}
+    spring = -response.stiffness / 6.0
     quarter_p = 0.25 * response.pressure
-    coefficients = {}
-    for pattern, edge, cof in zip(kin.PATTERNS[:3], kinematics.edges, kinematics.cofactors):
-        coefficients[pattern] = -0.5 * alpha * edge + quarter_p * cof
-    for pattern, mode in zip(kin.PATTERNS[3:6], kinematics.shear_modes):
-        coefficients[pattern] = -(alpha / 6.0) * mode
-    coefficients[(1, 1, 1)] = -(alpha / 24.0) * kinematics.twist_mode
-    return kin.corners_from_modes(coefficients)
+    volume_terms = [quarter_p * cof for cof in kinematics.cofactors]
+    forces = {}
+    for p in kin.CORNERS:
+        stretch = sum(corners[p] - corners[q] for q in _diagonal_neighbours(p))
+        volume = sum(t if s else -t for s, t in zip(p, volume_terms, strict=True))
+        forces[p] = spring * stretch + volume
+    return forces
 
 
 def gel_forces(positions, gel, p_u, temperature, model: ElasticModel):
@@ -517,13 +574,10 @@ def gel_forces(positions, gel, p_u, temperature, model: ElasticModel):
         -dU/dr with p_U frozen, (kT/v0) Delta0^2.
     response : ElementResponse
     """
-    kinematics = kin.element_kinematics(active_positions(positions, gel))
+    x = active_positions(positions, gel)
+    kinematics = kin.element_kinematics(x)
     response = element_response(kinematics, gel, p_u, temperature, model)
-    corners = corner_forces(kinematics, response)
-    # materialise the corner forces once: otherwise XLA recomputes them for every node sum
-    keys = tuple(corners)
-    values = jax.lax.optimization_barrier(tuple(corners[k] for k in keys))
-    return kin.assemble_corners(dict(zip(keys, values, strict=True))), response
+    return kin.assemble_corners(corner_forces(x, kinematics, response)), response
 
 
 def gel_forces_autodiff(positions, gel, p_u, temperature, model: ElasticModel):
