@@ -304,26 +304,27 @@ def _element_codes(kinematics, response, gel):
     return jnp.where(gel.element_mask, code, OK)
 
 
+# Element failure codes are packed as index * _CODE_BASE + code for a single min-reduction.
+_CODE_BASE = 8
+
+
 def _first_failure(element_code, velocities):
     """(code, flat element index) of the first bad element of a gel; a non-finite node
     velocity in otherwise fine elements gives BAD_VELOCITY at element 0.
 
-    The index search (a slow variadic reduction on CPU) runs only when something is bad.
+    One plain min-reduction over index * 8 + code of the bad elements finds both (argmax, a
+    variadic reduction, is slow on CPU). The velocities are checked through their sum, which
+    is not finite if any component is (or if they reach ~1e308, equally bad).
     """
-    flat = element_code.reshape(-1)
-    element_bad = jnp.max(flat) > 0
-
-    def locate(_):
-        first = jnp.argmax(flat > 0)
-        return flat[first].astype(jnp.int32), first.astype(jnp.int32)
-
-    def nothing(_):
-        return jnp.int32(OK), jnp.int32(0)
-
-    code, element = jax.lax.cond(element_bad, locate, nothing, None)
-    node_bad = ~jnp.all(jnp.isfinite(velocities))
-    code = jnp.where(element_bad, code, jnp.where(node_bad, BAD_VELOCITY, OK))
-    return code.astype(jnp.int32), element
+    flat = element_code.reshape(-1).astype(jnp.int64)
+    index = jnp.arange(flat.size, dtype=jnp.int64)
+    none = jnp.iinfo(jnp.int64).max
+    first = jnp.min(jnp.where(flat > 0, index * _CODE_BASE + flat, none))
+    element_bad = first < none
+    node_bad = ~jnp.isfinite(jnp.sum(velocities))
+    code = jnp.where(element_bad, first % _CODE_BASE, jnp.where(node_bad, BAD_VELOCITY, OK))
+    element = jnp.where(element_bad, first // _CODE_BASE, 0)
+    return code.astype(jnp.int32), element.astype(jnp.int32)
 
 
 def _stiffness_sum(response, gel, temperature):
