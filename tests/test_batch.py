@@ -57,3 +57,15 @@ def test_worlds_of_other_shapes_or_models_do_not_batch(members):
         batch.stack_worlds([template, other_shape])
     with pytest.raises(GelbotsInputError, match="one material each"):
         batch.member(template, materials=[[NEO, NEO]])
+
+
+def test_implicit_batch_equals_individual_implicit_runs(members):
+    template, worlds = members
+    numerics = engine.Numerics(dt=0.5, dt_max=100.0, chunk_steps=16, integrator="implicit")
+    result = batch.simulate_batch(template, worlds[:2], 300.0, numerics)
+    for i, world in enumerate(worlds[:2]):
+        alone = engine.simulate(world, engine.init_state(world, numerics), 300.0, numerics)
+        assert int(result.state(i).steps) == int(alone.steps)
+        np.testing.assert_allclose(
+            np.asarray(result.state(i).positions[0]), np.asarray(alone.positions[0]), rtol=1e-12
+        )
