@@ -308,23 +308,19 @@ def _element_codes(kinematics, response, gel):
 _CODE_BASE = 8
 
 
-def _first_failure(element_code, velocities):
-    """(code, flat element index) of the first bad element of a gel; a non-finite node
-    velocity in otherwise fine elements gives BAD_VELOCITY at element 0.
+def _first_bad_element(element_code):
+    """(code, flat element index) of the first bad element of a gel ((OK, 0) if none).
 
     One plain min-reduction over index * 8 + code of the bad elements finds both (argmax, a
-    variadic reduction, is slow on CPU). The velocities are checked through their sum, which
-    is not finite if any component is (or if they reach ~1e308, equally bad).
+    variadic reduction, is slow on CPU).
     """
     flat = element_code.reshape(-1).astype(jnp.int64)
     index = jnp.arange(flat.size, dtype=jnp.int64)
     none = jnp.iinfo(jnp.int64).max
     first = jnp.min(jnp.where(flat > 0, index * _CODE_BASE + flat, none))
-    element_bad = first < none
-    node_bad = ~jnp.isfinite(jnp.sum(velocities))
-    code = jnp.where(element_bad, first % _CODE_BASE, jnp.where(node_bad, BAD_VELOCITY, OK))
-    element = jnp.where(element_bad, first // _CODE_BASE, 0)
-    return code.astype(jnp.int32), element.astype(jnp.int32)
+    bad = first < none
+    code = jnp.where(bad, first % _CODE_BASE, OK)
+    return code.astype(jnp.int32), jnp.where(bad, first // _CODE_BASE, 0).astype(jnp.int32)
 
 
 def _stiffness_sum(response, gel, temperature):
@@ -334,37 +330,54 @@ def _stiffness_sum(response, gel, temperature):
     return jnp.where(gel.element_mask, k + response.phi * jnp.abs(dpdphi), 0.0)
 
 
-def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previous, dt, t):
-    """Velocities, p_U, stability estimate and guards at the given positions and time."""
-    model = frc.elastic_model(world)
-    forces, p_u, codes, node_data = [], [], [], []
-    for g, gel in enumerate(world.gels):
-        x = frc.active_positions(positions[g], gel)
-        temperature = world.schedule.element_temperatures(t, world.region_index[g])
-        kinematics = kin.element_kinematics(x)
-        p = _unfolded_fraction(kinematics, gel, p_previous[g], dt, mode, numerics, model)
-        response = frc.element_response(kinematics, gel, p, temperature, model)
-        if numerics.force_path == "analytic":
-            f = kin.assemble_corners(frc.corner_forces(x, kinematics, response))
-        else:
-            f = frc.gel_forces_autodiff(x, gel, p, temperature, model)
-        mask = gel.element_mask
-        element_data = jnp.stack(
+def _element_stage(world: World, numerics, mode, g, positions, p_previous, dt, t, model):
+    """Step 1 of MODEL.md §4.8 for gel g: p_U, failure codes, and what the node stage needs."""
+    gel = world.gels[g]
+    x = frc.active_positions(positions, gel)
+    temperature = world.schedule.element_temperatures(t, world.region_index[g])
+    kinematics = kin.element_kinematics(x)
+    p = _unfolded_fraction(kinematics, gel, p_previous, dt, mode, numerics, model)
+    response = frc.element_response(kinematics, gel, p, temperature, model)
+    mask = gel.element_mask
+    nodal = {
+        "positions": x,
+        "cofactors": kinematics.cofactors,
+        "stiffness": response.stiffness,
+        "pressure": response.pressure,
+        "node_data": jnp.stack(
             [
                 jnp.where(mask, response.volume, 0.0),
                 jnp.where(mask, response.phi, 0.0),
                 _stiffness_sum(response, gel, temperature),
             ]
-        )
-        forces.append(f)
-        p_u.append(p)
-        codes.append(_element_codes(kinematics, response, gel))
-        node_data.append(kin.assemble_uniform(element_data))
+        ),
+        "p_u": p,
+        "temperature": temperature,
+    }
+    return nodal, p, _element_codes(kinematics, response, gel)
+
+
+def _node_stage(world: World, numerics, model, nodal, positions, t):
+    """Steps 2-3 of MODEL.md §4.8: forces, drag, velocities, stability estimate, and whether
+    each gel's velocities are finite (checked through their sum, which is not finite if any
+    component is, or if they reach ~1e308, equally bad)."""
+    forces = []
+    for gel, n in zip(world.gels, nodal, strict=True):
+        if numerics.force_path == "analytic":
+            corners = frc.corner_forces(
+                n["positions"], n["cofactors"], n["stiffness"], n["pressure"]
+            )
+            forces.append(kin.assemble_corners(corners))
+        else:
+            forces.append(
+                frc.gel_forces_autodiff(n["positions"], gel, n["p_u"], n["temperature"], model)
+            )
     if world.extra_energy is not None:
         extra = jax.grad(world.extra_energy)(tuple(positions))
         forces = [f - e for f, e in zip(forces, extra, strict=True)]
     drags, active, stable = [], [], []
-    for gel, data in zip(world.gels, node_data, strict=True):
+    for gel, n in zip(world.gels, nodal, strict=True):
+        data = kin.assemble_uniform(n["node_data"])
         count = jnp.maximum(gel.node_element_count, 1.0)
         dual_volume = data[0] / 8.0  # Vbar_a, MODEL.md §4.5
         phi_bar = jnp.where(gel.node_mask, data[1] / count, 0.5)
@@ -380,21 +393,52 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previ
         velocities, _ = world.node_velocity(
             tuple(positions), tuple(forces), tuple(drags), tuple(active), t
         )
-    velocities = [
+    velocities = tuple(
         jnp.where(fixed | ~gel.node_mask, 0.0, v)
         for v, fixed, gel in zip(velocities, world.fixed, world.gels, strict=True)
+    )
+    node_bad = jnp.stack([~jnp.isfinite(jnp.sum(v)) for v in velocities])
+    return velocities, jnp.min(jnp.stack(stable)), node_bad
+
+
+def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previous, dt, t):
+    """Velocities, p_U, stability estimate and guards at the given positions and time.
+
+    The node stage runs only when every element passed its guards: a trial with a bad
+    element is rejected whatever its velocities (they are then zero and dt_stable inf), and
+    the stage's inputs are computed once rather than fused into every node sum. The first
+    gel with a bad element, or else with a non-finite velocity (BAD_VELOCITY at element 0),
+    is reported.
+    """
+    model = frc.elastic_model(world)
+    stages = [
+        _element_stage(world, numerics, mode, g, positions[g], p_previous[g], dt, t, model)
+        for g in range(len(world.gels))
     ]
+    nodal = tuple(s[0] for s in stages)
+    failures = [_first_bad_element(s[2]) for s in stages]
+    elements_ok = jnp.all(jnp.stack([c == OK for c, _ in failures]))
+
+    def nodes(operands):
+        return _node_stage(world, numerics, model, *operands, t)
+
+    def skip(operands):
+        velocities = tuple(jnp.zeros_like(x) for x in operands[1])
+        return velocities, jnp.asarray(jnp.inf), jnp.zeros(len(velocities), dtype=bool)
+
+    velocities, stable, node_bad = jax.lax.cond(elements_ok, nodes, skip, (nodal, tuple(positions)))
     code, fail_gel, fail_element = jnp.int32(OK), jnp.int32(-1), jnp.int32(-1)
     for g in reversed(range(len(world.gels))):
-        c, e = _first_failure(codes[g], velocities[g])
+        c, e = failures[g]
+        c = jnp.where(c > 0, c, jnp.where(node_bad[g], BAD_VELOCITY, OK))
         bad = c > 0
         code = jnp.where(bad, c, code)
         fail_gel = jnp.where(bad, g, fail_gel)
         fail_element = jnp.where(bad, e, fail_element)
     return _Evaluation(
-        tuple(velocities),
-        tuple(p_u),
-        jnp.min(jnp.stack(stable)),
+        velocities,
+        tuple(s[1] for s in stages),
+        stable,
         code,
         fail_gel.astype(jnp.int32),
         fail_element.astype(jnp.int32),

@@ -527,7 +527,7 @@ def _diagonal_neighbours(p):
     return ((1 - a, 1 - b, c), (1 - a, b, 1 - c), (a, 1 - b, 1 - c), (1 - a, 1 - b, 1 - c))
 
 
-def corner_forces(positions, kinematics, response: ElementResponse) -> dict:
+def corner_forces(positions, cofactors, stiffness, pressure) -> dict:
     """Force on every element corner, F_p(m) = -alpha dI1/dr_p + P_eff dV/dr_p (eqs. 4.1-4.2).
 
     In spring form: I1 = (1/12) sum over the 12 face and 4 body diagonals |r_p - r_q|^2
@@ -538,18 +538,20 @@ def corner_forces(positions, kinematics, response: ElementResponse) -> dict:
     Parameters
     ----------
     positions : array, shape (3, Nx+1, Ny+1, Nz+1)
-        Node positions the kinematics were computed from.
-    kinematics : ElementKinematics
-    response : ElementResponse
+        Node positions the cofactors were computed from.
+    cofactors : tuple of 3 arrays (3, Nx, Ny, Nz)
+        :attr:`ElementKinematics.cofactors`.
+    stiffness, pressure : array, shape (Nx, Ny, Nz)
+        alpha = (c0/2) zeta_eff and P_eff (:class:`ElementResponse`).
 
     Returns
     -------
     dict (a, b, c) -> array (3, Nx, Ny, Nz)
     """
     corners = {p: kin.corner(positions, *p) for p in kin.CORNERS}
-    spring = -response.stiffness / 6.0
-    quarter_p = 0.25 * response.pressure
-    volume_terms = [quarter_p * cof for cof in kinematics.cofactors]
+    spring = -stiffness / 6.0
+    quarter_p = 0.25 * pressure
+    volume_terms = [quarter_p * cof for cof in cofactors]
     forces = {}
     for p in kin.CORNERS:
         stretch = sum(corners[p] - corners[q] for q in _diagonal_neighbours(p))
@@ -577,7 +579,8 @@ def gel_forces(positions, gel, p_u, temperature, model: ElasticModel):
     x = active_positions(positions, gel)
     kinematics = kin.element_kinematics(x)
     response = element_response(kinematics, gel, p_u, temperature, model)
-    return kin.assemble_corners(corner_forces(x, kinematics, response)), response
+    corners = corner_forces(x, kinematics.cofactors, response.stiffness, response.pressure)
+    return kin.assemble_corners(corners), response
 
 
 def gel_forces_autodiff(positions, gel, p_u, temperature, model: ElasticModel):
