@@ -154,16 +154,10 @@ def assemble_uniform(element_values):
     Returns
     -------
     array, shape (..., Nx+1, Ny+1, Nz+1)
-        sum over the elements m containing each node of element_values[m].
+        sum over the elements m containing each node of element_values[m] (one pass: the
+        8 shifted copies are summed in one loop).
     """
-    total = element_values
-    for axis in (-3, -2, -1):
-        low = [(0, 0)] * total.ndim
-        high = [(0, 0)] * total.ndim
-        low[axis] = (1, 0)
-        high[axis] = (0, 1)
-        total = jnp.pad(total, low) + jnp.pad(total, high)
-    return total
+    return assemble_corners(dict.fromkeys(CORNERS, element_values))
 
 
 def cross(u, v):
