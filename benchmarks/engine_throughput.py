@@ -1,9 +1,12 @@
 """Throughput of the full explicit gLSM step: element-steps per second for free cubes.
 
 One compiled chunk of ``--steps`` step attempts (kinematics, p_U, forces, drag, guards,
-stability estimate, forward Euler, adaptive-dt bookkeeping) is timed after a warm-up call;
-the compile time is that of :func:`gelbots.engine.init_state`, which compiles the chunk. Models: ``neo`` (neo-Hookean, phi0 = 0.1, c0 = 1e-3) and ``loops`` (FJC with loops,
-n = l = 4, phi0 = 0.3, c0 = 5e-4, steady p_U, shared-end-to-end strands), 20 °C.
+stability estimate, forward Euler, adaptive-dt bookkeeping) is timed after a warm-up call
+(best of ``--repeats``); the compile time is that of :func:`gelbots.engine.init_state`, which
+compiles the chunk (and builds the p_U and zeta tables of :mod:`gelbots.tables` on first use).
+Models: ``neo`` (neo-Hookean, phi0 = 0.1, c0 = 1e-3) and ``loops`` (FJC with loops, n = l = 4,
+phi0 = 0.3, c0 = 5e-4, steady p_U, shared-end-to-end strands), 20 °C. The machine may be
+shared: the 1-minute load average is printed with the table; compare runs made back to back.
 
 Usage::
 
@@ -76,6 +79,7 @@ def main() -> None:
         f"{'model':<6} {'elements':>9} {'compile s':>9} {'ms/step':>9} "
         f"{'el-steps/s':>11} {'el-steps/cpu-s':>14}"
     )
+    print(f"load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     print(header)
     print("-" * len(header))
     for r in rows:
