@@ -180,6 +180,23 @@ def test_walsh_transform_round_trip_and_assembly():
 # --- forces -----------------------------------------------------------------------------------
 
 
+def test_spring_form_corner_forces_match_walsh_basis_and_volume_gradient():
+    gel = lattice.box((2, 3, 2), NEO)
+    x = _distorted(gel, 1.3, 0.2)
+    k = kin.element_kinematics(x)
+    ones, zeros = jnp.ones(gel.shape), jnp.zeros(gel.shape)
+    spring = frc.corner_forces(x, k.cofactors, ones, zeros)  # -dI1/dr_p
+    coefficients = dict(zip(kin.PATTERNS[:3], (e / 2.0 for e in k.edges), strict=True))
+    coefficients.update(zip(kin.PATTERNS[3:6], (h / 6.0 for h in k.shear_modes), strict=True))
+    coefficients[(1, 1, 1)] = k.twist_mode / 24.0
+    walsh = kin.corners_from_modes(coefficients)  # dI1/dr_p in the Walsh basis
+    for p in kin.CORNERS:
+        np.testing.assert_allclose(spring[p], -walsh[p], atol=1e-13)
+    volume = kin.assemble_corners(frc.corner_forces(x, k.cofactors, zeros, ones))  # dV/dr
+    grad = jax.grad(lambda y: jnp.sum(kin.volume(y)))(x)
+    np.testing.assert_allclose(volume, grad, atol=1e-13)
+
+
 def test_patch_test_affine_map_gives_zero_interior_forces(shapes_world):
     a = np.array([[1.3, 0.1, 0.0], [0.05, 1.2, 0.15], [0.0, -0.1, 1.25]])
     xs = tuple(
