@@ -1,4 +1,4 @@
-"""Tests of gelbots.physics.chains against MODEL.md §6 numbers and independent formulas."""
+"""Tests of gelbots.physics.chains against docs/model.md §6 numbers and independent formulas."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def _mp_inverse_langevin(x):
 
 
 def _mp_saddle_log_density(R, N):
-    """ln of MODEL.md eq. (6.2), literally, at 40 digits."""
+    """ln of docs/model.md eq. (6.2), literally, at 40 digits."""
     with mp.workdps(40):
         R, N = mp.mpf(R), mp.mpf(N)
         x = R / N
@@ -51,7 +51,7 @@ def _mp_saddle_log_density(R, N):
 
 
 def _mp_treloar_density(R, N):
-    """MODEL.md eq. (6.3), literally, at 40 digits (b = 1)."""
+    """docs/model.md eq. (6.3), literally, at 40 digits (b = 1)."""
     with mp.workdps(40):
         R = mp.mpf(R)
         total = mp.mpf(0)
@@ -67,7 +67,7 @@ def _gaussian_density(R, N):
 
 
 def _gaussian_contact(R, n, l):
-    """MODEL.md §6.6 closed form (Gaussian densities and Gaussian closure)."""
+    """docs/model.md §6.6 closed form (Gaussian densities and Gaussian closure)."""
     return (
         (3 / (2 * np.pi)) ** 1.5
         * ((n + l) / (n * l)) ** 1.5
@@ -88,7 +88,7 @@ def test_fjc_force_inverts_langevin():
 
 
 # ---------------------------------------------------------------------------------------------
-# End-to-end densities (MODEL.md §6.4)
+# End-to-end densities (docs/model.md §6.4)
 
 
 def test_saddle_density_gaussian_limit():
@@ -173,7 +173,7 @@ def test_density_spot_values(N, x, saddle, exact):
 
 
 # ---------------------------------------------------------------------------------------------
-# Loop closure (MODEL.md §6.5) and contact probability (§6.6)
+# Loop closure (docs/model.md §6.5) and contact probability (§6.6)
 
 CLOSURE_TABLE = [  # l, exact FJC, Gaussian, ratio
     (3, 0.03979, 0.06349, 0.627),
@@ -208,7 +208,7 @@ def test_loop_closure_l4_is_one_over_8pi_and_arrays():
 
 
 def test_contact_probability_examples():
-    # MODEL.md §6.6: n = l = 4, lam_bar = 1 (R = 2 b)
+    # docs/model.md §6.6: n = l = 4, lam_bar = 1 (R = 2 b)
     assert _gaussian_contact(2.0, 4, 4) == pytest.approx(0.0551, abs=5e-5)
     assert contact_probability(2.0, 4, 4) == pytest.approx(0.0697, abs=5e-5)
 
@@ -240,7 +240,7 @@ def test_contact_probability_is_log_ratio():
 
 
 # ---------------------------------------------------------------------------------------------
-# Steady unfolded fraction (report eq. 6, MODEL.md §6.7)
+# Steady unfolded fraction (report eq. 6, docs/model.md §6.7)
 
 P_U_TABLE = {  # gamma0/b: p_U at lam_bar = 1.0, 1.2, 1.4, 1.6, 1.8, 1.9 (n = l = 4, kappa = 1e4)
     0.25: ["0.0022", "0.0034", "0.0061", "0.016", "0.13", "0.86"],
@@ -339,7 +339,7 @@ def test_model_validation():
 
 
 # ---------------------------------------------------------------------------------------------
-# Kinetic update (report eq. 1, MODEL.md §6.2)
+# Kinetic update (report eq. 1, docs/model.md §6.2)
 
 KIN = dict(n=4, l=4, gamma_over_b=1.0, kappa=1e4, k_r0=0.5)
 

@@ -61,7 +61,7 @@ def test_csv_layout_and_values(default_run):
     assert lam[0] == 1.0 and 2.0 * (1 - 1e-5) < lam[-1] < 2.0
     assert np.all(np.diff(lam) > 0)
     np.testing.assert_allclose(x_n, lam / 2.0, rtol=1e-11)
-    # first row = lambda_bar 1: MODEL.md §6.7 table, first column, to the quoted digits
+    # first row = lambda_bar 1: docs/model.md §6.7 table, first column, to the quoted digits
     for value, entry in zip(p[0], ["0.0022", "0.0035", "0.0086", "0.050"], strict=True):
         assert abs(value - float(entry)) <= 0.5 * 10.0 ** -len(entry.split(".")[1])
     # each curve rises to ~1 at full extension; larger gamma0/b unfolds earlier (report Fig. 3)
@@ -75,7 +75,7 @@ def test_csv_layout_and_values(default_run):
 def test_half_unfolding_table(default_run):
     _, output = default_run
     assert "fig3_unfolding.png" in output and "fig3_unfolding.csv" in output
-    # MODEL.md §6.7 brackets the p_U = 1/2 point of each gamma0/b between two table columns
+    # docs/model.md §6.7 brackets the p_U = 1/2 point of each gamma0/b between two table columns
     brackets = {"0.25": (1.8, 1.9), "0.5": (1.6, 1.8), "1": (1.6, 1.8), "2": (1.2, 1.4)}
     for gamma, (low, high) in brackets.items():
         line = next(row for row in output.splitlines() if row.split("│")[1:2] == [f" {gamma:>8} "])

@@ -39,7 +39,7 @@ def test_swelling_writes_png_csv_and_table(monkeypatch, capsys, tmp_path):
     assert tuple(rows[0].keys()) == CSV_COLUMNS
     assert {r["l"] for r in rows} == {"0", "4"}
     assert {r["stable"] for r in rows} <= {"0", "1"}
-    # MODEL.md §6.8 (shared-end-to-end, l = 4): three roots at 30 °C, stable/unstable/stable
+    # docs/model.md §6.8 (shared-end-to-end, l = 4): three roots at 30 °C, stable/unstable/stable
     at30 = [r for r in rows if r["l"] == "4" and float(r["T_C"]) == 30.0]
     assert [round(float(r["lam"]), 2) for r in at30] == [1.45, 1.71, 1.87]
     assert [r["stable"] for r in at30] == ["1", "0", "1"]

@@ -10,7 +10,7 @@ from gelbots.errors import GelbotsInputError
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import Protocol, ProtocolStep
 
-MATERIAL = GelMaterial(n=float("inf"))  # MODEL.md §3: phi0 = 0.1, c0 v0 = 1e-3, neo-Hookean
+MATERIAL = GelMaterial(n=float("inf"))  # docs/model.md §3: phi0 = 0.1, c0 v0 = 1e-3, neo-Hookean
 NUMERICS = engine.Numerics(dt=0.5, dt_max=2.0)
 
 
@@ -124,7 +124,7 @@ def test_until_rest_steps_stop_at_rest_after_the_settle_time(world):
     )
     start, cool, cap = run.records
     assert start.at_rest and cool.at_rest and not cap.at_rest
-    # swelling a 2-element block takes tens of τ0 (MODEL.md §8.2: τ1 ≈ 4h²/(π² D)), far
+    # swelling a 2-element block takes tens of τ0 (docs/model.md §8.2: τ1 ≈ 4h²/(π² D)), far
     # more than the settle time, and ends before the cap
     assert 10.0 < cool.duration < 400.0
     assert cap.duration == pytest.approx(3.0, abs=1e-12)

@@ -18,7 +18,7 @@ NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 FJC = GelMaterial(phi0=0.1, c0=1e-3, n=4.0)
 LOOPS = GelMaterial(phi0=0.3, c0=5e-4, n=4.0, l=4.0, gamma_over_b=1.0, kappa=1e4)
 NUMERICS = engine.Numerics(dt=0.5, dt_max=8.0, chunk_steps=512)
-# MODEL.md §9.1 / §3: free swelling at 15 °C relative to the as-prepared state
+# docs/model.md §9.1 / §3: free swelling at 15 °C relative to the as-prepared state
 LAMBDA_NEO_15C = 1.24965
 LAMBDA_FJC4_15C = 1.1824
 
@@ -85,12 +85,12 @@ def test_fjc_and_loop_cubes_relax_to_equilibrium(material, expected):
     if expected is not None:
         assert np.all(np.abs(lam / expected - 1) < 1e-4)
     else:
-        assert root > 2.0  # beyond sqrt(n): the loops have unfolded (MODEL.md §6.8: 2.34)
+        assert root > 2.0  # beyond sqrt(n): the loops have unfolded (docs/model.md §6.8: 2.34)
     assert np.all(np.abs(lam / root - 1) < 1e-9)
 
 
 def test_uniaxially_constrained_swelling(cubes):
-    """Bottom clamped, frictionless side walls: lambda_z = 1.3995 at 15 °C (MODEL.md §9.2)."""
+    """Bottom clamped, frictionless side walls: lambda_z = 1.3995 at 15 °C (docs/model.md §9.2)."""
     world = cubes
     for g in range(3):
         world = world.clamp(g, "z-")
@@ -148,7 +148,7 @@ def test_inverting_step_raises_with_element_and_last_good_state(bar):
 
 
 def test_adaptive_dt_halves_on_instability_and_recovers(bar):
-    """dt = 64 is far beyond the forward Euler limit (MODEL.md §4.6: unstable at 8)."""
+    """dt = 64 is far beyond the forward Euler limit (docs/model.md §4.6: unstable at 8)."""
     unstable = engine.Numerics(dt=64.0, dt_max=64.0, safety=None, grow_after=5)
     state = engine.init_state(bar, unstable)
     state = engine.simulate(bar, state, 400.0, unstable)

@@ -1,4 +1,4 @@
-"""Homogeneous equilibria: free swelling (MODEL.md §3, §9.1), loops (§6.8), §9.2, §9.3."""
+"""Homogeneous equilibria: free swelling (docs/model.md §3, §9.1), loops (§6.8), §9.2, §9.3."""
 
 import math
 import sys
@@ -35,7 +35,7 @@ def single_root(material, t, **kw):
 
 
 # ---------------------------------------------------------------------------------------------
-# MODEL.md §3 free-swelling table and §9.1
+# docs/model.md §3 free-swelling table and §9.1
 
 
 @pytest.mark.parametrize(
@@ -53,7 +53,7 @@ def test_free_swelling_four_digits(material, t, lam):
     assert single_root(material, t) == pytest.approx(lam, abs=1e-4)
 
 
-TABLE = [  # MODEL.md §3, "Free swelling lambda" table, three decimals
+TABLE = [  # docs/model.md §3, "Free swelling lambda" table, three decimals
     (NEO, {15: 1.250, 20: 1.188, 25: 1.108, 30: 0.984, 40: 0.570}),
     (FJC4, {15: 1.182, 20: 1.132, 25: 1.066, 30: 0.962, 35: 0.637}),
     (
@@ -71,7 +71,7 @@ def test_free_swelling_table_rows(material, row):
 
 
 def test_infinite_n_equals_neo_hookean_and_phi_of_section_2_5():
-    # MODEL.md §2.5 table: phi_eq = 0.0512 (15 °C), 0.1050 (30 °C)
+    # docs/model.md §2.5 table: phi_eq = 0.0512 (15 °C), 0.1050 (30 °C)
     assert free_swelling_roots(NEO, 15)[0].phi == pytest.approx(0.0512, abs=5e-5)
     assert free_swelling_roots(NEO, 30)[0].phi == pytest.approx(0.1050, abs=5e-5)
     big = NEO.with_(n=1e9)
@@ -79,7 +79,7 @@ def test_infinite_n_equals_neo_hookean_and_phi_of_section_2_5():
 
 
 def test_discontinuous_transition_window_and_maxwell_temperature():
-    # MODEL.md §3: phi0 = 0.1, c0 = 1e-4: three roots in 33.5-34.2 °C, T_VPT = 33.8 °C by the
+    # docs/model.md §3: phi0 = 0.1, c0 = 1e-4: three roots in 33.5-34.2 °C, T_VPT = 33.8 °C by the
     # global free-energy minimum, phi 0.063 -> 0.322
     m = NEO.with_(c0=1e-4)
     assert len(free_swelling_roots(m, 33.4)) == 1
@@ -97,7 +97,7 @@ def test_discontinuous_transition_window_and_maxwell_temperature():
     t_vpt = brentq(gap, 33.6, 34.1, xtol=1e-4)
     assert t_vpt == pytest.approx(33.8, abs=0.05)
     stable = [r for r in free_swelling_roots(m, t_vpt) if r.stable]
-    # (phi of the coexisting states is steep in T: MODEL.md's third digit is matched to +-2e-3)
+    # (phi of the coexisting states is steep in T: docs/model.md's third digit is matched to +-2e-3)
     assert stable[-1].phi == pytest.approx(0.063, abs=5e-4)
     assert stable[0].phi == pytest.approx(0.322, abs=2e-3)
 
@@ -124,7 +124,7 @@ def test_stability_sign_convention():
 
 
 # ---------------------------------------------------------------------------------------------
-# loops (MODEL.md §6.8)
+# loops (docs/model.md §6.8)
 
 
 @pytest.mark.parametrize(("l", "lam"), [(0, 1.713), (2, 1.863), (4, 1.936)])
@@ -133,7 +133,7 @@ def test_report_literal_loop_curves(l, lam):
 
 
 def test_report_literal_loops_add_swelling_only_on_cooling():
-    # MODEL.md §6.8: lam(30 °C) = 1.433-1.451 for l = 0..8
+    # docs/model.md §6.8: lam(30 °C) = 1.433-1.451 for l = 0..8
     values = [single_root(LITERAL.with_(l=l), 30) for l in (0, 2, 4, 8)]
     assert min(values) == pytest.approx(1.433, abs=5e-4)
     assert max(values) == pytest.approx(1.451, abs=5e-4)
@@ -148,7 +148,7 @@ def test_report_literal_l8_is_the_unfolded_strand_root():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="MODEL.md §6.8 prints 1.997 for l = 8; the steady state gives 2.004 (= n + l FJC, "
+    reason="docs/model.md §6.8 prints 1.997 for l = 8; the steady state gives 2.004 (= n + l FJC, "
     "folded strands are extinct there), so 1.997 < sqrt(n) looks like a scan capped at sqrt(n)",
 )
 def test_report_literal_l8_model_md_number():
@@ -156,7 +156,7 @@ def test_report_literal_l8_model_md_number():
 
 
 def test_shared_end_to_end_loop_numbers():
-    # MODEL.md §6.8, variant B: lam(15 °C) = 2.34 (l = 4), 3.04 (l = 16); roots 1.45/1.71/1.87 at 30 °C
+    # docs/model.md §6.8, variant B: lam(15 °C) = 2.34 (l = 4), 3.04 (l = 16); roots 1.45/1.71/1.87 at 30 °C
     assert single_root(LOOP, 15) == pytest.approx(2.34, abs=5e-3)
     assert single_root(LOOP.with_(l=16), 15) == pytest.approx(3.04, abs=5e-3)
     roots = free_swelling_roots(LOOP, 30)
@@ -221,7 +221,7 @@ def test_branches_and_hysteresis_shared_end_to_end():
     cool, heat = b.cooling_jumps[0], b.heating_jumps[0]
     assert cool.lam_to > cool.lam_from and heat.lam_to < heat.lam_from
     assert cool.temperature_c < heat.temperature_c  # hysteresis loop
-    assert cool.temperature_c < 30 < heat.temperature_c  # three roots at 30 °C (MODEL.md §6.8)
+    assert cool.temperature_c < 30 < heat.temperature_c  # three roots at 30 °C (docs/model.md §6.8)
     # the swollen state at 15 °C on cooling, the collapsed state at 40 °C on heating
     assert b.cooling_lam[temps == 15][0] == pytest.approx(2.34, abs=5e-3)
     assert b.heating_lam[-1] == b.cooling_lam[-1]
@@ -258,7 +258,7 @@ def test_free_swelling_stretch_branch_choice():
 
 
 # ---------------------------------------------------------------------------------------------
-# MODEL.md §9.2: gel bonded to a rigid substrate
+# docs/model.md §9.2: gel bonded to a rigid substrate
 
 
 @pytest.mark.parametrize(("t", "lam_z"), [(15, 1.3995), (20, 1.2892), (30, 0.9792)])
@@ -276,14 +276,14 @@ def test_laterally_constrained_consistency_with_loops():
         lam0 = free_swelling_stretch(m, 20)
         roots = constrained_swelling_roots(m, 20, lateral_stretch=lam0)
         assert any(abs(r.lam - lam0) < 1e-9 for r in roots)
-    # with loops and lam_s = 1.5, sigma_zz = 0 at every root (MODEL.md §9.2 with eq. 11)
+    # with loops and lam_s = 1.5, sigma_zz = 0 at every root (docs/model.md §9.2 with eq. 11)
     for r in constrained_swelling_roots(LOOP, 15, lateral_stretch=1.5):
         s = principal_stress(np.array([1.5, 1.5, r.lam]), LOOP, 15)
         assert abs(s[2]) < 1e-12
 
 
 # ---------------------------------------------------------------------------------------------
-# MODEL.md §9.3: uniaxial stress
+# docs/model.md §9.3: uniaxial stress
 
 
 def test_uniaxial_zero_stress_is_free_swelling():
@@ -296,7 +296,7 @@ def test_uniaxial_zero_stress_is_free_swelling():
 
 def test_uniaxial_linear_response_neo_hookean():
     # small s: lam_x - lam_perp = s lam0/(2G) and (lam_x - lam0)/lam0 = s/E with
-    # G = c0 (phi/phi0)^(1/3), K = phi dP/dphi - G/3, E = 9KG/(3K + G) (MODEL.md §2.5)
+    # G = c0 (phi/phi0)^(1/3), K = phi dP/dphi - G/3, E = 9KG/(3K + G) (docs/model.md §2.5)
     t = 20.0
     lam0 = free_swelling_stretch(NEO, t)
     phi = NEO.phi0 / lam0**3

@@ -1,4 +1,4 @@
-"""Flory-Huggins chi(T) for pNIPAAm and the osmotic pressure (MODEL.md §2.3, §3)."""
+"""Flory-Huggins chi(T) for pNIPAAm and the osmotic pressure (docs/model.md §2.3, §3)."""
 
 import jax
 import jax.numpy as jnp
@@ -18,7 +18,7 @@ def test_chi0_table(temperature, expected, digits):
 
 
 def test_chi0_closed_form():
-    # chi0(T) = 3.4165 - 902.6 K / T (MODEL.md §3)
+    # chi0(T) = 3.4165 - 902.6 K / T (docs/model.md §3)
     t = np.array([5.0, 33.0, 40.0])
     np.testing.assert_allclose(fh.chi0(t), 3.4165 - 902.6 / (t + 273.15), atol=2e-4)
 

@@ -20,7 +20,7 @@ from gelbots.scenarios.gelbot import (
 
 SMALL = GelBotDesign(end_size=(2, 2, 4), middle_size=(6, 2, 2), loop_blocks=())
 PLAIN = GelMaterial(phi0=0.2, c0=1e-3, n=4)
-# Sanity estimate of MODEL.md §8.1: stride ≈ l_M [lam(T_cold) - lam(T_hot)] - slip
+# Sanity estimate of docs/model.md §8.1: stride ≈ l_M [lam(T_cold) - lam(T_hot)] - slip
 ESTIMATE = 6 * (free_swelling_stretch(PLAIN, 15.0) - free_swelling_stretch(PLAIN, 30.0))
 
 
@@ -43,7 +43,7 @@ def backward():
 def test_the_bot_walks_forward_every_cycle(forward):
     strides = forward.strides
     assert strides.shape == (2,)
-    # one stride per cycle, of the size of the middle block's swelling (MODEL.md §8.1)
+    # one stride per cycle, of the size of the middle block's swelling (docs/model.md §8.1)
     assert np.all(strides > 0.5 * ESTIMATE)
     assert np.all(strides < 1.5 * ESTIMATE)
     # the gait is periodic: the second cycle repeats the first
@@ -118,7 +118,7 @@ def test_walk_metrics(forward):
 
 def test_gap_rule_and_initial_placement_of_the_default_bot():
     world, plates, info = build_gelbot(GelBotDesign())
-    # MODEL.md §8.1 with lam(30 °C) = 1.147, lam(15 °C) = 1.435 (no loops, phi0 = 0.2)
+    # docs/model.md §8.1 with lam(30 °C) = 1.147, lam(15 °C) = 1.435 (no loops, phi0 = 0.2)
     assert info.plate_gap == pytest.approx(8 * (1.147 + 0.5 * (1.435 - 1.147)), abs=0.01)
     assert (plates.bottom_z, plates.top_z) == (0.0, info.plate_gap)
     assert plates.friction == 1e5 and plates.law == "drag"

@@ -1,4 +1,4 @@
-"""Langevin function, its inverse and zeta against an mpmath reference (MODEL.md §7)."""
+"""Langevin function, its inverse and zeta against an mpmath reference (docs/model.md §7)."""
 
 import jax
 import jax.numpy as jnp
@@ -109,7 +109,7 @@ def test_log_sinh_over_x_no_overflow():
 
 @pytest.mark.parametrize("name", sorted(lv.APPROXIMANT_MAX_ERRORS))
 def test_approximant_maximum_errors(name):
-    """Each literature approximant's max relative error on (0,1) is the MODEL.md §7 figure."""
+    """Each literature approximant's max relative error on (0,1) is the docs/model.md §7 figure."""
     ys = np.linspace(1e-4, 1 - 1e-6, 20001)
     exact = lv.inverse_langevin(ys)
     error = np.max(np.abs(lv.APPROXIMANTS[name](ys) / exact - 1.0))

@@ -43,7 +43,7 @@ def test_neo_hookean_fields_have_unit_zeta0():
 def test_loop_zeta0_follows_strand_model():
     shared = lattice.box((1, 1, 1), LOOPS).fields
     literal = lattice.box((1, 1, 1), LOOPS.with_(strand_model="report-literal")).fields
-    np.testing.assert_allclose(shared.zeta0_unfolded, zeta(0.5))  # zeta(n^-1/2), MODEL §6.9
+    np.testing.assert_allclose(shared.zeta0_unfolded, zeta(0.5))  # zeta(n^-1/2), docs/model.md §6.9
     np.testing.assert_allclose(literal.zeta0_unfolded, zeta(1 / math.sqrt(8.0)))
     np.testing.assert_allclose(shared.zeta0_plain, zeta(1 / math.sqrt(8.0)))  # n_plain = n + l
 

@@ -16,7 +16,7 @@ from gelbots.protocol import (
     walking_gait,
 )
 
-# MODEL.md §8.2: (T_L, T_M, T_R) after steps 0, 1 and the cycle 2, 3, 4, 5a, 5b, 6
+# docs/model.md §8.2: (T_L, T_M, T_R) after steps 0, 1 and the cycle 2, 3, 4, 5a, 5b, 6
 GAIT_START = [(30, 30, 30), (15, 30, 30)]
 GAIT_CYCLE = [(15, 15, 30), (15, 15, 15), (30, 15, 15), (30, 30, 15), (15, 30, 15), (15, 30, 30)]
 

@@ -1,4 +1,4 @@
-"""Scenarios free_swelling and pattern: real physics checks on small gels (MODEL.md §9.1, Fig. 1)."""
+"""Scenarios free_swelling and pattern: real physics checks on small gels (docs/model.md §9.1, Fig. 1)."""
 
 import pytest
 

@@ -1,4 +1,4 @@
-"""Elastic stress with finite extensibility and loops (report eqs. 7-11, MODEL.md §2.3, §6.8-6.9)."""
+"""Elastic stress with finite extensibility and loops (report eqs. 7-11, docs/model.md §2.3, §6.8-6.9)."""
 
 import math
 
@@ -90,7 +90,7 @@ def test_forced_p_u_one_report_literal_is_n_plus_l_strand():
 
 
 def test_forced_p_u_one_shared_end_to_end_written_out():
-    # MODEL.md §6.8 (B): c0 (phi/phi0) n/(n+l) zeta(lam_bar sqrt(n)/(n+l)) B - c0 phi zeta(n^-1/2)/(2 phi0) I
+    # docs/model.md §6.8 (B): c0 (phi/phi0) n/(n+l) zeta(lam_bar sqrt(n)/(n+l)) B - c0 phi zeta(n^-1/2)/(2 phi0) I
     m, n, l = LOOPS, 4.0, 4.0
     lam = STRETCHES
     phi = m.phi0 / np.prod(lam, axis=-1)
@@ -114,7 +114,7 @@ def test_mixture_is_linear_in_p_u(model):
 
 
 def test_loop_fraction_and_plain_strands():
-    # MODEL.md §6.1: f_L [p_U sigma(n+l) + (1-p_U) sigma(n)] + (1 - f_L) sigma(n_plain)
+    # docs/model.md §6.1: f_L [p_U sigma(n+l) + (1-p_U) sigma(n)] + (1 - f_L) sigma(n_plain)
     f_l, n_plain, p = 0.3, 7.0, 0.4
     m = LOOPS.with_(strand_model="report-literal", loop_fraction=f_l, n_plain=n_plain)
     lam = STRETCHES
@@ -196,7 +196,7 @@ def _stress_from_energy(material, lam, t, p_u=None):
     ],
 )
 def test_stress_is_energy_gradient_for_frozen_p_u(material, p_u):
-    # MODEL.md eq. 2.2 and §6.9: sigma_i = (lam_i/J) dW/dlam_i at fixed p_U
+    # docs/model.md eq. 2.2 and §6.9: sigma_i = (lam_i/J) dW/dlam_i at fixed p_U
     for lam in STRETCHES[:5]:
         got = principal_stress(lam, material, 18.0, p_u)
         want = _stress_from_energy(material, lam.copy(), 18.0, p_u)

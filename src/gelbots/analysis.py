@@ -1,4 +1,4 @@
-"""Walking metrics from plain numpy data: centroids, strides, slip, anchoring (MODEL.md §8).
+"""Walking metrics from plain numpy data: centroids, strides, slip, anchoring (docs/model.md §8).
 
 Everything here works on numpy arrays, so it is independent of the engine and the scenarios:
 
@@ -574,7 +574,7 @@ def equilibrium_reached(speeds, tol: float) -> bool:
     speeds : array, any non-empty shape
         Node speeds |v| (or per-frame maxima), Δ0/τ0.
     tol : float
-        Rest tolerance, Δ0/τ0, > 0 (MODEL.md §4.6 suggests 1e-6).
+        Rest tolerance, Δ0/τ0, > 0 (docs/model.md §4.6 suggests 1e-6).
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""Many gels or bots of one shape at once: ``jax.vmap`` over worlds (MODEL.md §4.8 per member).
+"""Many gels or bots of one shape at once: ``jax.vmap`` over worlds (docs/model.md §4.8 per member).
 
 Members of a batch are :class:`~gelbots.lattice.World` objects that differ only in array
 values: element material fields, temperature schedules (same number of switching times),

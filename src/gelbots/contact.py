@@ -1,4 +1,4 @@
-"""Plates, wall friction and gel-gel steric repulsion (MODEL.md §5).
+"""Plates, wall friction and gel-gel steric repulsion (docs/model.md §5).
 
 Two kinds of interaction live here:
 
@@ -57,10 +57,10 @@ class Plates:
         Height of the top plate (gel at z <= top_z), Δ0; None = no top plate.
     friction : float
         Friction coefficient of the bottom plate (and of the top one unless ``top_friction`` is
-        given), >= 0; 0 is frictionless. Law "drag": ξ_f in τ0/Δ0 (MODEL.md §11 suggests 1e3,
+        given), >= 0; 0 is frictionless. Law "drag": ξ_f in τ0/Δ0 (docs/model.md §11 suggests 1e3,
         near no-slip of loaded nodes). Law "coulomb": μ, dimensionless.
     law : {"drag", "coulomb"}
-        "drag": load-proportional drag, v_t = F_t / (drag + ξ_f N) (MODEL.md §5).
+        "drag": load-proportional drag, v_t = F_t / (drag + ξ_f N) (docs/model.md §5).
         "coulomb": regularised Coulomb friction F_fric = −μ N v_t / sqrt(|v_t|² + v_eps²).
     v_eps : float
         Regularising speed of the Coulomb law, Δ0/τ0, > 0: a node below the sliding threshold
@@ -121,7 +121,7 @@ class PlateContact:
         Active node within ``tolerance`` of (or beyond) the bottom / top plate.
     normal_force : array (X, Y, Z)
         Magnitude N >= 0 of the normal reaction, (kT/v0)Δ0²: max(0, −F_z) on the bottom plate,
-        max(0, F_z) on the top plate, 0 off the plates (MODEL.md §5). It pushes +z from the
+        max(0, F_z) on the top plate, 0 off the plates (docs/model.md §5). It pushes +z from the
         bottom plate and −z from the top one. N > 0 marks a loaded (anchoring) node.
     tangential_force : array (2, X, Y, Z)
         Friction force (x, y) the plates exert on the node, (kT/v0)Δ0²; opposite to the
@@ -148,7 +148,7 @@ def plate_velocities(positions, forces, drag, active_nodes, plates: Plates):
     A node on a plate that is pushed into it (F_z < 0 on the bottom, F_z > 0 on the top) gets
     zero normal velocity and the normal reaction N; a node on a plate that is pulled away
     leaves it freely (N = 0). Normal velocity otherwise is F_z / drag. The tangential velocity
-    follows ``plates.law`` with the load N (MODEL.md §4.5, §5). Inactive nodes get zero velocity
+    follows ``plates.law`` with the load N (docs/model.md §4.5, §5). Inactive nodes get zero velocity
     and no contact.
 
     Parameters
@@ -198,7 +198,7 @@ def plate_velocities(positions, forces, drag, active_nodes, plates: Plates):
 
 @partial(jax.jit, static_argnames=("plates",))
 def project_onto_plates(positions, plates: Plates):
-    """Clip node heights into [bottom_z, top_z] (impenetrability projection, MODEL.md §5).
+    """Clip node heights into [bottom_z, top_z] (impenetrability projection, docs/model.md §5).
 
     Parameters
     ----------
@@ -266,7 +266,7 @@ def _on_plate(z, plate_z, tolerance, active_nodes, *, below: bool):
 
 
 def _drag_law(tangential_forces, drag, friction_load):
-    """v_t = F_t / (drag + ξ_f N) (MODEL.md §5)."""
+    """v_t = F_t / (drag + ξ_f N) (docs/model.md §5)."""
     return tangential_forces / (drag + friction_load)
 
 
@@ -321,7 +321,7 @@ def _coulomb_speed(f, drag, load, v_eps):
 @partial(jax.tree_util.register_dataclass, data_fields=["cutoff", "strength"], meta_fields=[])
 @dataclass(frozen=True)
 class RepulsionParams:
-    """Steric repulsion law U = ε_r (1 − s/r_c)² for s < r_c (MODEL.md §5), a JAX pytree.
+    """Steric repulsion law U = ε_r (1 − s/r_c)² for s < r_c (docs/model.md §5), a JAX pytree.
 
     Validated when built from Python numbers (inside jitted code the fields are tracers, so a
     sweep or a gradient over them needs no recompilation).
@@ -525,7 +525,7 @@ def _surface_points(positions, surface: GelSurface):
 
 
 def _penalty(s, params: RepulsionParams):
-    """ε_r (1 − s/r_c)² for s < r_c, else 0 (MODEL.md §5); keeps growing for s < 0."""
+    """ε_r (1 − s/r_c)² for s < r_c, else 0 (docs/model.md §5); keeps growing for s < 0."""
     return params.strength * jnp.maximum(0.0, 1.0 - s / params.cutoff) ** 2
 
 

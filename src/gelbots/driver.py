@@ -1,4 +1,4 @@
-"""Run a stimulus protocol on a world, one step after the other (MODEL.md §8.2).
+"""Run a stimulus protocol on a world, one step after the other (docs/model.md §8.2).
 
 :func:`drive_protocol` walks the flattened steps of a :class:`~gelbots.protocol.Protocol`
 (:meth:`~gelbots.protocol.Protocol.step_plans`). For every step it

@@ -1,6 +1,6 @@
 """Homogeneous equilibrium swelling: all roots, branches, hysteresis (report Fig. 4).
 
-Free swelling solves the isotropic stress balance (MODEL.md §9.1)
+Free swelling solves the isotropic stress balance (docs/model.md §9.1)
 
     sigma(lam) = c0 (phi/phi0) zeta_eff lam^2 - c0 zeta0_eff phi/(2 phi0) - pi_FH(phi, T) = 0,
     phi = phi0/lam^3,
@@ -13,13 +13,13 @@ fine logarithmic grid of lam, then a bracketing solve in every bracket whose two
 scipy), and each root is verified (|sigma| small compared with its terms), so a pole or an
 overflow can never produce a root.
 
-Stability: sigma > 0 is tension and a tensile gel shrinks (relaxational dynamics, MODEL.md eq.
+Stability: sigma > 0 is tension and a tensile gel shrinks (relaxational dynamics, docs/model.md eq.
 2.1: d lam/dt has the sign of -sigma), so a root is **stable when d sigma/d lam > 0** (equivalently
 d sigma/d phi < 0). Because sigma -> -inf as phi -> 1 and sigma > 0 at large stretch, the roots
 alternate stable / unstable / stable from the collapsed end.
 
-Also: laterally constrained swelling (gel bonded to a rigid substrate, MODEL.md §9.2) and
-swelling under a uniaxial stress (MODEL.md §9.3). Stresses in kT/v0, temperatures in °C.
+Also: laterally constrained swelling (gel bonded to a rigid substrate, docs/model.md §9.2) and
+swelling under a uniaxial stress (docs/model.md §9.3). Stresses in kT/v0, temperatures in °C.
 """
 
 from __future__ import annotations
@@ -162,7 +162,7 @@ class SwellingBranches:
 
 @dataclass(frozen=True)
 class UniaxialState:
-    """Equilibrium of a gel under a uniaxial true stress along x (MODEL.md §9.3).
+    """Equilibrium of a gel under a uniaxial true stress along x (docs/model.md §9.3).
 
     Attributes
     ----------
@@ -419,7 +419,7 @@ def free_swelling_roots(
     lam_max: float | None = None,
     grid_points: int = DEFAULT_GRID_POINTS,
 ) -> tuple[SwellingRoot, ...]:
-    """All free-swelling equilibria at one temperature (MODEL.md §9.1, report Fig. 4).
+    """All free-swelling equilibria at one temperature (docs/model.md §9.1, report Fig. 4).
 
     Scans sigma(lam) (:func:`gelbots.physics.stress.free_swelling_residual`) on a logarithmic
     grid of ``grid_points`` stretches in :func:`free_swelling_bounds`, brackets every sign change
@@ -659,7 +659,7 @@ def swelling_branches(
 
 
 # ---------------------------------------------------------------------------------------------
-# laterally constrained swelling (MODEL.md §9.2)
+# laterally constrained swelling (docs/model.md §9.2)
 
 
 def constrained_swelling_roots(
@@ -674,7 +674,7 @@ def constrained_swelling_roots(
     """Equilibria of a gel bonded to a rigid substrate: lam_x = lam_y = lam_s fixed, sigma_zz = 0.
 
         c0 (phi/phi0) lam_z^2 zeta_eff - c0 zeta0_eff phi/(2 phi0) - pi_FH(phi) = 0,
-        phi = phi0/(lam_s^2 lam_z),  lam_bar^2 = (2 lam_s^2 + lam_z^2)/3      (MODEL.md §9.2)
+        phi = phi0/(lam_s^2 lam_z),  lam_bar^2 = (2 lam_s^2 + lam_z^2)/3      (docs/model.md §9.2)
 
     Stable roots have d sigma_zz/d lam_z > 0. The lateral stress that holds the gel is
     :func:`constrained_lateral_stress`.
@@ -781,7 +781,7 @@ def constrained_lateral_stress(
 
 
 # ---------------------------------------------------------------------------------------------
-# uniaxial stress (MODEL.md §9.3)
+# uniaxial stress (docs/model.md §9.3)
 
 
 def _uniaxial_residual(log_lam, material, t, stress, p_u):
@@ -803,7 +803,7 @@ def uniaxial_stress_state(
 
         sigma_xx = c0 (phi/phi0) zeta_eff lam_x^2 - P = s,
         sigma_yy = sigma_zz = c0 (phi/phi0) zeta_eff lam_perp^2 - P = 0,
-        phi = phi0/(lam_x lam_perp^2)                                        (MODEL.md §9.3)
+        phi = phi0/(lam_x lam_perp^2)                                        (docs/model.md §9.3)
 
     Solved by continuation in s from the stable free-swelling root on ``branch`` (s = 0), with a
     Newton solve (finite-difference Jacobian, log stretches) at each step.

@@ -1,6 +1,6 @@
-"""Backward-Euler time steps of the gLSM node dynamics by Newton-Krylov (MODEL.md §4.5-4.6).
+"""Backward-Euler time steps of the gLSM node dynamics by Newton-Krylov (docs/model.md §4.5-4.6).
 
-The node dynamics dr/dt = v(r, t) (MODEL.md eq. 4.3 with constraints and hooks, exactly the
+The node dynamics dr/dt = v(r, t) (docs/model.md eq. 4.3 with constraints and hooks, exactly the
 velocity of :func:`gelbots.engine.evaluate`) is advanced by one backward-Euler step
 
     G(r) = r - r_n - dt v(r, t_n + dt) = 0,
@@ -38,13 +38,13 @@ new positions into the gap, and the accepted state is evaluated with the live ho
 change between steps changes v, which the error estimate sees and resolves by a smaller step.
 
 p_U and temperatures are taken at t_n + dt (steady p_U at r; kinetic p_U by the exact update
-at the lam_bar of r), consistent with backward Euler. The guards of MODEL.md §4.6 apply to the
+at the lam_bar of r), consistent with backward Euler. The guards of docs/model.md §4.6 apply to the
 new state as in the explicit step (:mod:`gelbots.engine`).
 
 Choosing the integrator (``Numerics.integrator = "auto"``, :func:`choose_integrator`): the
 implicit step is used when the requested step scale (min of ``dt_max`` and the observation
 interval, or the time to ``t_end``) exceeds :data:`AUTO_RATIO` = 20 explicit steps
-(``safety`` x dt_stable, MODEL.md §4.6, at most ``dt_max``).
+(``safety`` x dt_stable, docs/model.md §4.6, at most ``dt_max``).
 
 Time in tau0, lengths in Delta0.
 """
@@ -176,7 +176,7 @@ def choose_integrator(numerics: engine.Numerics, dt_stable: float, scale: float)
     ----------
     numerics : Numerics
     dt_stable : float
-        Explicit stability estimate of MODEL.md §4.6 at the current state, tau0.
+        Explicit stability estimate of docs/model.md §4.6 at the current state, tau0.
     scale : float
         Requested output / step interval, tau0 (observation interval or time to the end).
 

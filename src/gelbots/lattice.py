@@ -1,15 +1,15 @@
 """Voxel gels on a structured grid, their materials, and the world that holds them.
 
 A :class:`Gel` is a set of active cubic elements (an element mask (Nx, Ny, Nz)) on a structured
-grid of nodes (3, Nx+1, Ny+1, Nz+1) with undeformed edge Delta0 = 1 (MODEL.md §4.1). Every
+grid of nodes (3, Nx+1, Ny+1, Nz+1) with undeformed edge Delta0 = 1 (docs/model.md §4.1). Every
 element carries its material as float fields (:class:`ElementFields`, each (Nx, Ny, Nz)) and a
 region id; blocks that touch share their nodes. A :class:`World` holds several gels (disjoint
-node sets, MODEL.md §4.1 "several gels = several disjoint meshes"), the temperature schedule,
-the kinematic constraints (clamped nodes, frictionless walls; MODEL.md §5) and the hooks through
+node sets, docs/model.md §4.1 "several gels = several disjoint meshes"), the temperature schedule,
+the kinematic constraints (clamped nodes, frictionless walls; docs/model.md §5) and the hooks through
 which contact and steric repulsion plug into the engine.
 
 Node index (i, j, k) <-> reference position origin + (i, j, k) Delta0. Element (i, j, k) has the
-corner nodes (i+a, j+b, k+c), a, b, c in {0, 1} (MODEL.md §4.1).
+corner nodes (i+a, j+b, k+c), a, b, c in {0, 1} (docs/model.md §4.1).
 
 All containers are frozen dataclasses registered as JAX pytrees: arrays are leaves, names,
 materials, model choices and hooks are static. Builders validate their input and raise
@@ -54,17 +54,17 @@ class ElementFields:
     l : array
         Kuhn segments in a loop (0: no loops).
     loop_fraction : array
-        f_L, fraction of strands with a loop (MODEL.md §6.1).
+        f_L, fraction of strands with a loop (docs/model.md §6.1).
     n_plain : array
         Segments of the loop-free strands (default n + l).
     gamma_over_b, kappa : array
         Bell sensitivity gamma0/b and closure ratio k_f0/(k_r0 b^3) (report eqs. 2, 6).
     chi1 : array
-        Concentration coefficient of chi (MODEL.md eq. 3.1).
+        Concentration coefficient of chi (docs/model.md eq. 3.1).
     zeta0_folded, zeta0_unfolded, zeta0_plain : array
         zeta of each strand population at the reference state, the factor of its Flory
         ln J term: zeta(n^-1/2); zeta((n+l)^-1/2) (report-literal) or zeta(n^-1/2)
-        (shared-end-to-end); zeta(n_plain^-1/2) (MODEL.md §6.8-6.9). 1 for neo-Hookean.
+        (shared-end-to-end); zeta(n_plain^-1/2) (docs/model.md §6.8-6.9). 1 for neo-Hookean.
     """
 
     phi0: jax.Array
@@ -499,11 +499,11 @@ class World:
         Column of ``schedule`` (world region) of every element.
     fixed : tuple of bool arrays, shape (3, Nx+1, Ny+1, Nz+1) per gel
         Velocity components held at zero (clamped nodes: all three; a frictionless wall: the
-        wall-normal component; MODEL.md §5).
+        wall-normal component; docs/model.md §5).
     region_names : tuple of str
         World regions: the union of the gels' region names (equal names are one region).
     strand_model, density_model, closure_model : str
-        Model choices shared by all materials (MODEL.md §6.4-6.8); static.
+        Model choices shared by all materials (docs/model.md §6.4-6.8); static.
     node_velocity : callable or None
         ``node_velocity(positions, forces, drag, active_nodes, t) -> (velocities, aux)``; all
         but ``t`` are tuples over gels of node arrays ((3, ...) for positions, forces and
@@ -585,7 +585,7 @@ class World:
         return replace(self, fixed=tuple(fixed))
 
     def clamp(self, gel_index: int, nodes) -> World:
-        """A copy with the given nodes of one gel clamped (v = 0; MODEL.md §5).
+        """A copy with the given nodes of one gel clamped (v = 0; docs/model.md §5).
 
         Parameters
         ----------

@@ -1,4 +1,4 @@
-"""Stimulus protocols: temperature schedules per region, and the walking gait (MODEL.md §8.2).
+"""Stimulus protocols: temperature schedules per region, and the walking gait (docs/model.md §8.2).
 
 A :class:`Protocol` is a list of initial steps followed by a cycle of steps repeated N times.
 Each :class:`ProtocolStep` sets the temperature of some regions (the others keep theirs), for a
@@ -49,7 +49,7 @@ class ProtocolStep:
         Run until the maximum node speed drops below ``speed_tol`` (checked after the ramp), or
         for ``t_cap``, whichever comes first.
     speed_tol : float
-        Rest criterion max |v| < speed_tol, Δ0/τ0, > 0 (MODEL.md §4.6 suggests 1e-6).
+        Rest criterion max |v| < speed_tol, Δ0/τ0, > 0 (docs/model.md §4.6 suggests 1e-6).
     t_cap : float or None
         Maximum duration of an until-rest step, τ0, > 0.
     ramp : float
@@ -342,7 +342,7 @@ def walking_gait(
     ramp: float = 0.0,
     equilibrate_time: float | None = None,
 ) -> Protocol:
-    """The report's 6-step walking gait for a three-block bot (MODEL.md §8.2).
+    """The report's 6-step walking gait for a three-block bot (docs/model.md §8.2).
 
     Initial steps: 0 "equilibrate" (L, M, R hot), 1 "cool L". Cycle (report steps 2, 3, 4, 5a,
     5b, 6): "cool M", "cool R", "heat L", "heat M", "cool L", "heat R"; the state after step 6
@@ -356,7 +356,7 @@ def walking_gait(
     cycles : int
         Number of cycles, >= 0.
     step_time : float
-        Duration of each step, τ0; with ``until_rest`` the cap of each step (MODEL.md §8.2:
+        Duration of each step, τ0; with ``until_rest`` the cap of each step (docs/model.md §8.2:
         about 50-100 τ0 for 4-element blocks).
     until_rest : bool
         Run each step until max node speed < ``speed_tol`` (Δ0/τ0), capped at ``step_time``.

@@ -24,7 +24,7 @@ uninterrupted run on the same machine: the state holds everything the step needs
 velocities, p_U, dt, step counters), and the observation grid depends only on the phase start
 stored with the checkpoint.
 
-Times are in tau0 (MODEL.md §1); :data:`TAU0_SECONDS` converts them to seconds.
+Times are in tau0 (docs/model.md §1); :data:`TAU0_SECONDS` converts them to seconds.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ from gelbots.io.checkpoint import CHECKPOINT_PATTERN
 from gelbots.io.run_dir import META_FILE
 from gelbots.lattice import World
 
-#: tau0 in seconds for Delta0 = 40 µm, D' = 0.14, D_phys = 2e-7 cm^2/s (MODEL.md §1).
+#: tau0 in seconds for Delta0 = 40 µm, D' = 0.14, D_phys = 2e-7 cm^2/s (docs/model.md §1).
 TAU0_SECONDS = 11.0
 CHECKPOINT_DIR = "checkpoints"
 SERIES_FILE = "series.h5"

@@ -4,8 +4,8 @@ One :class:`TemperatureSchedule` is a table of switching times ``times`` (K,) an
 temperatures that hold from each time on, ``values`` (K, R), one column per region (R = 1: the
 same temperature everywhere). Between switches the temperature is constant; with ``ramp > 0``
 it goes linearly from the previous row to the new one over ``ramp`` after each switch
-(MODEL.md §5: "optional smooth ramp T(t) over ~1 tau0 to avoid shocks"). Temperature changes of
-a block are physically step-like (MODEL.md §2.4), so the default is ``ramp = 0``.
+(docs/model.md §5: "optional smooth ramp T(t) over ~1 tau0 to avoid shocks"). Temperature changes of
+a block are physically step-like (docs/model.md §2.4), so the default is ``ramp = 0``.
 
 The schedule is a JAX pytree; :meth:`TemperatureSchedule.region_temperatures` and
 :meth:`TemperatureSchedule.element_temperatures` are jit-friendly (the time may be traced).

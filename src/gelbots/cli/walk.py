@@ -1,13 +1,13 @@
 """``gelbots walk``: the three-block gel bot that walks between two plates (report Figs. 6-8).
 
 By default it runs the bot without loops and with loops (l = 4 in M) for 4 cycles of the
-6-step gait (MODEL.md §8.2), one after the other, and writes into the run directory (default
+6-step gait (docs/model.md §8.2), one after the other, and writes into the run directory (default
 ``gelbots-out/walk``; a non-empty one is refused unless ``--overwrite``):
 
 * ``summary.json``: per run the stride per cycle, the mean stride (cycles 2.. when there are
   at least two: cycle 1 starts from the state after the initial steps; the cycles used are
   listed), per-step displacements, slip and anchoring (:mod:`gelbots.analysis`), time per
-  cycle in τ0 and in seconds (τ0 = 11 s, MODEL.md §1), seconds per µm walked (1 Δ0 = 40 µm);
+  cycle in τ0 and in seconds (τ0 = 11 s, docs/model.md §1), seconds per µm walked (1 Δ0 = 40 µm);
   the ratio of the mean strides loops / no loops; the designs and plate geometry;
 * ``walk.png`` (centroid x vs time), ``strides.png`` (stride per cycle, report values dashed),
   ``gait.png`` (side views after every step of the first cycle, like report Figs. 7-8),
@@ -314,7 +314,7 @@ def walk(
     ),
     friction_law: str = typer.Option("drag", "--friction-law", help="drag or coulomb."),
     plate_gap: str = typer.Option(
-        "rule", "--plate-gap", help="Plate gap H in Δ0, or 'rule' (MODEL.md §8.1)."
+        "rule", "--plate-gap", help="Plate gap H in Δ0, or 'rule' (docs/model.md §8.1)."
     ),
     gap_fraction: str = typer.Option(
         "0.5", "--gap-fraction", help="f of the gap rule H = h [λ_hot + f (λ_cold - λ_hot)]."
@@ -418,7 +418,7 @@ def walk(
     summary = {
         "length_unit_um": MICRONS_PER_UNIT,
         "seconds_per_tau0": SECONDS_PER_TAU0,
-        "tau0_note": "τ0 = 11 s: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s (MODEL.md §1)",
+        "tau0_note": "τ0 = 11 s: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s (docs/model.md §1)",
         "cycles": n_cycles,
         "reverse": reverse,
         "report_strides": {"noloops": 3.2, "loops": 7.0},

@@ -1,17 +1,17 @@
 """Single-chain statistics and bond kinetics of strands with force-sensitive loops (report eqs. 1-6).
 
 A network strand has n + l Kuhn segments of length b; when its two reactive sites are bound,
-l of them form a loop and only n carry load (MODEL.md §6.1). This module gives
+l of them form a loop and only n carry load (docs/model.md §6.1). This module gives
 
 * the freely-jointed-chain (FJC) force, report eqs. (3)-(4);
 * the end-to-end density P_N(R): the saddle-point form of report eq. (5) (with the report's typo
-  fixed: csch acts on beta = L^-1(x), MODEL.md eq. 6.2) or the exact Rayleigh/Treloar sum
-  (MODEL.md eq. 6.3);
-* the loop-closure density P_l(0) (MODEL.md §6.5) and the contact probability
-  P_c = P_n(R) P_l(0) / P_{n+l}(R) (report, after eq. 5; MODEL.md §6.6);
+  fixed: csch acts on beta = L^-1(x), docs/model.md eq. 6.2) or the exact Rayleigh/Treloar sum
+  (docs/model.md eq. 6.3);
+* the loop-closure density P_l(0) (docs/model.md §6.5) and the contact probability
+  P_c = P_n(R) P_l(0) / P_{n+l}(R) (report, after eq. 5; docs/model.md §6.6);
 * the Bell rupture rate and the refolding rate (report eq. 2);
-* the steady unfolded fraction p_U (report eq. 6, MODEL.md eq. 6.1) and the exact exponential
-  update of report eq. (1) over a step with frozen R (MODEL.md §6.2).
+* the steady unfolded fraction p_U (report eq. 6, docs/model.md eq. 6.1) and the exact exponential
+  update of report eq. (1) over a step with frozen R (docs/model.md §6.2).
 
 Units: lengths in Kuhn lengths b unless a ``b`` argument is given (then R and b share a unit);
 densities in b^-3; rates in units of k_r0. Every function is vectorised and pure; numpy in gives
@@ -34,11 +34,11 @@ from gelbots.physics._xp import array_namespace
 from gelbots.physics.langevin import inverse_langevin, langevin_derivative
 from gelbots.physics.material import CLOSURE_MODELS, DENSITY_MODELS
 
-# Largest relative extension x_n used by the steady state: p_U -> 1 there (MODEL.md §6.2).
+# Largest relative extension x_n used by the steady state: p_U -> 1 there (docs/model.md §6.2).
 X_MAX = 1.0 - 1e-12
 # Below this x, ln(L^-1(x)/x) uses its series ln 3 + ln(1 + 3x^2/5 + 99x^4/175).
 _SERIES_X = 1e-4
-# Below this beta, ln(sinh(beta)/beta) uses its series (MODEL.md §6.4).
+# Below this beta, ln(sinh(beta)/beta) uses its series (docs/model.md §6.4).
 _SMALL_BETA = 1e-3
 # Cap on ln(total rate/k_r0) in the kinetic update: exp(300) ~ 2e130, so rate * dt stays finite
 # for any realistic dt and the decay factor is 0 for any dt > 1e-120 / k_r0 anyway.
@@ -95,11 +95,11 @@ def fjc_force(R, n, b=1.0):
 
 
 # ---------------------------------------------------------------------------------------------
-# End-to-end densities (report eq. 5 / MODEL.md eqs. 6.2, 6.3)
+# End-to-end densities (report eq. 5 / docs/model.md eqs. 6.2, 6.3)
 
 
 def _log_saddle_at(x, beta, N, b, xp):
-    """ln P_N from MODEL.md eq. (6.2) at relative extension 0 <= x < 1 with beta = L^-1(x)."""
+    """ln P_N from docs/model.md eq. (6.2) at relative extension 0 <= x < 1 with beta = L^-1(x)."""
     # Prefactor beta^2 / (x [1 - (beta csch beta)^2]^(1/2)): since
     # 1 - (beta csch beta)^2 = beta^2 L'(beta), it equals (beta/x) / sqrt(L'(beta)), where
     # L'(beta) = 1/3 - beta^2/15 + ... and beta/x = 3 (1 + 3x^2/5 + ...) (no 0/0 at x -> 0).
@@ -119,12 +119,12 @@ def _log_saddle_at(x, beta, N, b, xp):
     bl = xp.where(small, 1.0, beta)
     bracket_large = bl * (1.0 - x) + xp.log1p(-xp.exp(-2.0 * bl)) - _LN2 - xp.log(bl)
     bracket = xp.where(small, bracket_small, bracket_large)
-    # report eq. (5) with csch acting on beta, MODEL.md eq. (6.2)
+    # report eq. (5) with csch acting on beta, docs/model.md eq. (6.2)
     return log_prefactor - 1.5 * xp.log(2.0 * np.pi * N * b * b) + N * bracket
 
 
 def _log_density_saddle(R, N, b, xp):
-    """ln P_N(R) from MODEL.md eq. (6.2), evaluated in log space for every x < 1."""
+    """ln P_N(R) from docs/model.md eq. (6.2), evaluated in log space for every x < 1."""
     R = xp.asarray(R, dtype=float)
     N = xp.asarray(N, dtype=float)
     x = xp.abs(R) / (N * b)
@@ -149,7 +149,7 @@ def _treloar_first_interval_coefficients(N: int) -> list[int]:
 
 
 def _log_density_exact(R, N: int, b, xp):
-    """ln P_N(R) from the exact Rayleigh/Treloar FJC sum, MODEL.md eq. (6.3); integer N >= 3.
+    """ln P_N(R) from the exact Rayleigh/Treloar FJC sum, docs/model.md eq. (6.3); integer N >= 3.
 
     f(r) = sum_{k} (-1)^k C(N,k) (N - 2k - r)_+^(N-2), r = R/b, and
     P_N = f(r) / (2^(N+1) pi (N-2)! b^3 r). Three pieces keep it accurate: on the first
@@ -191,7 +191,7 @@ def _log_density_exact(R, N: int, b, xp):
     log_tail = m * xp.log(N - rt) - xp.log(rt)
 
     log_f_over_r = xp.where(first, log_first, xp.where(middle, log_middle, log_tail))
-    return xp.where(r < N, log_c + log_f_over_r, -xp.inf)  # MODEL.md eq. (6.3)
+    return xp.where(r < N, log_c + log_f_over_r, -xp.inf)  # docs/model.md eq. (6.3)
 
 
 def log_end_to_end_density(R, N, b=1.0, model="saddle"):
@@ -207,9 +207,9 @@ def log_end_to_end_density(R, N, b=1.0, model="saddle"):
     b : float, optional
         Kuhn length (default 1: R in units of b).
     model : {"saddle", "exact"}
-        ``"saddle"``: report eq. (5) with csch acting on beta = L^-1(x) (MODEL.md eq. 6.2), in
+        ``"saddle"``: report eq. (5) with csch acting on beta = L^-1(x) (docs/model.md eq. 6.2), in
         log space (finite for every x = R/(N b) < 1; not exactly normalised for short chains,
-        e.g. 1.283 at N = 4). ``"exact"``: Rayleigh/Treloar sum (MODEL.md eq. 6.3), normalised,
+        e.g. 1.283 at N = 4). ``"exact"``: Rayleigh/Treloar sum (docs/model.md eq. 6.3), normalised,
         accurate for N up to about 25.
 
     Returns
@@ -243,12 +243,12 @@ def end_to_end_density(R, N, b=1.0, model="saddle"):
 
 
 # ---------------------------------------------------------------------------------------------
-# Loop closure and contact probability (MODEL.md §6.5, §6.6)
+# Loop closure and contact probability (docs/model.md §6.5, §6.6)
 
 
 def _log_loop_closure(l, model, xp):
     if model == "exact":
-        # R -> 0 limit of MODEL.md eq. (6.3): P_l(0) = -sum_{k<l/2} (-1)^k C(l,k) (l-2k)^(l-3)
+        # R -> 0 limit of docs/model.md eq. (6.3): P_l(0) = -sum_{k<l/2} (-1)^k C(l,k) (l-2k)^(l-3)
         #                                                / (2^(l+1) pi (l-3)!)
         li = _static_int("l", l, 3, "exact")
         s = -sum(
@@ -269,7 +269,7 @@ def loop_closure_density(l, model="gaussian"):
         integer l >= 3 (l = 2 has no finite density at R = 0).
     model : {"gaussian", "exact"}
         ``"gaussian"``: (3/(2 pi l))^(3/2), the x -> 0 limit of report eq. (5) (default);
-        ``"exact"``: R -> 0 limit of the exact FJC density (MODEL.md §6.5 table).
+        ``"exact"``: R -> 0 limit of the exact FJC density (docs/model.md §6.5 table).
 
     Returns
     -------
@@ -283,7 +283,7 @@ def loop_closure_density(l, model="gaussian"):
 
 
 def _log_contact(R, n, l, b, density_model, closure_model, xp):
-    """ln(b^3 P_c) = ln P_n(R) + ln(b^3 P_l(0)) - ln P_{n+l}(R) (MODEL.md §6.6)."""
+    """ln(b^3 P_c) = ln P_n(R) + ln(b^3 P_l(0)) - ln P_{n+l}(R) (docs/model.md §6.6)."""
     if density_model == "exact":
         n = _static_int("n", n, 3, "exact")
         nl = n + _static_int("l", l, 0, "exact")
@@ -297,7 +297,7 @@ def _log_contact(R, n, l, b, density_model, closure_model, xp):
 def contact_probability(R, n, l, b=1.0, density_model="saddle", closure_model="gaussian"):
     """Dimensionless contact probability b^3 P_c(R) = b^3 P_n(R) P_l(0) / P_{n+l}(R).
 
-    Report, after eq. (5); MODEL.md §6.6. Computed as a difference of logs. With Gaussian
+    Report, after eq. (5); docs/model.md §6.6. Computed as a difference of logs. With Gaussian
     densities it reduces to (3/(2 pi))^(3/2) [(n+l)/(n l)]^(3/2) exp[-(3R^2/2)(1/n - 1/(n+l))].
 
     Parameters
@@ -412,7 +412,7 @@ def _log_rate_ratio(lam_bar, n, l, gamma_over_b, kappa, density_model, closure_m
         l_safe = xp.where(l_zero, 1.0, l_arr)
     x_n = xp.clip(xp.abs(lam) / xp.sqrt(n_arr), 0.0, X_MAX)
     R = x_n * n_arr  # R = lam_bar sqrt(n) b, clamped
-    # ln(b^3 P_c) = ln P_n(R) + ln(b^3 P_l(0)) - ln P_{n+l}(R)  (MODEL.md §6.6)
+    # ln(b^3 P_c) = ln P_n(R) + ln(b^3 P_l(0)) - ln P_{n+l}(R)  (docs/model.md §6.6)
     if density_model == "exact":
         beta_n = inverse_langevin(x_n)
         log_pn = _log_density_exact(R, n_static, 1.0, xp)
@@ -435,7 +435,7 @@ def _log_rate_ratio(lam_bar, n, l, gamma_over_b, kappa, density_model, closure_m
 def unfolded_fraction_steady(
     lam_bar, n, l, gamma_over_b, kappa, density_model="saddle", closure_model="gaussian"
 ):
-    """Steady-state unfolded fraction p_U (report eq. 6, MODEL.md eq. 6.1).
+    """Steady-state unfolded fraction p_U (report eq. 6, docs/model.md eq. 6.1).
 
     p_U = {1 + kappa b^3 P_c(R) exp[-(gamma0/b) L^-1(x_n)]}^-1 with R = lam_bar sqrt(n) b
     (affine 8-chain) and x_n = lam_bar / sqrt(n), clamped to 1 - 1e-12 (p_U -> 1 there).
@@ -484,7 +484,7 @@ def unfolded_fraction_update(
     density_model="saddle",
     closure_model="gaussian",
 ):
-    """Advance p_U over a step dt with R frozen, exactly (report eq. 1, MODEL.md §6.2).
+    """Advance p_U over a step dt with R frozen, exactly (report eq. 1, docs/model.md §6.2).
 
     p(t + dt) = p_inf + (p(t) - p_inf) exp[-(k_r + k_f) dt], p_inf = k_r / (k_r + k_f) (the
     steady state of :func:`unfolded_fraction_steady`). The total rate
@@ -517,4 +517,4 @@ def unfolded_fraction_update(
     # ln((k_r + k_f)/k_r0) = ln k_r + ln(1 + k_f/k_r)
     log_total = xp.minimum(log_kr + xp.logaddexp(0.0, z), _MAX_LOG_RATE)
     decay = xp.exp(-(k_r0 * xp.exp(log_total)) * dt)
-    return p_inf + (xp.asarray(p_u, dtype=float) - p_inf) * decay  # MODEL.md §6.2
+    return p_inf + (xp.asarray(p_u, dtype=float) - p_inf) * decay  # docs/model.md §6.2

@@ -1,10 +1,10 @@
-"""Flory-Huggins mixing for pNIPAAm in water (report eq. 8, MODEL.md §2.2-2.3 and §3).
+"""Flory-Huggins mixing for pNIPAAm in water (report eq. 8, docs/model.md §2.2-2.3 and §3).
 
 The interaction parameter is chi(phi, T) = chi0(T) + chi1 phi with
 chi0(T) = (dh - T ds) / (k_B T), and chi sits *inside* the osmotic pressure (Erman-Flory
 convention):
 
-    pi_FH(phi, T) = -[phi + ln(1 - phi) + chi(phi, T) phi^2]          (eq. 8 / MODEL.md 2.4)
+    pi_FH(phi, T) = -[phi + ln(1 - phi) + chi(phi, T) phi^2]          (eq. 8 / docs/model.md 2.4)
 
 Stresses and pressures are in units of kT/v0 (v0 = molecular volume of water). Temperatures
 are in degrees Celsius at this interface and converted to kelvin inside chi0.
@@ -24,7 +24,7 @@ CHI1 = 0.518
 
 
 def chi0(temperature_c):
-    """Temperature part of chi: chi0(T) = (dh - T ds)/(k_B T) (MODEL.md eq. 3.1).
+    """Temperature part of chi: chi0(T) = (dh - T ds)/(k_B T) (docs/model.md eq. 3.1).
 
     Parameters
     ----------
@@ -42,7 +42,7 @@ def chi0(temperature_c):
 
 
 def chi(phi, temperature_c, chi1=CHI1):
-    """Concentration-dependent interaction parameter chi = chi0(T) + chi1 phi (MODEL.md eq. 3.1).
+    """Concentration-dependent interaction parameter chi = chi0(T) + chi1 phi (docs/model.md eq. 3.1).
 
     Parameters
     ----------
@@ -106,7 +106,7 @@ def osmotic_pressure_derivative(phi, temperature_c, chi1=CHI1):
 
 
 def mixing_free_energy(phi, temperature_c, chi1=CHI1):
-    """Mixing free energy per unit *current* volume (MODEL.md eq. 2.3).
+    """Mixing free energy per unit *current* volume (docs/model.md eq. 2.3).
 
     f_FH = (1-phi) ln(1-phi) + chi0 phi (1-phi) - (chi1/2) phi^3, which gives back
     pi_FH = phi df/dphi - f exactly (terms linear in phi are dropped: they do not change pi).

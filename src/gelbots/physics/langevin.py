@@ -2,7 +2,7 @@
 
 The freely jointed chain (FJC) force is F = (kT/b) L^-1(R/(N b)) (report eq. 3), with the
 Langevin function L(x) = coth(x) - 1/x (report eq. 4). The finite-extensibility factor of the
-8-chain stress (report eq. 10, MODEL.md eq. 2.6) is zeta(x) = L^-1(x) / (3 x), which tends to 1
+8-chain stress (report eq. 10, docs/model.md eq. 2.6) is zeta(x) = L^-1(x) / (3 x), which tends to 1
 for short extensions (Gaussian chains).
 
 All functions are vectorised, work on numpy arrays (numpy out) and on JAX arrays or tracers
@@ -170,7 +170,7 @@ def _inverse_langevin_jvp(primals, tangents):
 
 
 def inverse_langevin(y):
-    """Inverse Langevin function x = L^-1(y), accurate to about 1e-14 relative (MODEL.md §7).
+    """Inverse Langevin function x = L^-1(y), accurate to about 1e-14 relative (docs/model.md §7).
 
     Padé-type start (Kröger 2015) followed by Newton steps; for y >= 0.5 the Newton residual
     uses the cancellation-free form 1 - L(x) = 1/x - 2/expm1(2x); for 1 - y < 1e-9 it returns
@@ -193,7 +193,7 @@ def inverse_langevin(y):
 
 
 def zeta(x):
-    """Finite-extensibility factor zeta(x) = L^-1(x) / (3 x) (report eq. 10, MODEL.md eq. 2.6).
+    """Finite-extensibility factor zeta(x) = L^-1(x) / (3 x) (report eq. 10, docs/model.md eq. 2.6).
 
     zeta(x) = 1 + 3x^2/5 + 99x^4/175 + ... for small x, so zeta -> 1 (Gaussian chain) as x -> 0,
     and zeta ~ 1/(3x(1-x)) as x -> 1.
@@ -220,7 +220,7 @@ def zeta(x):
 
 
 # ---------------------------------------------------------------------------------------------
-# Approximants of L^-1 from the literature, for comparison (MODEL.md §7 table). Each maps
+# Approximants of L^-1 from the literature, for comparison (docs/model.md §7 table). Each maps
 # y in [0, 1) to an approximation of L^-1(y). Documented maximum relative errors on (0, 1)
 # are in APPROXIMANT_MAX_ERRORS.
 
@@ -285,7 +285,7 @@ APPROXIMANTS = {
     "bergstrom": bergstrom,
 }
 
-# Maximum relative error on (0, 1) against an exact reference (MODEL.md §7, recomputed there).
+# Maximum relative error on (0, 1) against an exact reference (docs/model.md §7, recomputed there).
 APPROXIMANT_MAX_ERRORS = {
     "cohen": 0.0494,
     "puso": 0.046,
@@ -302,7 +302,7 @@ def log_sinh_over_x(beta):
     """ln(sinh(beta)/beta), overflow-free for any beta (even in beta).
 
     Uses beta^2/6 - beta^4/180 for |beta| < 1e-3 and
-    |beta| + ln(1 - exp(-2|beta|)) - ln 2 - ln|beta| otherwise (MODEL.md §6.4).
+    |beta| + ln(1 - exp(-2|beta|)) - ln 2 - ln|beta| otherwise (docs/model.md §6.4).
 
     Parameters
     ----------

@@ -2,7 +2,7 @@
 
 Units: c0 is the dimensionless cross-link (elastic strand) density c0 v0 (report: "c0");
 lengths in Kuhn lengths b; the loop parameters gamma0/b and kappa = k_f0/(k_r0 b^3) are
-dimensionless (report eqs. 1-6, MODEL.md §6).
+dimensionless (report eqs. 1-6, docs/model.md §6).
 """
 
 from __future__ import annotations
@@ -38,11 +38,11 @@ class GelMaterial:
     l : float
         Kuhn segments hidden in each loop, >= 0; 0 means no loops (report eq. 10 only).
     loop_fraction : float
-        f_L, fraction of strands that carry a loop, in [0, 1] (MODEL.md §6.1).
+        f_L, fraction of strands that carry a loop, in [0, 1] (docs/model.md §6.1).
     n_plain : float or None
         Segments of the strands without loops; None means n + l (same backbone, no stickers).
     strand_model : {"shared-end-to-end", "report-literal"}
-        How an unfolded strand is stretched (MODEL.md §6.8): variant B (default) or variant A.
+        How an unfolded strand is stretched (docs/model.md §6.8): variant B (default) or variant A.
     gamma_over_b : float
         Bell sensitivity gamma0/b of the loop-closing bond, > 0 (report eq. 2).
     kappa : float
@@ -52,7 +52,7 @@ class GelMaterial:
     closure_model : {"gaussian", "exact"}
         Loop-closure density P_l(0): Gaussian limit (default) or exact FJC.
     chi1 : float
-        Concentration coefficient of the Flory-Huggins chi (MODEL.md eq. 3.1).
+        Concentration coefficient of the Flory-Huggins chi (docs/model.md eq. 3.1).
     """
 
     phi0: float = 0.1

@@ -1,15 +1,15 @@
 """Elastic stress of the gel network with finite extensibility and loops (report eqs. 7-11).
 
-The Cauchy stress of a homogeneously deformed gel is (report eq. 7, MODEL.md eq. 2.7)
+The Cauchy stress of a homogeneously deformed gel is (report eq. 7, docs/model.md eq. 2.7)
 
     sigma = c0 (phi/phi0) zeta_eff B - [c0 zeta0_eff phi/(2 phi0) + pi_FH(phi)] I,
 
 with B the Finger tensor, phi = phi0/J, J = lambda1 lambda2 lambda3, and
 
-* neo-Hookean strands (report eq. 9, MODEL.md 2.5): zeta_eff = zeta0_eff = 1;
-* FJC strands of n segments (report eq. 10, MODEL.md 2.6): zeta_eff = zeta(lam_bar/sqrt(n)),
+* neo-Hookean strands (report eq. 9, docs/model.md 2.5): zeta_eff = zeta0_eff = 1;
+* FJC strands of n segments (report eq. 10, docs/model.md 2.6): zeta_eff = zeta(lam_bar/sqrt(n)),
   zeta0_eff = zeta(1/sqrt(n)), lam_bar = sqrt(I1/3);
-* strands with loops (report eq. 11, MODEL.md 6.4 with §6.1 and §6.9): a mixture of folded
+* strands with loops (report eq. 11, docs/model.md 6.4 with §6.1 and §6.9): a mixture of folded
   (n segments), unfolded (n + l segments) and plain (n_plain segments) strands, weighted by the
   loop fraction f_L and the unfolded fraction p_U.
 
@@ -32,7 +32,7 @@ from gelbots.physics.langevin import fjc_strand_free_energy, zeta
 from gelbots.physics.material import GelMaterial
 
 # A strand population whose weight is below this is left out of the mixture, so that a
-# diverging zeta of a (nearly) absent folded strand cannot turn 0 * inf into NaN (MODEL.md §6.9).
+# diverging zeta of a (nearly) absent folded strand cannot turn 0 * inf into NaN (docs/model.md §6.9).
 NEGLIGIBLE_WEIGHT = 1e-14
 
 
@@ -122,12 +122,12 @@ def steady_unfolded_fraction(lam_bar, material: GelMaterial):
 def effective_zeta(lam_bar, material: GelMaterial, p_u=None):
     """Effective finite-extensibility factors (zeta_eff, zeta0_eff) of the strand mixture.
 
-    MODEL.md §6.9 generalised to a loop fraction f_L (§6.1):
+    docs/model.md §6.9 generalised to a loop fraction f_L (§6.1):
 
         zeta_eff  = f_L [p_U zeta_U + (1 - p_U) zeta(lam_bar/sqrt(n))] + (1 - f_L) zeta(lam_bar/sqrt(N_p))
         zeta0_eff = f_L [p_U zeta0_U + (1 - p_U) zeta(1/sqrt(n))]       + (1 - f_L) zeta(1/sqrt(N_p))
 
-    with N_p = n_plain and, for the unfolded strand of n + l segments (MODEL.md §6.8),
+    with N_p = n_plain and, for the unfolded strand of n + l segments (docs/model.md §6.8),
 
     * report-literal (variant A): zeta_U = zeta(lam_bar/sqrt(n+l)), zeta0_U = zeta(1/sqrt(n+l));
     * shared-end-to-end (variant B, R = lam_bar sqrt(n) b shared with the folded strand):
@@ -198,7 +198,7 @@ def principal_stress(stretches, material: GelMaterial, temperature_c, p_u=None):
         sigma_i = c0 (phi/phi0) zeta_eff lam_i^2 - c0 zeta0_eff phi/(2 phi0) - pi_FH(phi),
         phi = phi0/(lam1 lam2 lam3),  lam_bar = sqrt((lam1^2 + lam2^2 + lam3^2)/3)
 
-    (MODEL.md eqs. 2.4-2.7 and 6.4; zeta_eff, zeta0_eff from :func:`effective_zeta`).
+    (docs/model.md eqs. 2.4-2.7 and 6.4; zeta_eff, zeta0_eff from :func:`effective_zeta`).
 
     Parameters
     ----------
@@ -237,7 +237,7 @@ def elastic_isotropic_stress(lam, material: GelMaterial, p_u=None):
 
         sigma_el = c0 (phi/phi0) zeta_eff lam^2 - c0 zeta0_eff phi/(2 phi0),  phi = phi0/lam^3
 
-    (MODEL.md §9.1). Independent of temperature; the free-swelling residual subtracts pi_FH.
+    (docs/model.md §9.1). Independent of temperature; the free-swelling residual subtracts pi_FH.
 
     Parameters
     ----------
@@ -261,7 +261,7 @@ def elastic_isotropic_stress(lam, material: GelMaterial, p_u=None):
 
 
 def free_swelling_residual(lam, material: GelMaterial, temperature_c, p_u=None):
-    """Isotropic stress of a freely swelling gel, zero at equilibrium (MODEL.md §9.1).
+    """Isotropic stress of a freely swelling gel, zero at equilibrium (docs/model.md §9.1).
 
         sigma(lam) = c0 (phi/phi0) zeta_eff lam^2 - c0 zeta0_eff phi/(2 phi0) - pi_FH(phi),
         phi = phi0/lam^3
@@ -294,7 +294,7 @@ def free_swelling_residual(lam, material: GelMaterial, temperature_c, p_u=None):
 
 
 def energy_density(stretches, material: GelMaterial, temperature_c, p_u=None):
-    """Free energy per unit reference volume W (MODEL.md eqs. 2.2-2.3), for a frozen p_U.
+    """Free energy per unit reference volume W (docs/model.md eqs. 2.2-2.3), for a frozen p_U.
 
         W = W_el + J f_FH(phi0/J),
         W_el(neo-Hookean) = (c0/2)(I1 - 3 - ln J)
@@ -307,7 +307,7 @@ def energy_density(stretches, material: GelMaterial, temperature_c, p_u=None):
     comparison at fixed material). sigma_i = (lam_i/J) dW/dlam_i reproduces
     :func:`principal_stress` for the same p_U.
 
-    With loops the steady-state stress is not the gradient of an energy (MODEL.md §6.9), so a
+    With loops the steady-state stress is not the gradient of an energy (docs/model.md §6.9), so a
     p_U must be given then.
 
     Parameters

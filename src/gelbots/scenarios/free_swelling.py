@@ -1,18 +1,18 @@
-"""Free swelling of a cube after a temperature jump (MODEL.md §9.1, the gLSM validation).
+"""Free swelling of a cube after a temperature jump (docs/model.md §9.1, the gLSM validation).
 
 A free cube of ``size``³ elements starts as the as-prepared lattice scaled by the homogeneous
 equilibrium stretch lam(T0) (an exact equilibrium of the free cube), is relaxed at T0 (phase
 "equilibrate", which ends at once when the start is at rest), then the temperature jumps to
 T1 (phase "jump") and the gel relaxes until its largest node speed is below ``rest_speed`` or
 ``t_end`` tau0 have passed. The final size is compared with the homogeneous equilibrium root
-lam(T1) of :mod:`gelbots.equilibrium`; the gLSM must converge to it (MODEL.md §9.1).
+lam(T1) of :mod:`gelbots.equilibrium`; the gLSM must converge to it (docs/model.md §9.1).
 
 Default materials (documented choice):
 
-* without loops (``loops = 0``): the thermo default of MODEL.md §11, phi0 = 0.1,
+* without loops (``loops = 0``): the thermo default of docs/model.md §11, phi0 = 0.1,
   c0 v0 = 1e-3, FJC strands with n = 4;
 * with loops (``loops = l > 0``): a gel in which the loops unfold, phi0 = 0.2, c0 v0 = 1e-3,
-  n = 4, gamma0/b = 1, kappa = 1e3 (the walking-bot default; MODEL.md §11: "loops need larger
+  n = 4, gamma0/b = 1, kappa = 1e3 (the walking-bot default; docs/model.md §11: "loops need larger
   phi0"). Defaults: lam(30 °C) = 1.1748, lam(15 °C) = 1.8370 for l = 4.
 
 Each parameter can be overridden. Which equilibrium is "the" one when several stable roots
@@ -46,13 +46,13 @@ from gelbots.plotting.timeseries import plot_stretch_history
 from gelbots.scenarios._common import check_known, require, run_spec, run_statistics, write_summary
 
 SCENARIO = "swell-cube"
-#: Allowed temperatures, °C (liquid water; the chi(T) fit of MODEL.md §3 is for 10-40 °C).
+#: Allowed temperatures, °C (liquid water; the chi(T) fit of docs/model.md §3 is for 10-40 °C).
 TEMPERATURE_RANGE = (0.0, 100.0)
 PLAIN_DEFAULTS = {"phi0": 0.1, "c0": 1e-3, "n": 4.0, "gamma_over_b": 1.0, "kappa": 1e4}
 LOOP_DEFAULTS = {"phi0": 0.2, "c0": 1e-3, "n": 4.0, "gamma_over_b": 1.0, "kappa": 1e3}
 #: The spec fields that override the default material (:func:`default_material`).
 MATERIAL_FIELDS = tuple(PLAIN_DEFAULTS)
-#: Adaptive explicit stepping (dt grows to 4 tau0, MODEL.md §4.6).
+#: Adaptive explicit stepping (dt grows to 4 tau0, docs/model.md §4.6).
 DEFAULT_NUMERICS = Numerics()
 STRETCH_FIGURE = "stretch.png"
 
@@ -141,7 +141,7 @@ class FreeSwellingSpec:
         Longest time after the jump, tau0 (the run stops earlier at rest).
     rest_speed : float
         Rest criterion, max node speed in Delta0/tau0. Default 1e-8, tighter than the 1e-6 of
-        MODEL.md §4.6: the 8³ default cube then matches the equilibrium root to 6e-8
+        docs/model.md §4.6: the 8³ default cube then matches the equilibrium root to 6e-8
         (1e-6 gives 6e-6) for 40 % more simulated time.
     observe_every : float
         Observation interval (rest and stop checks), tau0.
@@ -150,7 +150,7 @@ class FreeSwellingSpec:
     checkpoint_every : float
         Checkpoint interval, tau0.
     tau0_seconds : float
-        Seconds per tau0 (MODEL.md §1).
+        Seconds per tau0 (docs/model.md §1).
     """
 
     size: int = 8

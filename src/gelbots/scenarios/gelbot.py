@@ -1,6 +1,6 @@
-"""The three-block gel bot that walks between two plates (report §II.B, Figs. 6-8; MODEL.md §8).
+"""The three-block gel bot that walks between two plates (report §II.B, Figs. 6-8; docs/model.md §8).
 
-Geometry (MODEL.md §8.1): blocks L, M, R along x on one grid, so touching blocks share their
+Geometry (docs/model.md §8.1): blocks L, M, R along x on one grid, so touching blocks share their
 nodes. L and R are ``end_size`` elements (x, y, z); M is ``middle_size`` and joined to L and R at
 mid-height (and centred in y). Loops (l Kuhn segments, report eq. 11) are only in the blocks
 named in ``loop_blocks`` (report Fig. 8: M). The bot sits between a bottom plate z = 0 and a
@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from gelbots.plotting.walk import SideSnapshot
 
 BLOCKS = ("L", "M", "R")
-#: τ0 in seconds (MODEL.md §1: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s gives τ0 ≈ 11 s).
+#: τ0 in seconds (docs/model.md §1: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s gives τ0 ≈ 11 s).
 SECONDS_PER_TAU0 = 11.0
 MICRONS_PER_UNIT = analysis.MICRONS_PER_UNIT
 #: Rest criterion of the gait steps, Δ0/τ0, and the longest step, τ0 (see docs/walking.md).
@@ -74,13 +74,13 @@ def _finite(value) -> bool:
 class GelBotDesign:
     """Every open parameter of the walking bot (validated; errors name the field).
 
-    Defaults (see docs/walking.md): a swellable gel, so that loops unfold (MODEL.md §6.8,
+    Defaults (see docs/walking.md): a swellable gel, so that loops unfold (docs/model.md §6.8,
     §12.7); the loop parameters make M collapse fully on heating to T_hot.
 
     Parameters
     ----------
     end_size, middle_size : tuple of 3 int
-        Elements (x, y, z) of L and R, and of M (MODEL.md §8.1: 4x4x8 and 12x4x4). M must not
+        Elements (x, y, z) of L and R, and of M (docs/model.md §8.1: 4x4x8 and 12x4x4). M must not
         be taller or wider (y) than the end blocks.
     phi0, c0 : float
         As-prepared polymer fraction and strand density c0 v0 of all blocks.
@@ -93,7 +93,7 @@ class GelBotDesign:
     gamma_over_b, kappa : float
         Bell sensitivity gamma0/b and closure ratio k_f0/(k_r0 b^3) of the loops (report eq. 6).
     strand_model : {"shared-end-to-end", "report-literal"}
-        Unfolded-strand model (MODEL.md §6.8).
+        Unfolded-strand model (docs/model.md §6.8).
     cold, hot : float
         Swelling and collapse temperatures, °C (report: 15 and 30).
     plate_gap : float or None
@@ -102,10 +102,10 @@ class GelBotDesign:
         f of the gap rule, in (0, 1): where H lies between the hot and the cold L/R height.
     friction : float
         Plate friction: ξ_f (τ0/Δ0) for the "drag" law, μ for "coulomb". Default 1e5: with
-        the 1e3 of MODEL.md §11 the plate loads of this soft gel (c0 v0 = 1e-3) are too small to
+        the 1e3 of docs/model.md §11 the plate loads of this soft gel (c0 v0 = 1e-3) are too small to
         anchor a block against the solvent drag of the block it pushes (docs/walking.md).
     friction_law : {"drag", "coulomb"}
-        Load-proportional drag (MODEL.md §5) or regularised Coulomb friction.
+        Load-proportional drag (docs/model.md §5) or regularised Coulomb friction.
     coulomb_v_eps : float
         Regularising speed of the Coulomb law, Δ0/τ0.
     bottom_plate, top_plate : bool
@@ -293,7 +293,7 @@ def bot_gel(design: GelBotDesign) -> lattice.Gel:
 
 
 def gap_rule(design: GelBotDesign, stretch_hot: float, stretch_cold: float) -> float:
-    """H = h_LR [lam_hot + f (lam_cold - lam_hot)] (MODEL.md §8.1), Δ0."""
+    """H = h_LR [lam_hot + f (lam_cold - lam_hot)] (docs/model.md §8.1), Δ0."""
     h = design.end_size[2]
     return h * (stretch_hot + design.gap_fraction * (stretch_cold - stretch_hot))
 
@@ -383,7 +383,7 @@ def default_protocol(
     step_cap: float = STEP_CAP,
     reverse: bool = False,
 ) -> Protocol:
-    """The walking gait (MODEL.md §8.2) with until-rest steps, for a design's temperatures.
+    """The walking gait (docs/model.md §8.2) with until-rest steps, for a design's temperatures.
 
     Parameters
     ----------
@@ -394,7 +394,7 @@ def default_protocol(
     speed_tol : float
         Rest criterion max |v| < speed_tol, Δ0/τ0.
     step_cap : float
-        Longest step, τ0 (MODEL.md §8.2: 3-5 τ1 ≈ 50-100 τ0 for 4-element blocks).
+        Longest step, τ0 (docs/model.md §8.2: 3-5 τ1 ≈ 50-100 τ0 for 4-element blocks).
     reverse : bool
         Mirror the gait (L <-> R): the bot walks towards -x.
 
@@ -628,8 +628,8 @@ def run_gelbot(
 def default_numerics() -> engine.Numerics:
     """Time stepping of the walking runs.
 
-    dt up to 4 τ0 (MODEL.md §11: forward Euler stable up to about 4 τ0 at c0 v0 = 1e-3) and at
-    most twice the conservative stability estimate of MODEL.md §4.6. dt_max = 8 τ0 is unstable
+    dt up to 4 τ0 (docs/model.md §11: forward Euler stable up to about 4 τ0 at c0 v0 = 1e-3) and at
+    most twice the conservative stability estimate of docs/model.md §4.6. dt_max = 8 τ0 is unstable
     (rejected steps, a different stride).
     """
     return engine.Numerics(dt=0.5, dt_max=4.0, safety=2.0)
