@@ -146,13 +146,9 @@ def test_report_literal_l8_is_the_unfolded_strand_root():
     assert loops == pytest.approx(single_root(LITERAL.with_(n=12, l=0), 15), abs=1e-10)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="docs/model.md §6.8 prints 1.997 for l = 8; the steady state gives 2.004 (= n + l FJC, "
-    "folded strands are extinct there), so 1.997 < sqrt(n) looks like a scan capped at sqrt(n)",
-)
-def test_report_literal_l8_model_md_number():
-    assert single_root(LITERAL.with_(l=8), 15) == pytest.approx(1.997, abs=5e-4)
+def test_report_literal_l8_is_the_unfolded_root():
+    # docs/model.md §6.8: variant A, l = 8 gives 2.004 at 15 °C (folded strands extinct)
+    assert single_root(LITERAL.with_(l=8), 15) == pytest.approx(2.004, abs=5e-4)
 
 
 def test_shared_end_to_end_loop_numbers():
