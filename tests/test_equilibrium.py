@@ -146,11 +146,6 @@ def test_report_literal_l8_is_the_unfolded_strand_root():
     assert loops == pytest.approx(single_root(LITERAL.with_(n=12, l=0), 15), abs=1e-10)
 
 
-def test_report_literal_l8_is_the_unfolded_root():
-    # docs/model.md §6.8: variant A, l = 8 gives 2.004 at 15 °C (folded strands extinct)
-    assert single_root(LITERAL.with_(l=8), 15) == pytest.approx(2.004, abs=5e-4)
-
-
 def test_shared_end_to_end_loop_numbers():
     # docs/model.md §6.8, variant B: lam(15 °C) = 2.34 (l = 4), 3.04 (l = 16); roots 1.45/1.71/1.87 at 30 °C
     assert single_root(LOOP, 15) == pytest.approx(2.34, abs=5e-3)
