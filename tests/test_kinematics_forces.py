@@ -1,4 +1,4 @@
-"""Element kinematics (MODEL.md §4.2) and node forces (MODEL.md §4.3-4.4, §6.9)."""
+"""Element kinematics (docs/model.md §4.2) and node forces (docs/model.md §4.3-4.4, §6.9)."""
 
 import itertools
 import math
@@ -114,7 +114,7 @@ def shapes_world():
 
 
 def _diagonal_spring_i1(r):
-    """(1/12) sum over the 12 face + 4 body diagonals |r_p - r_q|^2 (MODEL.md §4.2)."""
+    """(1/12) sum over the 12 face + 4 body diagonals |r_p - r_q|^2 (docs/model.md §4.2)."""
     corners = list(itertools.product((0, 1), repeat=3))
     total = 0.0
     for p, q in itertools.combinations(corners, 2):
@@ -312,7 +312,7 @@ def test_shared_end_to_end_unfolded_strand_is_softer():
 
 
 def test_forces_vanish_at_free_swelling_root(shapes_world):
-    """Affine dilation to the Flory-Rehner root (MODEL.md §9.1: 1.24965 at 15 °C) is a rest state."""
+    """Affine dilation to the Flory-Rehner root (docs/model.md §9.1: 1.24965 at 15 °C) is a rest state."""
     refs = [jnp.asarray(g.reference_positions) for g in shapes_world.gels]
 
     def max_force(lam):

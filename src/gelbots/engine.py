@@ -1,27 +1,27 @@
-"""Relaxational gLSM dynamics: state, explicit step with adaptive dt, run loops (MODEL.md §4.5-4.8).
+"""Relaxational gLSM dynamics: state, explicit step with adaptive dt, run loops (docs/model.md §4.5-4.8).
 
-Every node moves with the velocity (MODEL.md eq. 4.3)
+Every node moves with the velocity (docs/model.md eq. 4.3)
 
     dr_a/dt = F_a / zeta_a,   zeta_a = Vbar_a / Lambda(phibar_a),   Lambda(phi) = Lambda0 (1-phi) phi^-3/2
 
 with Vbar_a = sum_{m ∋ a} V(m)/8 (current dual volume) and phibar_a the mean phi of the active
-elements containing a. Forward Euler advances r (MODEL.md §4.6); the per-step algorithm is that
-of MODEL.md §4.8:
+elements containing a. Forward Euler advances r (docs/model.md §4.6); the per-step algorithm is that
+of docs/model.md §4.8:
 
 1. trial positions r + dt v (v cached from the last accepted state), then the ``project`` hook;
 2. element kinematics, temperature from the schedule at t + dt, p_U (steady, or the exact
-   kinetic update at frozen lam_bar, MODEL.md §6.2), forces (:mod:`gelbots.forces`) plus
+   kinetic update at frozen lam_bar, docs/model.md §6.2), forces (:mod:`gelbots.forces`) plus
    -grad of the ``extra_energy`` hook;
 3. node drag, velocities (the ``node_velocity`` hook or F/drag), constraints (fixed velocity
-   components are zeroed: clamped nodes, frictionless walls; MODEL.md §5);
-4. guards (MODEL.md §4.6, §6.9): if any active element has a non-finite volume, V <= 0,
+   components are zeroed: clamped nodes, frictionless walls; docs/model.md §5);
+4. guards (docs/model.md §4.6, §6.9): if any active element has a non-finite volume, V <= 0,
    phi >= 0.99 or a present strand population at x >= 1 - 1e-9, or a node velocity is not
    finite, the trial is rejected and dt halved; otherwise it is accepted, and dt grows by
    ``growth`` (up to ``dt_max``) after ``grow_after`` accepted steps in a row. Below ``dt_min``
    the run stops and :func:`simulate` raises :class:`StepFailure` with the last good state.
 
 With ``safety`` set, every step is also capped at ``safety`` times the stability estimate of
-MODEL.md §4.6, dt_stable = min_a Vbar_a / (Lambda_a k_a),
+docs/model.md §4.6, dt_stable = min_a Vbar_a / (Lambda_a k_a),
 k_a = sum_{m ∋ a} (c0 zeta_eff K_aa + |P_eff| + phi |dP_eff/dphi|), K_aa = 1/3.
 
 Time in tau0 (Lambda0 = 1), lengths in Delta0, forces in (kT/v0) Delta0^2.
@@ -69,7 +69,7 @@ class Numerics:
     Parameters
     ----------
     dt : float
-        Initial time step in tau0 (MODEL.md §11: 0.2; stable up to about 4 for c0 = 1e-3).
+        Initial time step in tau0 (docs/model.md §11: 0.2; stable up to about 4 for c0 = 1e-3).
     dt_max, dt_min : float
         Bounds of the adaptive step; below ``dt_min`` the run fails.
     growth : float
@@ -77,15 +77,15 @@ class Numerics:
     grow_after : int
         Accepted steps between two growths.
     safety : float or None
-        Cap every step at ``safety`` x the stability estimate of MODEL.md §4.6 (which is
+        Cap every step at ``safety`` x the stability estimate of docs/model.md §4.6 (which is
         conservative); None disables the cap (rejections alone then control dt).
     p_u_mode : {"steady", "kinetic"}
         Unfolded fraction from report eq. 6 every step, or from report eq. 1 integrated with
-        the exact update at frozen lam_bar (MODEL.md §6.2).
+        the exact update at frozen lam_bar (docs/model.md §6.2).
     k_r0 : float
         Zero-force rupture rate in 1/tau0 (kinetic mode).
     mobility : float
-        Lambda0 of MODEL.md eq. 4.3 (1 defines tau0).
+        Lambda0 of docs/model.md eq. 4.3 (1 defines tau0).
     chunk_steps : int
         Step attempts per compiled chunk (one host round trip per chunk).
     force_path : {"analytic", "autodiff"}
@@ -198,7 +198,7 @@ class State:
     p_u : tuple of arrays (Nx, Ny, Nz)
         Unfolded fraction of the looped strands (0 without loops).
     dt_stable : scalar
-        Stability estimate of MODEL.md §4.6 at ``positions`` (tau0).
+        Stability estimate of docs/model.md §4.6 at ``positions`` (tau0).
     steps, rejections, streak : int scalars
         Accepted steps, rejected trial steps, accepted steps since the last dt change.
     status : int scalar
@@ -264,7 +264,7 @@ class _Evaluation:
 
 
 def mobility(phi, mobility0=1.0):
-    """Lambda(phi) = Lambda0 (1 - phi) phi^(-3/2) (MODEL.md eq. 2.1/4.3), same shape as phi."""
+    """Lambda(phi) = Lambda0 (1 - phi) phi^(-3/2) (docs/model.md eq. 2.1/4.3), same shape as phi."""
     return mobility0 * (1.0 - phi) / (phi * jnp.sqrt(phi))
 
 
@@ -280,7 +280,7 @@ def _unfolded_fraction(kinematics, gel, p_previous, dt, mode, numerics, model):
 
 
 def _element_codes(kinematics, response, gel):
-    """Failure code of every element (0: fine), MODEL.md §4.6 guards."""
+    """Failure code of every element (0: fine), docs/model.md §4.6 guards."""
     volume = kinematics.volume
     finite = (
         jnp.isfinite(volume)
@@ -324,14 +324,14 @@ def _first_bad_element(element_code):
 
 
 def _stiffness_sum(response, gel, temperature):
-    """k per element for the stability estimate (MODEL.md §4.6)."""
+    """k per element for the stability estimate (docs/model.md §4.6)."""
     dpdphi = frc.pressure_derivative(response, gel, temperature)
     k = (2.0 / 3.0) * response.stiffness + jnp.abs(response.pressure)
     return jnp.where(gel.element_mask, k + response.phi * jnp.abs(dpdphi), 0.0)
 
 
 def _element_stage(world: World, numerics, mode, g, positions, p_previous, dt, t, model):
-    """Step 1 of MODEL.md §4.8 for gel g: p_U, failure codes, and what the node stage needs."""
+    """Step 1 of docs/model.md §4.8 for gel g: p_U, failure codes, and what the node stage needs."""
     gel = world.gels[g]
     x = frc.active_positions(positions, gel)
     temperature = world.schedule.element_temperatures(t, world.region_index[g])
@@ -358,7 +358,7 @@ def _element_stage(world: World, numerics, mode, g, positions, p_previous, dt, t
 
 
 def _node_stage(world: World, numerics, model, nodal, positions, t):
-    """Steps 2-3 of MODEL.md §4.8: forces, drag, velocities, stability estimate, and whether
+    """Steps 2-3 of docs/model.md §4.8: forces, drag, velocities, stability estimate, and whether
     each gel's velocities are finite (checked through their sum, which is not finite if any
     component is, or if they reach ~1e308, equally bad)."""
     forces = []
@@ -379,7 +379,7 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
     for gel, n in zip(world.gels, nodal, strict=True):
         data = kin.assemble_uniform(n["node_data"])
         count = jnp.maximum(gel.node_element_count, 1.0)
-        dual_volume = data[0] / 8.0  # Vbar_a, MODEL.md §4.5
+        dual_volume = data[0] / 8.0  # Vbar_a, docs/model.md §4.5
         phi_bar = jnp.where(gel.node_mask, data[1] / count, 0.5)
         lam = mobility(phi_bar, numerics.mobility)
         drag = jnp.where(gel.node_mask, dual_volume / lam, 1.0)
@@ -457,7 +457,7 @@ def traced_numerics(numerics):
 
 
 def evaluate(world: World, numerics, positions, p_previous, dt, t, mode: str | None = None):
-    """Steps 2-4 of MODEL.md §4.8 at given positions and time (jit-friendly; for other
+    """Steps 2-4 of docs/model.md §4.8 at given positions and time (jit-friendly; for other
     integrators, :mod:`gelbots.implicit`, and batched runs, :mod:`gelbots.batch`).
 
     Parameters
@@ -732,7 +732,7 @@ def element_temperatures(world: World, t) -> tuple:
 
 
 def total_free_energy(world: World, positions, p_u, t):
-    """Free energy of the world, sum of U_m (MODEL.md §4.3) plus the ``extra_energy`` hook.
+    """Free energy of the world, sum of U_m (docs/model.md §4.3) plus the ``extra_energy`` hook.
 
     Parameters
     ----------
@@ -985,7 +985,7 @@ def run_until_rest(
     world : World
     state : State
     speed_tol : float
-        Rest criterion on max |v| in Delta0/tau0 (MODEL.md §4.6 suggests 1e-6).
+        Rest criterion on max |v| in Delta0/tau0 (docs/model.md §4.6 suggests 1e-6).
     t_cap : float
         Latest time in tau0.
     numerics, sinks, observe_every
@@ -1008,7 +1008,7 @@ def run_until_rest(
 
 
 def stable_time_step(state: State) -> float:
-    """Stability estimate of MODEL.md §4.6 at the state's positions, tau0 (no safety factor)."""
+    """Stability estimate of docs/model.md §4.6 at the state's positions, tau0 (no safety factor)."""
     return float(state.dt_stable)
 
 

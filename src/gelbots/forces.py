@@ -1,29 +1,29 @@
-"""Element free energy and node forces of the gLSM (MODEL.md §4.3-4.4, §6.9).
+"""Element free energy and node forces of the gLSM (docs/model.md §4.3-4.4, §6.9).
 
 Element energy (V0 = Delta0^3 = 1; energies in (kT/v0) Delta0^3, forces in (kT/v0) Delta0^2):
 
-    U_m = V0 W_s(I1) - V0 (c0 zeta0_eff / 2) ln J + V f_FH(phi, T)             (MODEL.md §4.3)
+    U_m = V0 W_s(I1) - V0 (c0 zeta0_eff / 2) ln J + V f_FH(phi, T)             (docs/model.md §4.3)
 
-with J = V/V0, phi = phi0 V0/V, f_FH the mixing energy per current volume (MODEL.md eq. 2.3)
+with J = V/V0, phi = phi0 V0/V, f_FH the mixing energy per current volume (docs/model.md eq. 2.3)
 and the strand energy per reference volume W_s written so that dW_s/dI1 = (c0/2) zeta_eff:
 
-* neo-Hookean (n = inf): W_s = (c0/2)(I1 - 3) (MODEL.md eq. 2.2);
+* neo-Hookean (n = inf): W_s = (c0/2)(I1 - 3) (docs/model.md eq. 2.2);
 * FJC strands: W_s = c0 sum_pop weight_pop w(x_pop, N_pop), w(x, N) = N [x beta - ln(sinh
-  beta/beta)], beta = L^-1(x), over the populations (MODEL.md §6.1, §6.8, eq. 6.4):
+  beta/beta)], beta = L^-1(x), over the populations (docs/model.md §6.1, §6.8, eq. 6.4):
     folded     weight f_L (1 - p_U),  N = n,        x = lam_bar / sqrt(n)
     unfolded   weight f_L p_U,        N = n + l,    x = lam_bar / sqrt(n + l)    (report-literal)
                                                     x = lam_bar sqrt(n) / (n + l) (shared-end-to-end)
     plain      weight 1 - f_L,        N = n_plain,  x = lam_bar / sqrt(n_plain)
   with lam_bar = sqrt(I1/3). dw/dI1 = (c0/2) zeta(x) for x = lam_bar/sqrt(N), and
-  (c0/2) [n/(n+l)] zeta(x) for the shared-end-to-end unfolded strand (MODEL.md §6.8).
-  zeta0_eff = sum_pop weight_pop zeta0_pop (MODEL.md §6.9; the unfolded zeta0 is zeta(n^-1/2)
+  (c0/2) [n/(n+l)] zeta(x) for the shared-end-to-end unfolded strand (docs/model.md §6.8).
+  zeta0_eff = sum_pop weight_pop zeta0_pop (docs/model.md §6.9; the unfolded zeta0 is zeta(n^-1/2)
   in the shared-end-to-end model).
 
 p_U enters with its gradient stopped (held fixed while differentiating), which gives exactly the
-stress of report eq. 11: F = -dU/dr with p_U frozen (MODEL.md §6.9). The forces are
+stress of report eq. 11: F = -dU/dr with p_U frozen (docs/model.md §6.9). The forces are
 
     F_p(m) = -V0 (c0/2) zeta_eff dI1/dr_p + P_eff dV/dr_p,
-    P_eff = pi_FH(phi, T) + c0 zeta0_eff phi / (2 phi0)                    (MODEL.md eqs. 4.1-4.2)
+    P_eff = pi_FH(phi, T) + c0 zeta0_eff phi / (2 phi0)                    (docs/model.md eqs. 4.1-4.2)
 
 computed either by hand in the Walsh basis of :mod:`gelbots.kinematics` (``gel_forces``, the
 fast path) or by ``jax.grad`` of the total energy (``autodiff_forces``); the two agree to
@@ -50,10 +50,10 @@ from gelbots.physics.flory_huggins import (
 )
 from gelbots.physics.langevin import fjc_strand_free_energy, zeta
 
-# A strand population below this weight is left out (MODEL.md §6.9: skip the folded term when
+# A strand population below this weight is left out (docs/model.md §6.9: skip the folded term when
 # 1 - p_U < 1e-14).
 NEGLIGIBLE_WEIGHT = 1e-14
-# Relative extensions are clamped below this inside the energy (MODEL.md §6.9); reaching it in a
+# Relative extensions are clamped below this inside the energy (docs/model.md §6.9); reaching it in a
 # present population is a failure of the step (engine guard).
 EXTENSION_LIMIT = 1.0 - 1e-9
 # Stand-in segment numbers where a formula is not used (neo-Hookean / loop-free elements).
@@ -67,9 +67,9 @@ class ElasticModel:
     Attributes
     ----------
     strand_model : {"shared-end-to-end", "report-literal"}
-        Unfolded-strand variant (MODEL.md §6.8).
+        Unfolded-strand variant (docs/model.md §6.8).
     density_model, closure_model : str
-        Chain statistics for p_U (MODEL.md §6.4-6.5).
+        Chain statistics for p_U (docs/model.md §6.4-6.5).
     has_gaussian, has_fjc, has_loops, has_plain : bool
         Whether any element has neo-Hookean strands, FJC strands, loops, or loop-free strands
         next to looped ones (f_L < 1); absent populations are not computed.
@@ -148,7 +148,7 @@ def _loop_arguments(lam_bar, fields, model: ElasticModel):
 
 
 def steady_unfolded_fraction(lam_bar, fields, model: ElasticModel):
-    """Steady unfolded fraction p_U(lam_bar) of every element (report eq. 6, MODEL.md eq. 6.1).
+    """Steady unfolded fraction p_U(lam_bar) of every element (report eq. 6, docs/model.md eq. 6.1).
 
     Parameters
     ----------
@@ -240,7 +240,7 @@ def kinetic_unfolded_fraction(p_u, lam_bar, dt, k_r0, fields, model: ElasticMode
 
 
 def _populations(lam_bar, fields, p_u, model: ElasticModel):
-    """(weight, x, segments, zeta0, k) of each FJC strand population (MODEL.md §6.9).
+    """(weight, x, segments, zeta0, k) of each FJC strand population (docs/model.md §6.9).
 
     x = s lam_bar with s = 1/sqrt(N), or sqrt(n)/(n+l) for the shared-end-to-end unfolded
     strand; k = N s^2 / 2 is the factor in dw/dI1 = k zeta(x) (1/2, or n/(2(n+l))).
@@ -286,7 +286,7 @@ def strand_energy_density(i1, fields, p_u, model: ElasticModel):
     array, shape (Nx, Ny, Nz)
         W_s, with dW_s/dI1 = (c0/2) zeta_eff.
     """
-    gaussian = 0.5 * fields.c0 * (i1 - 3.0)  # MODEL.md eq. (2.2)
+    gaussian = 0.5 * fields.c0 * (i1 - 3.0)  # docs/model.md eq. (2.2)
     if not model.has_fjc:
         return gaussian
     lam_bar = kin.mean_stretch(i1)
@@ -295,7 +295,7 @@ def strand_energy_density(i1, fields, p_u, model: ElasticModel):
         present = weight > NEGLIGIBLE_WEIGHT
         w = fjc_strand_free_energy(jnp.minimum(x, EXTENSION_LIMIT), segments)
         total = total + jnp.where(present, weight * w, 0.0)
-    fjc = fields.c0 * total  # MODEL.md eq. (2.2), FJC / eq. (6.4) mixture
+    fjc = fields.c0 * total  # docs/model.md eq. (2.2), FJC / eq. (6.4) mixture
     if not model.has_gaussian:
         return fjc
     return jnp.where(_is_fjc(fields), fjc, gaussian)
@@ -336,7 +336,7 @@ def strand_stiffness(i1, fields, p_u, model: ElasticModel):
 
 
 def reference_zeta(lam_bar, fields, p_u, model: ElasticModel):
-    """zeta0_eff of every element: factor of the Flory ln J term (MODEL.md §6.9).
+    """zeta0_eff of every element: factor of the Flory ln J term (docs/model.md §6.9).
 
     Parameters
     ----------
@@ -401,7 +401,7 @@ def _safe(kinematics, mask):
 
 
 def element_energy(kinematics, gel, p_u, temperature, model: ElasticModel):
-    """Free energy U_m of every element (MODEL.md §4.3), (kT/v0) Delta0^3; 0 when inactive.
+    """Free energy U_m of every element (docs/model.md §4.3), (kT/v0) Delta0^3; 0 when inactive.
 
     Parameters
     ----------
@@ -428,7 +428,7 @@ def element_energy(kinematics, gel, p_u, temperature, model: ElasticModel):
         strand_energy_density(i1, fields, p_u, model)
         - 0.5 * fields.c0 * zeta0 * jnp.log(volume)
         + volume * mixing_free_energy(phi, temperature, fields.chi1)
-    )  # MODEL.md §4.3
+    )  # docs/model.md §4.3
     return jnp.where(mask, energy, 0.0)
 
 
@@ -487,7 +487,7 @@ class ElementResponse:
 
 
 def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> ElementResponse:
-    """Stiffness, pressure and state of every element (MODEL.md §4.4, §6.9).
+    """Stiffness, pressure and state of every element (docs/model.md §4.4, §6.9).
 
     Parameters
     ----------
@@ -509,7 +509,7 @@ def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> 
     phi = kin.polymer_fraction(fields.phi0, volume)
     pressure = osmotic_pressure(phi, temperature, fields.chi1) + 0.5 * fields.c0 * zeta0 * (
         phi / fields.phi0
-    )  # P_eff, MODEL.md eq. (4.2)
+    )  # P_eff, docs/model.md eq. (4.2)
     return ElementResponse(
         volume=volume,
         phi=phi,
@@ -522,7 +522,7 @@ def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> 
 
 
 def _diagonal_neighbours(p):
-    """The 4 corners joined to corner p by a face or body diagonal (MODEL.md §4.2)."""
+    """The 4 corners joined to corner p by a face or body diagonal (docs/model.md §4.2)."""
     a, b, c = p
     return ((1 - a, 1 - b, c), (1 - a, b, 1 - c), (a, 1 - b, 1 - c), (1 - a, 1 - b, 1 - c))
 
@@ -531,8 +531,8 @@ def corner_forces(positions, cofactors, stiffness, pressure) -> dict:
     """Force on every element corner, F_p(m) = -alpha dI1/dr_p + P_eff dV/dr_p (eqs. 4.1-4.2).
 
     In spring form: I1 = (1/12) sum over the 12 face and 4 body diagonals |r_p - r_q|^2
-    (MODEL.md §4.2) gives dI1/dr_p = (1/6) sum_q (r_p - r_q) over the 4 diagonal neighbours q
-    of p, and dV/dr_p = (1/4) sum_k s_k cof_k (MODEL.md eq. 4.2). Each corner then needs 5
+    (docs/model.md §4.2) gives dI1/dr_p = (1/6) sum_q (r_p - r_q) over the 4 diagonal neighbours q
+    of p, and dV/dr_p = (1/4) sum_k s_k cof_k (docs/model.md eq. 4.2). Each corner then needs 5
     positions and the 3 cofactors, not the full Walsh transform.
 
     Parameters
@@ -561,7 +561,7 @@ def corner_forces(positions, cofactors, stiffness, pressure) -> dict:
 
 
 def gel_forces(positions, gel, p_u, temperature, model: ElasticModel):
-    """Node forces of one gel, hand-written (MODEL.md eqs. 4.1-4.2), and element response.
+    """Node forces of one gel, hand-written (docs/model.md eqs. 4.1-4.2), and element response.
 
     Parameters
     ----------
@@ -592,7 +592,7 @@ def gel_forces_autodiff(positions, gel, p_u, temperature, model: ElasticModel):
 
 
 def pressure_derivative(response: ElementResponse, gel, temperature):
-    """dP_eff/dphi = dpi_FH/dphi + c0 zeta0_eff/(2 phi0) per element (MODEL.md §4.6).
+    """dP_eff/dphi = dpi_FH/dphi + c0 zeta0_eff/(2 phi0) per element (docs/model.md §4.6).
 
     Returns
     -------

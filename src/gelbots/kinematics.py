@@ -1,4 +1,4 @@
-"""Element kinematics of the gLSM by corner slicing (MODEL.md §4.2), and node assembly.
+"""Element kinematics of the gLSM by corner slicing (docs/model.md §4.2), and node assembly.
 
 Node positions are a structure of arrays ``r`` of shape (3, Nx+1, Ny+1, Nz+1); element
 (i, j, k) has the corners r[:, i+a, j+b, k+c], a, b, c in {0, 1}, reached by slicing (no
@@ -8,17 +8,17 @@ With the sign vector s = (2a-1, 2b-1, 2c-1) of corner p, the trilinear map of an
 
     r_p = r_c + (1/2) sum_k s_k a_k + (1/4) sum_{k<l} s_k s_l h_kl + (1/8) s_x s_y s_z g
 
-so that a_k = (1/4) sum_p s_k(p) r_p is the average edge vector along k (MODEL.md §4.2),
+so that a_k = (1/4) sum_p s_k(p) r_p is the average edge vector along k (docs/model.md §4.2),
 h_kl = (1/2) sum_p s_k s_l r_p and g = sum_p s_x s_y s_z r_p are the bilinear and trilinear
 ("hourglass") modes. In this basis
 
-* volume (default of MODEL.md §4.2, exact for parallelepipeds): V = a_x . (a_y x a_z);
-* FE-consistent first invariant (MODEL.md §4.2: (1/V0) sum K_pq r_p.r_q, equal to the spring
+* volume (default of docs/model.md §4.2, exact for parallelepipeds): V = a_x . (a_y x a_z);
+* FE-consistent first invariant (docs/model.md §4.2: (1/V0) sum K_pq r_p.r_q, equal to the spring
   form (1/12) sum over the 12 face and 4 body diagonals |r_p - r_q|^2):
       I1 = |a_x|^2 + |a_y|^2 + |a_z|^2 + (|h_xy|^2 + |h_xz|^2 + |h_yz|^2)/6 + |g|^2/48,
   exact for affine maps (3 lambda^2 for a dilation, 3 + gamma^2 for a simple shear);
 * derivatives: dV/dr_p = (1/4) sum_k s_k cof_k with cof_x = a_y x a_z, cof_y = a_z x a_x,
-  cof_z = a_x x a_y (MODEL.md eq. 4.2), and
+  cof_z = a_x x a_y (docs/model.md eq. 4.2), and
   dI1/dr_p = (1/2) sum_k s_k a_k + (1/6) sum_{k<l} s_k s_l h_kl + (1/24) s_x s_y s_z g.
 
 The transform corners -> (a, h, g) and back is a 2x2x2 Walsh-Hadamard butterfly.
@@ -175,7 +175,7 @@ def dot(u, v):
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class ElementKinematics:
-    """Kinematic quantities of every element (MODEL.md §4.2), arrays over (Nx, Ny, Nz).
+    """Kinematic quantities of every element (docs/model.md §4.2), arrays over (Nx, Ny, Nz).
 
     Attributes
     ----------
@@ -202,7 +202,7 @@ class ElementKinematics:
 
 
 def element_kinematics(positions) -> ElementKinematics:
-    """All element kinematics from node positions (MODEL.md §4.2).
+    """All element kinematics from node positions (docs/model.md §4.2).
 
     Parameters
     ----------
@@ -230,7 +230,7 @@ def element_kinematics(positions) -> ElementKinematics:
 
 
 def edge_vectors(positions):
-    """Average edge vectors a_x, a_y, a_z of every element (MODEL.md §4.2).
+    """Average edge vectors a_x, a_y, a_z of every element (docs/model.md §4.2).
 
     Parameters
     ----------
@@ -246,29 +246,29 @@ def edge_vectors(positions):
 
 
 def volume(positions):
-    """Element volume V = a_x . (a_y x a_z) in Delta0^3 (MODEL.md §4.2), shape (Nx, Ny, Nz)."""
+    """Element volume V = a_x . (a_y x a_z) in Delta0^3 (docs/model.md §4.2), shape (Nx, Ny, Nz)."""
     return element_kinematics(positions).volume
 
 
 def first_invariant(positions):
-    """FE-consistent first invariant I1 of every element (MODEL.md §4.2), shape (Nx, Ny, Nz)."""
+    """FE-consistent first invariant I1 of every element (docs/model.md §4.2), shape (Nx, Ny, Nz)."""
     return element_kinematics(positions).i1
 
 
 def mean_stretch(i1):
-    """Mean chain stretch lambda_bar = sqrt(I1/3) (MODEL.md §4.2, 8-chain), same shape."""
+    """Mean chain stretch lambda_bar = sqrt(I1/3) (docs/model.md §4.2, 8-chain), same shape."""
     return jnp.sqrt(i1 / 3.0)
 
 
 def polymer_fraction(phi0, element_volume):
-    """phi = phi0 V0 / V (MODEL.md §4.2; V0 = 1), broadcast shape."""
+    """phi = phi0 V0 / V (docs/model.md §4.2; V0 = 1), broadcast shape."""
     return phi0 / element_volume
 
 
 def principal_stretches(positions):
     """Principal stretches of the mean deformation gradient F = [a_x a_y a_z] (diagnostics).
 
-    lambda_i^2 are the eigenvalues of B = F F^T = sum_k a_k a_k^T (MODEL.md §4.2).
+    lambda_i^2 are the eigenvalues of B = F F^T = sum_k a_k a_k^T (docs/model.md §4.2).
 
     Parameters
     ----------

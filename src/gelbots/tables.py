@@ -1,7 +1,7 @@
-"""Interpolation tables for the chain functions of the explicit step (MODEL.md §6.9, §7).
+"""Interpolation tables for the chain functions of the explicit step (docs/model.md §6.9, §7).
 
 The strand stiffness and the steady unfolded fraction need, per element and step, the inverse
-Langevin function of up to three extensions (MODEL.md §6.9); evaluated directly (Newton
+Langevin function of up to three extensions (docs/model.md §6.9); evaluated directly (Newton
 iterations, :mod:`gelbots.physics.langevin`) they dominate the step. Both are smooth functions
 of one variable, so they are tabulated once and interpolated by piecewise cubic Hermite
 polynomials on a uniform grid:
@@ -9,7 +9,7 @@ polynomials on a uniform grid:
 * h(x) = (1 - x) zeta(x) on x in [0, 1] (universal; smooth, h(0) = 1, h(1) = 1/3 since
   L^-1(y) = 1/(1 - y) up to exponentially small terms), and zeta(x) = h(x) / (1 - x);
 * p_U(x_n) on x_n = lam_bar / sqrt(n) in [0, 1] for each loop material (report eq. 6,
-  MODEL.md eq. 6.1; p_U(1) = 1 with zero slope, as 1 - p_U vanishes like exp(-gamma/(1 - x))).
+  docs/model.md eq. 6.1; p_U(1) = 1 with zero slope, as 1 - p_U vanishes like exp(-gamma/(1 - x))).
 
 Values and slopes at the nodes come from the direct evaluation (slopes by forward-mode
 differentiation), evaluated eagerly once and cached per material. With
@@ -85,7 +85,7 @@ def unfolded_fraction_table(
     Parameters
     ----------
     n, l, gamma_over_b, kappa : float
-        Loop material (MODEL.md §6.1-6.6).
+        Loop material (docs/model.md §6.1-6.6).
     density_model, closure_model : str
         Chain statistics.
 
