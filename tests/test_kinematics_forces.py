@@ -160,7 +160,9 @@ def test_affine_maps_give_exact_invariants():
 def test_volume_gradient_of_unit_cube_corner():
     gel = lattice.box((1, 1, 1), NEO)
     grad = jax.grad(lambda x: jnp.sum(kin.volume(x)))(jnp.asarray(gel.reference_positions))
-    np.testing.assert_allclose(grad[:, 1, 1, 1], [0.25, 0.25, 0.25], rtol=1e-14)  # docs/model.md §4.4
+    np.testing.assert_allclose(
+        grad[:, 1, 1, 1], [0.25, 0.25, 0.25], rtol=1e-14
+    )  # docs/model.md §4.4
     np.testing.assert_allclose(grad[:, 0, 0, 0], [-0.25, -0.25, -0.25], rtol=1e-14)
 
 

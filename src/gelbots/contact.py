@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gelbots.errors import GelbotsInputError
+from gelbots.errors import GelbotsInputError, require
 
 FrictionLaw = Literal["drag", "coulomb"]
 FRICTION_LAWS = ("drag", "coulomb")
@@ -84,9 +84,9 @@ class Plates:
         for name in ("bottom_z", "top_z"):
             value = getattr(self, name)
             if value is not None:
-                _require(math.isfinite(value), name, value, "must be finite (or None: no plate)")
+                require(math.isfinite(value), name, value, "must be finite (or None: no plate)")
         if self.bottom_z is not None and self.top_z is not None:
-            _require(
+            require(
                 self.top_z > self.bottom_z,
                 "top_z",
                 self.top_z,
@@ -97,8 +97,8 @@ class Plates:
             _require_coefficient("top_friction", self.top_friction)
         if self.law not in FRICTION_LAWS:
             raise GelbotsInputError(f"law = {self.law!r} is not one of {', '.join(FRICTION_LAWS)}")
-        _require(0.0 < self.v_eps < math.inf, "v_eps", self.v_eps, "must be > 0")
-        _require(0.0 <= self.tolerance < math.inf, "tolerance", self.tolerance, "must be >= 0")
+        require(0.0 < self.v_eps < math.inf, "v_eps", self.v_eps, "must be > 0")
+        require(0.0 <= self.tolerance < math.inf, "tolerance", self.tolerance, "must be >= 0")
 
     @property
     def top_coefficient(self) -> float:
@@ -342,7 +342,7 @@ class RepulsionParams:
         for name in ("cutoff", "strength"):
             value = getattr(self, name)
             if isinstance(value, Real):
-                _require(0.0 < value < math.inf, name, value, "must be > 0")
+                require(0.0 < value < math.inf, name, value, "must be > 0")
 
 
 @partial(
@@ -611,10 +611,5 @@ def make_repulsion_energy(gel_surfaces, params: RepulsionParams | None = None):
     return extra_energy
 
 
-def _require(ok: bool, name: str, value, rule: str) -> None:
-    if not ok:
-        raise GelbotsInputError(f"{name} = {value!r} {rule}")
-
-
 def _require_coefficient(name: str, value: float) -> None:
-    _require(0.0 <= value < math.inf, name, value, "must be >= 0 (0 = frictionless)")
+    require(0.0 <= value < math.inf, name, value, "must be >= 0 (0 = frictionless)")

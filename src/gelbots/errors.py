@@ -1,4 +1,7 @@
-"""Typed errors. The CLI prints their message on one line and exits with code 2."""
+"""Typed errors and the input checks that raise them.
+
+The CLI prints a :class:`GelbotsInputError` message on one line and exits with code 2.
+"""
 
 
 class GelbotsInputError(ValueError):
@@ -7,3 +10,15 @@ class GelbotsInputError(ValueError):
 
 class SimulationError(RuntimeError):
     """A numerical failure during a run (NaN, inverted element, phi >= 0.99, ...)."""
+
+
+def require(ok: bool, name: str, value, rule: str) -> None:
+    """Raise ``GelbotsInputError("<name> = <value> <rule>")`` unless ``ok``."""
+    if not ok:
+        raise GelbotsInputError(f"{name} = {value!r} {rule}")
+
+
+def require_choice(name: str, value, allowed) -> None:
+    """Raise GelbotsInputError unless ``value`` is one of ``allowed``."""
+    if value not in allowed:
+        raise GelbotsInputError(f"{name} = {value!r} is not one of {', '.join(allowed)}")

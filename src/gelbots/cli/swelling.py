@@ -31,7 +31,7 @@ import numpy as np
 import typer
 
 from gelbots.cli import app
-from gelbots.errors import GelbotsInputError
+from gelbots.errors import GelbotsInputError, require
 from gelbots.physics.material import STRAND_MODELS, GelMaterial
 
 MAX_TEMPERATURES = 20001
@@ -86,26 +86,21 @@ def parse_temperatures(option: str, text: str) -> np.ndarray:
     return temps
 
 
-def _require(ok: bool, option: str, value, rule: str) -> None:
-    if not ok:
-        raise GelbotsInputError(f"{option} = {value!r} {rule}")
-
-
 def _materials(n, loops, phi0, c0, gamma, kappa, strand_model) -> list[tuple[float, GelMaterial]]:
-    _require(0 < phi0 < 1, "--phi0", phi0, "must be in (0, 1)")
-    _require(0 < c0 < math.inf, "--c0", c0, "must be > 0")
-    _require(n > 0, "--n", n, "must be > 0 (inf for neo-Hookean strands without loops)")
-    _require(0 < gamma < math.inf, "--gamma", gamma, "must be > 0")
-    _require(0 < kappa < math.inf, "--kappa", kappa, "must be > 0")
-    _require(
+    require(0 < phi0 < 1, "--phi0", phi0, "must be in (0, 1)")
+    require(0 < c0 < math.inf, "--c0", c0, "must be > 0")
+    require(n > 0, "--n", n, "must be > 0 (inf for neo-Hookean strands without loops)")
+    require(0 < gamma < math.inf, "--gamma", gamma, "must be > 0")
+    require(0 < kappa < math.inf, "--kappa", kappa, "must be > 0")
+    require(
         strand_model in STRAND_MODELS,
         "--strand-model",
         strand_model,
         f"is not one of {', '.join(STRAND_MODELS)}",
     )
     for l in loops:
-        _require(0 <= l < math.inf, "--l", l, "must be >= 0 (Kuhn segments in the loop)")
-        _require(l == 0 or math.isfinite(n), "--n", n, "must be finite when --l has loops")
+        require(0 <= l < math.inf, "--l", l, "must be >= 0 (Kuhn segments in the loop)")
+        require(l == 0 or math.isfinite(n), "--n", n, "must be finite when --l has loops")
     return [
         (
             l,

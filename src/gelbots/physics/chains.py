@@ -28,8 +28,7 @@ import operator
 
 import numpy as np
 
-from gelbots.errors import GelbotsInputError
-from gelbots.physics._validate import require_choice
+from gelbots.errors import GelbotsInputError, require_choice
 from gelbots.physics._xp import array_namespace
 from gelbots.physics.langevin import inverse_langevin, langevin_derivative
 from gelbots.physics.material import CLOSURE_MODELS, DENSITY_MODELS

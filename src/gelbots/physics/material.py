@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import Literal
 
-from gelbots.physics._validate import require, require_choice
+from gelbots.errors import require, require_choice
 
 StrandModel = Literal["shared-end-to-end", "report-literal"]
 DensityModel = Literal["saddle", "exact"]

@@ -16,12 +16,6 @@ from gelbots.io import write_json
 SUMMARY_FILE = "summary.json"
 
 
-def require(ok: bool, name: str, value, rule: str) -> None:
-    """GelbotsInputError ``"<name> = <value> <rule>"`` unless ``ok``."""
-    if not ok:
-        raise GelbotsInputError(f"{name} = {value!r} {rule}")
-
-
 def check_known(spec_type: type, parameters: Mapping[str, Any], scenario: str) -> None:
     """GelbotsInputError if ``parameters`` names a field ``spec_type`` does not have."""
     unknown = set(parameters) - {f.name for f in dataclasses.fields(spec_type)}

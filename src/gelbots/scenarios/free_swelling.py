@@ -39,11 +39,11 @@ import numpy as np
 from gelbots import engine, lattice, runner
 from gelbots.engine import Numerics, State
 from gelbots.equilibrium import free_swelling_roots
-from gelbots.errors import GelbotsInputError, SimulationError
+from gelbots.errors import GelbotsInputError, SimulationError, require
 from gelbots.io import read_frame, read_times
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.timeseries import plot_stretch_history
-from gelbots.scenarios._common import check_known, require, run_spec, run_statistics, write_summary
+from gelbots.scenarios._common import check_known, run_spec, run_statistics, write_summary
 
 SCENARIO = "swell-cube"
 #: Allowed temperatures, °C (liquid water; the chi(T) fit of docs/model.md §3 is for 10-40 °C).

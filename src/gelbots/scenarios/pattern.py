@@ -31,11 +31,12 @@ import numpy as np
 
 from gelbots import engine, lattice, runner
 from gelbots.engine import Numerics, State
+from gelbots.errors import require
 from gelbots.io import read_frame, read_times
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.shapes3d import Gel3DPanel, gel_3d_figure
 from gelbots.plotting.timeseries import plot_stretch_history, save_stacked
-from gelbots.scenarios._common import check_known, require, run_spec, run_statistics, write_summary
+from gelbots.scenarios._common import check_known, run_spec, run_statistics, write_summary
 from gelbots.scenarios.free_swelling import (
     DEFAULT_NUMERICS,
     MATERIAL_FIELDS,
