@@ -7,6 +7,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from cli_helpers import invoke_cli
 from PIL import Image
 
 from gelbots.cli import main
@@ -22,14 +23,7 @@ SUMMARY_KEYS = {"lam_equilibrium", "lam_volume", "lam_edge", "relative_differenc
 
 
 def run(monkeypatch, capsys, *args):
-    monkeypatch.setattr(sys, "argv", ["gelbots", *args])
-    try:
-        main()
-        code = 0
-    except SystemExit as exit_:
-        code = exit_.code or 0
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
+    return invoke_cli(monkeypatch, capsys, *args)
 
 
 def check_png(path):

@@ -1,26 +1,18 @@
 """``gelbots swelling``: figure, CSV, table, and one-line errors with exit code 2."""
 
 import csv
-import sys
 
 import numpy as np
 import pytest
+from cli_helpers import invoke_cli
 from PIL import Image
 
-from gelbots.cli import main
 from gelbots.cli.swelling import CSV_COLUMNS, parse_temperatures
 from gelbots.errors import GelbotsInputError
 
 
 def run(monkeypatch, capsys, *args):
-    monkeypatch.setattr(sys, "argv", ["gelbots", "swelling", *args])
-    try:
-        main()
-        code = 0
-    except SystemExit as exit_:
-        code = exit_.code or 0
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
+    return invoke_cli(monkeypatch, capsys, "swelling", *args)
 
 
 def test_swelling_writes_png_csv_and_table(monkeypatch, capsys, tmp_path):

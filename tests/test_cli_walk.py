@@ -1,14 +1,13 @@
 """``gelbots walk``: run directory with summary, figures, animation, series; one-line errors."""
 
 import json
-import sys
 
 import h5py
 import numpy as np
 import pytest
+from cli_helpers import invoke_cli
 from PIL import Image
 
-from gelbots.cli import main
 from gelbots.cli.walk import parse_blocks, parse_size
 from gelbots.errors import GelbotsInputError
 
@@ -28,14 +27,7 @@ TINY = [
 
 
 def run(monkeypatch, capsys, *args):
-    monkeypatch.setattr(sys, "argv", ["gelbots", "walk", *args])
-    try:
-        main()
-        code = 0
-    except SystemExit as exit_:
-        code = exit_.code or 0
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
+    return invoke_cli(monkeypatch, capsys, "walk", *args)
 
 
 def test_walk_writes_the_run_directory(monkeypatch, capsys, tmp_path):
