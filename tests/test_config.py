@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -9,10 +10,12 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from pydantic import ValidationError
 
 from gelbots import config
 from gelbots.cli import main
 from gelbots.errors import GelbotsInputError
+from gelbots.implicit import ImplicitOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -61,6 +64,25 @@ def write(tmp_path: Path, text: str, name: str = "scenario.toml") -> Path:
     path.write_text(text, encoding="utf-8")
     return path
 
+
+# (case, file text, words the line must contain): checked by both validate and run
+BAD_INTEGRATOR = [
+    (
+        "unknown integrator",
+        CUBE + "[numerics]\nintegrator = 'rk4'\n",
+        ["numerics.integrator", "'explicit', 'implicit' or 'auto'", "'rk4'"],
+    ),
+    (
+        "negative implicit error_tol",
+        CUBE + "[numerics.implicit]\nerror_tol = -1\n",
+        ["numerics.implicit.error_tol", "greater than 0", "-1"],
+    ),
+    (
+        "unknown implicit key",
+        CUBE + "[numerics]\nintegrator = 'implicit'\n[numerics.implicit]\ntol = 1e-3\n",
+        ["numerics.implicit", "unknown key 'tol'", "allowed keys: error_tol"],
+    ),
+]
 
 # (case, file text or None for a missing file, --set overrides, words the line must contain)
 BAD = [
@@ -174,6 +196,13 @@ BAD = [
         [],
         ["numerics", "dt_min = 0.5 must be <= dt = 0.1"],
     ),
+    *((case, text, [], words) for case, text, words in BAD_INTEGRATOR),
+    (
+        "implicit option by --set",
+        CUBE,
+        ["numerics.implicit.linear_tol=1.5"],
+        ["numerics.implicit.linear_tol", "less than 1"],
+    ),
 ]
 
 
@@ -190,6 +219,17 @@ def test_bad_scenario_is_one_line_exit_2(tmp_path, capsys, case, text, overrides
     for word in words:
         assert word in line, (word, line)
     assert "Traceback" not in err and out == ""
+
+
+@pytest.mark.parametrize("case, text, words", BAD_INTEGRATOR, ids=[b[0] for b in BAD_INTEGRATOR])
+def test_bad_integrator_settings_stop_run_with_exit_2(tmp_path, capsys, case, text, words):
+    path = write(tmp_path, text)
+    code, out, err = cli(["run", str(path), "--out", str(tmp_path / "run"), "--quiet"], capsys)
+    assert code == 2, (case, out, err)
+    assert len(err.strip().splitlines()) == 1 and err.startswith(f"error: {path}"), err
+    for word in words:
+        assert word in err, (word, err)
+    assert not (tmp_path / "run").exists()
 
 
 def test_bad_file_in_a_subprocess_has_no_traceback(tmp_path):
@@ -236,6 +276,59 @@ def test_gelbot_defaults_are_resolved():
     assert cfg.plates.gap == "rule" and cfg.region_names() == ["L", "M", "R"]
     shown = config.config_dict(cfg)
     assert "materials" not in shown and shown["protocol"]["gait"] == "walking"
+
+
+def test_numerics_table_sets_integrator_and_implicit_options(tmp_path):
+    text = CUBE + (
+        "[numerics]\nintegrator = 'auto'\ndt_max = 100\n"
+        "[numerics.implicit]\nerror_tol = 1e-4\nkrylov_dim = 20\n"
+    )
+    numerics = config.load_scenario(write(tmp_path, text)).numerics.to_numerics()
+    assert numerics.integrator == "auto" and numerics.dt_max == 100.0
+    assert numerics.implicit == ImplicitOptions(error_tol=1e-4, krylov_dim=20)
+    default = config.load_scenario(write(tmp_path, CUBE)).numerics.to_numerics()
+    assert default.integrator == "explicit" and default.implicit == ImplicitOptions()
+
+
+def test_implicit_table_is_allowed_with_the_explicit_integrator(tmp_path, capsys):
+    path = write(tmp_path, CUBE + "[numerics]\nintegrator = 'explicit'\n[numerics.implicit]\n")
+    code, out, err = cli(
+        ["validate", str(path), "--set", "numerics.implicit.error_tol=0.1"], capsys
+    )
+    assert code == 0 and out.startswith("ok: "), err
+
+
+def test_implicit_table_defaults_equal_the_engine_defaults():
+    table, options = config.ImplicitConfig(), ImplicitOptions()
+    names = [f.name for f in dataclasses.fields(ImplicitOptions)]
+    assert list(config.ImplicitConfig.model_fields) == names
+    for name in names:
+        assert getattr(table, name) == getattr(options, name), name
+        assert type(getattr(table, name)) is type(getattr(options, name)), name
+
+
+# One value per ImplicitOptions field just outside its allowed range.
+IMPLICIT_OUT_OF_RANGE = {
+    "error_tol": 0.0,
+    "newton_tol": -1e-12,
+    "max_iterations": 0,
+    "linear_tol": 1.0,
+    "krylov_dim": 0,
+    "max_restarts": 0,
+    "max_backtracks": -1,
+    "growth_limit": 1.0,
+    "shrink_limit": 1.0,
+    "failure_shrink": 0.0,
+}
+
+
+@pytest.mark.parametrize("name, value", IMPLICIT_OUT_OF_RANGE.items())
+def test_implicit_table_rejects_what_the_engine_rejects(name, value):
+    assert set(IMPLICIT_OUT_OF_RANGE) == set(config.ImplicitConfig.model_fields)
+    with pytest.raises(GelbotsInputError, match=f"numerics.implicit.{name}"):
+        ImplicitOptions(**{name: value})
+    with pytest.raises(ValidationError, match=name):
+        config.ImplicitConfig(**{name: value})
 
 
 def test_models_are_frozen():
