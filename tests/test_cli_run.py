@@ -89,6 +89,34 @@ def test_free_cube_reaches_equilibrium(tmp_path):
     assert abs(summary["relative_difference"]) < 1e-3
 
 
+def test_implicit_integrator_reaches_the_explicit_equilibrium(tmp_path):
+    """The free cube run with ``numerics.integrator = "implicit"`` from the scenario file.
+
+    Both runs cool until max |v| < 1e-8 Δ0/τ0. The slowest mode of the 2³ cube decays with
+    a time of about 2 τ0 (the explicit speed falls from 0.1 to 3e-14 Δ0/τ0 in 50 τ0), so
+    each run stops within about 2e-8 Δ0 of the equilibrium, 1e-8 of the stretch: the bound
+    1e-6 (relative) leaves a margin of 100 and still fails for a wrong equilibrium. The run
+    time is mostly the one compilation of the implicit step.
+    """
+    common = [
+        *SHORT["free_cube.toml"][:2],
+        "protocol.steps.1.until_rest.tol=1e-8",
+        "outputs.series_every=50",
+        "outputs.figures=false",
+    ]
+    implicit = ["numerics.integrator=implicit", "numerics.dt_max=1e5"]
+    summaries = {}
+    for name, overrides in (("explicit", []), ("implicit", implicit)):
+        cfg = config.load_scenario(EXAMPLES / "free_cube.toml", [*common, *overrides])
+        assert cfg.numerics.integrator == name
+        summaries[name] = scenario_run.run_scenario(cfg, tmp_path / name).summary
+    explicit, implicit = summaries["explicit"], summaries["implicit"]
+    assert explicit["status"] == implicit["status"] == "complete"
+    assert implicit["lam_final"] == pytest.approx(explicit["lam_final"], rel=1e-6)
+    assert abs(implicit["relative_difference"]) < 1e-6
+    assert implicit["accepted_steps"] < explicit["accepted_steps"]  # large implicit steps
+
+
 def test_existing_run_directory_is_refused(tmp_path, capsys):
     path = write(tmp_path, CUBE)
     (tmp_path / "run").mkdir()
