@@ -127,16 +127,16 @@ def test_interrupt_then_resume_is_bit_identical(setup, uninterrupted, tmp_path):
 
 
 def test_step_failure_writes_last_good_checkpoint(setup, tmp_path, monkeypatch):
-    original = engine.run_until_rest
+    original = engine.run_chunk
     seen = []
 
-    def failing(world, state, *args, **kwargs):
+    def failing(world, state, *args, **kwargs):  # the third compiled chunk fails
         seen.append(state)
         if len(seen) == 3:
             raise engine.StepFailure("boom", state, "cube", (0, 0, 0), (0.5,) * 3, "test")
         return original(world, state, *args, **kwargs)
 
-    monkeypatch.setattr(engine, "run_until_rest", failing)
+    monkeypatch.setattr(engine, "run_chunk", failing)
     with pytest.raises(engine.StepFailure):
         run(setup, tmp_path)
     path = latest_checkpoint(tmp_path / "checkpoints")

@@ -33,7 +33,7 @@ import contextlib
 import dataclasses
 import math
 import signal
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -541,6 +541,109 @@ class PhaseRecord:
     at_rest: bool
 
 
+@dataclass(frozen=True)
+class ChunkRequest:
+    """What a run program asks for next: one compiled chunk of step attempts.
+
+    The run loops of this module are *programs*: generators that yield a request whenever the
+    state has to move on and are sent the resulting state back. :func:`drive` executes the
+    requests of one program one by one (:func:`run_request`);
+    :func:`gelbots.lockstep.drive_together` executes those of many programs at once, as
+    vmapped batches (docs/batching.md). Either way a program sees the same states.
+
+    Attributes
+    ----------
+    world : World
+    state : State
+    t_end : float
+        Target time, tau0: the chunk stops there, after ``numerics.chunk_steps`` attempts, or
+        on failure (``status == 1``).
+    numerics : Numerics
+        With the integrator chosen: "explicit" or "implicit", never "auto".
+    """
+
+    world: World
+    state: State
+    t_end: float
+    numerics: Numerics
+
+
+def run_request(request: ChunkRequest) -> State:
+    """Execute one chunk request on its own (:func:`gelbots.engine.run_chunk`)."""
+    return engine.run_chunk(request.world, request.state, request.t_end, request.numerics)
+
+
+def drive(program: Generator, execute: Callable[[ChunkRequest], State] = run_request) -> Any:
+    """Run a program to its end, executing its chunk requests one by one.
+
+    Parameters
+    ----------
+    program : generator
+        Yields :class:`ChunkRequest` s, is sent the resulting states (e.g.
+        :func:`phases_program`).
+    execute : callable
+        ``execute(request) -> State``. What it raises is raised inside the program, at the
+        ``yield`` of the request, as if the program had run the chunk itself.
+
+    Returns
+    -------
+    object
+        The program's return value.
+    """
+    try:
+        request = next(program)
+        while True:
+            try:
+                state = execute(request)
+            except BaseException as error:  # noqa: B036 - re-raised inside the program
+                request = program.throw(error)
+            else:
+                request = program.send(state)
+    except StopIteration as done:
+        return done.value
+
+
+def _interval_program(world, state, target: float, numerics: Numerics, rest_speed):
+    """Program: chunks until ``target``, or until rest (max node speed < ``rest_speed``).
+
+    The chunks of :func:`gelbots.engine.simulate` (``rest_speed`` None) or
+    :func:`gelbots.engine.run_until_rest` for one observation interval: the integrator is
+    chosen once for the interval, a failed chunk raises :class:`StepFailure`, rest is checked
+    after every chunk.
+    """
+    chosen = engine._resolve_integrator(numerics, state, target - float(state.t))
+    while float(state.t) < target:
+        state = yield ChunkRequest(world, state, target, chosen)
+        if int(state.status) != 0:
+            raise engine._failure(world, state, f"time step fell below dt_min = {chosen.dt_min:g}")
+        if rest_speed is not None and engine.max_node_speed(state) < rest_speed:
+            break
+    return state
+
+
+def advance_program(
+    world: World,
+    state: State,
+    t_end: float,
+    numerics: Numerics,
+    observe_every: float,
+    origin: float = 0.0,
+    rest_speed: float | None = None,
+    sinks: Sequence[Callable] = (),
+    stop: Callable[[], bool] | None = None,
+) -> Generator[ChunkRequest, State, tuple[State, bool, bool]]:
+    """:func:`advance` as a program (see :class:`ChunkRequest`); same arguments and result."""
+    at_rest = rest_speed is not None and engine.max_node_speed(state) < rest_speed
+    while not at_rest and float(state.t) < t_end:
+        if stop is not None and stop():
+            return state, at_rest, True
+        target = min(t_end, _next_on_grid(float(state.t), origin, observe_every))
+        state = yield from _interval_program(world, state, target, numerics, rest_speed)
+        at_rest = rest_speed is not None and engine.max_node_speed(state) < rest_speed
+        engine._emit(world, state, sinks)  # observe and call the sinks (none: nothing)
+    return state, at_rest, False
+
+
 def advance(
     world: World,
     state: State,
@@ -555,7 +658,9 @@ def advance(
     """Advance to ``t_end`` or to rest, observing on the grid ``origin + k * observe_every``.
 
     Before every interval the stop flag is checked; after it the sinks are called (at the
-    grid time, at ``t_end``, or when the rest criterion is met inside an interval).
+    grid time, at ``t_end``, or when the rest criterion is met inside an interval). Within an
+    interval the state moves as in :func:`gelbots.engine.simulate` (or
+    :func:`gelbots.engine.run_until_rest`, rest checked after every chunk).
 
     Parameters
     ----------
@@ -586,17 +691,11 @@ def advance(
     StepFailure
         From the engine, with the last good state.
     """
-    at_rest = rest_speed is not None and engine.max_node_speed(state) < rest_speed
-    while not at_rest and float(state.t) < t_end:
-        if stop is not None and stop():
-            return state, at_rest, True
-        target = min(t_end, _next_on_grid(float(state.t), origin, observe_every))
-        if rest_speed is None:
-            state = engine.simulate(world, state, target, numerics)
-        else:
-            state, at_rest = engine.run_until_rest(world, state, rest_speed, target, numerics)
-        engine._emit(world, state, sinks)  # observe and call the sinks (none: nothing)
-    return state, at_rest, False
+    return drive(
+        advance_program(
+            world, state, t_end, numerics, observe_every, origin, rest_speed, sinks, stop
+        )
+    )
 
 
 def enter_world(world: World, state: State, numerics: Numerics) -> State:
@@ -621,6 +720,53 @@ def enter_world(world: World, state: State, numerics: Numerics) -> State:
         world, numerics, positions=state.positions, p_u=state.p_u, t0=float(state.t)
     )
     return dataclasses.replace(fresh, steps=state.steps, rejections=state.rejections)
+
+
+def phases_program(
+    phases: Sequence[Phase],
+    state: State,
+    numerics: Numerics,
+    sinks: Sequence[Callable] = (),
+    series: SeriesSink | None = None,
+    checkpoints: CheckpointSink | None = None,
+    stop: Callable[[], bool] | None = None,
+    progress: Mapping[str, Any] | None = None,
+) -> Generator[ChunkRequest, State, tuple[State, list[PhaseRecord]]]:
+    """:func:`run_phases` as a program (see :class:`ChunkRequest`); same arguments and result."""
+    progress = dict(progress or {"phase": 0, "phase_start": float(state.t), "finished": []})
+    records = [PhaseRecord(**r) for r in progress["finished"]]
+    all_sinks = [s for s in (series, *sinks, checkpoints) if s is not None]
+    index, start = int(progress["phase"]), float(progress["phase_start"])
+    try:
+        while index < len(phases):
+            phase = phases[index]
+            _set_progress(checkpoints, index, start, records)
+            state, at_rest, stopped = yield from advance_program(
+                phase.world,
+                state,
+                start + phase.duration,
+                numerics,
+                phase.observe_every,
+                origin=start,
+                rest_speed=phase.rest_speed,
+                sinks=all_sinks,
+                stop=stop,
+            )
+            if stopped:
+                path = _finish(series, checkpoints, state, "interrupted")
+                raise RunInterrupted(state, getattr(stop, "signum", None), path)
+            if series is not None:
+                series.record(float(state.t), state, engine.observe(phase.world, state))
+            records.append(PhaseRecord(phase.name, start, float(state.t), bool(at_rest)))
+            index, start = index + 1, float(state.t)
+            if index < len(phases):
+                state = enter_world(phases[index].world, state, numerics)
+    except StepFailure as failure:
+        _finish(series, checkpoints, failure.state, "failure")
+        raise
+    _set_progress(checkpoints, index, start, records)
+    _finish(series, checkpoints, state, "complete")
+    return state, records
 
 
 def run_phases(
@@ -673,40 +819,9 @@ def run_phases(
     StepFailure
         On a numerical failure (checkpoint of the last good state and series written first).
     """
-    progress = dict(progress or {"phase": 0, "phase_start": float(state.t), "finished": []})
-    records = [PhaseRecord(**r) for r in progress["finished"]]
-    all_sinks = [s for s in (series, *sinks, checkpoints) if s is not None]
-    index, start = int(progress["phase"]), float(progress["phase_start"])
-    try:
-        while index < len(phases):
-            phase = phases[index]
-            _set_progress(checkpoints, index, start, records)
-            state, at_rest, stopped = advance(
-                phase.world,
-                state,
-                start + phase.duration,
-                numerics,
-                phase.observe_every,
-                origin=start,
-                rest_speed=phase.rest_speed,
-                sinks=all_sinks,
-                stop=stop,
-            )
-            if stopped:
-                path = _finish(series, checkpoints, state, "interrupted")
-                raise RunInterrupted(state, getattr(stop, "signum", None), path)
-            if series is not None:
-                series.record(float(state.t), state, engine.observe(phase.world, state))
-            records.append(PhaseRecord(phase.name, start, float(state.t), bool(at_rest)))
-            index, start = index + 1, float(state.t)
-            if index < len(phases):
-                state = enter_world(phases[index].world, state, numerics)
-    except StepFailure as failure:
-        _finish(series, checkpoints, failure.state, "failure")
-        raise
-    _set_progress(checkpoints, index, start, records)
-    _finish(series, checkpoints, state, "complete")
-    return state, records
+    return drive(
+        phases_program(phases, state, numerics, sinks, series, checkpoints, stop, progress)
+    )
 
 
 def _set_progress(checkpoints, index, start, records) -> None:
@@ -747,6 +862,62 @@ class RunOutcome:
     run_dir: Path
     series_path: Path
     resumed_from: str | None
+
+
+def directory_program(
+    run_dir: str | Path,
+    scenario: str,
+    parameters: Mapping[str, Any],
+    phases: Sequence[Phase],
+    initial_state: State,
+    numerics: Numerics,
+    sinks: Sequence[Callable] = (),
+    stop: Callable[[], bool] | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    checkpoint_every: float = 500.0,
+    keep: int = 3,
+    tau0_seconds: float = TAU0_SECONDS,
+    frame_every: float | None = None,
+) -> Generator[ChunkRequest, State, RunOutcome]:
+    """:func:`run_in_directory` as a program (see :class:`ChunkRequest`); same arguments
+    and result."""
+    run_dir = Path(run_dir)
+    progress, resumed_from = None, None
+    if resume:
+        if not (run_dir / META_FILE).is_file():
+            raise GelbotsInputError(f"{run_dir} is not a run directory (no {META_FILE})")
+        state, metadata = resume_state(run_dir, initial_state)
+        progress, resumed_from = metadata["progress"], metadata["path"]
+        writer = open_series(run_dir / SERIES_FILE, phases[0].world, resume_time=float(state.t))
+        kept = read_times(writer.path)[0]
+        last = float(kept[-1]) if kept.size else -math.inf
+    else:
+        create_run_dir(run_dir, overwrite=overwrite)
+        write_meta(run_dir, {"scenario": scenario, "parameters": dict(parameters)})
+        state, last = initial_state, -math.inf
+        writer = open_series(run_dir / SERIES_FILE, phases[0].world, attrs={"scenario": scenario})
+    with writer:
+        series = SeriesSink(
+            writer,
+            phases[0].world,
+            interval=frame_every,
+            tau0_seconds=tau0_seconds,
+            last_time=last,
+        )
+        checkpoints = CheckpointSink(
+            run_dir / CHECKPOINT_DIR,
+            checkpoint_every,
+            keep,
+            {"scenario": scenario, "parameters": dict(parameters)},
+            before_save=series.flush,
+        )
+        if not resume:
+            series.record(float(state.t), state, engine.observe(phases[0].world, state))
+        state, records = yield from phases_program(
+            phases, state, numerics, sinks, series, checkpoints, stop, progress
+        )
+    return RunOutcome(state, records, run_dir, writer.path, resumed_from)
 
 
 def run_in_directory(
@@ -811,42 +982,24 @@ def run_in_directory(
     GelbotsInputError
         On a directory that cannot be used (not empty, nothing to resume, ...).
     """
-    run_dir = Path(run_dir)
-    progress, resumed_from = None, None
-    if resume:
-        if not (run_dir / META_FILE).is_file():
-            raise GelbotsInputError(f"{run_dir} is not a run directory (no {META_FILE})")
-        state, metadata = resume_state(run_dir, initial_state)
-        progress, resumed_from = metadata["progress"], metadata["path"]
-        writer = open_series(run_dir / SERIES_FILE, phases[0].world, resume_time=float(state.t))
-        kept = read_times(writer.path)[0]
-        last = float(kept[-1]) if kept.size else -math.inf
-    else:
-        create_run_dir(run_dir, overwrite=overwrite)
-        write_meta(run_dir, {"scenario": scenario, "parameters": dict(parameters)})
-        state, last = initial_state, -math.inf
-        writer = open_series(run_dir / SERIES_FILE, phases[0].world, attrs={"scenario": scenario})
-    with writer:
-        series = SeriesSink(
-            writer,
-            phases[0].world,
-            interval=frame_every,
-            tau0_seconds=tau0_seconds,
-            last_time=last,
-        )
-        checkpoints = CheckpointSink(
-            run_dir / CHECKPOINT_DIR,
+    return drive(
+        directory_program(
+            run_dir,
+            scenario,
+            parameters,
+            phases,
+            initial_state,
+            numerics,
+            sinks,
+            stop,
+            resume,
+            overwrite,
             checkpoint_every,
             keep,
-            {"scenario": scenario, "parameters": dict(parameters)},
-            before_save=series.flush,
+            tau0_seconds,
+            frame_every,
         )
-        if not resume:
-            series.record(float(state.t), state, engine.observe(phases[0].world, state))
-        state, records = run_phases(
-            phases, state, numerics, sinks, series, checkpoints, stop, progress
-        )
-    return RunOutcome(state, records, run_dir, writer.path, resumed_from)
+    )
 
 
 __all__ = [
@@ -855,6 +1008,7 @@ __all__ = [
     "SERIES_FILE",
     "TAU0_SECONDS",
     "CheckpointSink",
+    "ChunkRequest",
     "InterruptFlag",
     "Phase",
     "PhaseRecord",
@@ -862,11 +1016,16 @@ __all__ = [
     "RunOutcome",
     "SeriesSink",
     "advance",
+    "advance_program",
+    "directory_program",
+    "drive",
     "interrupt_on_signals",
     "open_series",
+    "phases_program",
     "resume_state",
     "run_in_directory",
     "run_phases",
+    "run_request",
     "state_from_arrays",
     "state_to_arrays",
 ]

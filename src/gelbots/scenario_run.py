@@ -23,7 +23,7 @@ Units: time in τ0, lengths in Δ0, temperatures in °C.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -325,7 +325,9 @@ class ScenarioRun:
     outcome: runner.RunOutcome
 
 
-def _execute(cfg, run_dir: Path, resume: bool, sinks, stop, on_start) -> ScenarioRun:
+def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
+    """Program (:class:`gelbots.runner.ChunkRequest`) of a new or resumed run; returns a
+    :class:`ScenarioRun`."""
     built = config.to_world(cfg)
     plan = protocol_phases(
         built.world, built.protocol, cfg.outputs.series_every, cfg.numerics.settle_time
@@ -334,7 +336,7 @@ def _execute(cfg, run_dir: Path, resume: bool, sinks, stop, on_start) -> Scenari
         on_start(plan, built)
     logger, handler = _logger(run_dir)
     try:
-        outcome = runner.run_in_directory(
+        outcome = yield from runner.directory_program(
             run_dir,
             cfg.scenario.kind,
             config.config_dict(cfg),
@@ -402,8 +404,21 @@ def run_scenario(
     gelbots.engine.StepFailure
         On a numerical failure (checkpoint of the last good state written).
     """
+    return runner.drive(scenario_program(cfg, run_dir, overwrite, sinks, stop, on_start))
+
+
+def scenario_program(
+    cfg: config.ScenarioConfig,
+    run_dir: str | Path,
+    overwrite: bool = False,
+    sinks: Sequence[Callable] = (),
+    stop: Callable[[], bool] | None = None,
+    on_start: Callable | None = None,
+) -> Generator[runner.ChunkRequest, engine.State, ScenarioRun]:
+    """:func:`run_scenario` as a program (:class:`gelbots.runner.ChunkRequest`), e.g. for
+    :func:`gelbots.lockstep.drive_together`; same arguments, result and exceptions."""
     run_dir = create_run_dir(run_dir, overwrite=overwrite)
-    return _execute(cfg, run_dir, False, sinks, stop, on_start)
+    return (yield from _execute_program(cfg, run_dir, False, sinks, stop, on_start))
 
 
 def load_run_config(run_dir: str | Path) -> config.ScenarioConfig:
@@ -431,7 +446,8 @@ def resume_scenario(
     ``kill -9`` (the newest periodic checkpoint is used; later series frames are dropped).
     """
     run_dir = Path(run_dir)
-    return _execute(load_run_config(run_dir), run_dir, True, sinks, stop, on_start)
+    program = _execute_program(load_run_config(run_dir), run_dir, True, sinks, stop, on_start)
+    return runner.drive(program)
 
 
 def is_complete(run_dir: str | Path) -> bool:
@@ -457,6 +473,7 @@ __all__ = [
     "protocol_phases",
     "resume_scenario",
     "run_scenario",
+    "scenario_program",
     "summarize",
     "write_figures",
 ]
