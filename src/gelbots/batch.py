@@ -11,9 +11,12 @@ members with different friction cannot share a batch.
 
 The array leaves of the members are stacked along a new leading axis and every member runs
 its own adaptive time stepping (explicit :func:`gelbots.engine.step`, or implicit
-:func:`gelbots.implicit.step`) inside one vmapped ``while_loop``: members that reach ``t_end``
-(or fail) are held while the others go on, so the results equal the individual runs to
-round-off. A failed member does not stop the batch; it is reported in ``BatchResult.failed``.
+:func:`gelbots.implicit.step`) inside one vmapped ``while_loop``: members that reach their
+target time (or fail) are held while the others go on, so the results equal the individual
+runs to round-off. A failed member does not stop the batch; it is reported in
+``BatchResult.failed``. :func:`simulate_batch` runs members from t = 0 to one ``t_end``;
+:func:`run_chunks` advances members by one compiled chunk each, every member to its own target
+(what :mod:`gelbots.lockstep` uses to batch whole scenario runs, protocols included).
 
 Time in tau0, lengths in Delta0, temperatures in °C.
 """
@@ -23,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -79,8 +83,19 @@ def member(template: World, materials: Sequence | None = None, temperature=None)
     return world
 
 
-def _signature(world: World):
-    """What must be equal for two worlds to share a batch."""
+def batch_key(world: World) -> tuple:
+    """What must be equal for two worlds to share a batch (hashable; see :func:`can_batch`).
+
+    Parameters
+    ----------
+    world : World
+
+    Returns
+    -------
+    tuple
+        The strand model flags, grid shapes, region names, hook objects, and the shape and
+        dtype of every array leaf.
+    """
     leaves, _ = jax.tree_util.tree_flatten(world)
     return (
         frc.elastic_model(world),
@@ -89,7 +104,7 @@ def _signature(world: World):
         world.node_velocity,
         world.project,
         world.extra_energy,
-        tuple((np.shape(a), jnp.asarray(a).dtype) for a in leaves),
+        tuple((np.shape(a), np.result_type(a)) for a in leaves),
     )
 
 
@@ -106,8 +121,8 @@ def can_batch(worlds: Sequence[World]) -> bool:
     """
     if len(worlds) == 0:
         return False
-    first = _signature(worlds[0])
-    return all(_signature(w) == first for w in worlds[1:])
+    first = batch_key(worlds[0])
+    return all(batch_key(w) == first for w in worlds[1:])
 
 
 def stack_worlds(worlds: Sequence[World]) -> World:
@@ -128,10 +143,25 @@ def stack_worlds(worlds: Sequence[World]) -> World:
             "these worlds cannot share a batch: grid shapes, region names, strand model "
             "flags, hooks and array shapes must all be equal"
         )
-    _, treedef = jax.tree_util.tree_flatten(worlds[0])
-    leaves = [jax.tree_util.tree_leaves(w) for w in worlds]
-    stacked = [jnp.stack([jnp.asarray(x) for x in column]) for column in zip(*leaves, strict=True)]
-    return jax.tree_util.tree_unflatten(treedef, stacked)
+    return _stack(worlds)
+
+
+def _stack(trees):
+    """Same-structure pytrees as one, leaves stacked along a new leading axis (static parts
+    of the first)."""
+    _, treedef = jax.tree_util.tree_flatten(trees[0])
+    columns = zip(*(jax.tree_util.tree_leaves(t) for t in trees), strict=True)
+    return jax.tree_util.tree_unflatten(treedef, [jnp.stack(column) for column in columns])
+
+
+@jax.jit
+def _stack_states(states):
+    return _stack(states)
+
+
+@partial(jax.jit, static_argnums=1)
+def _unstack_states(states, size: int):
+    return [jax.tree_util.tree_map(lambda a, i=i: a[i], states) for i in range(size)]
 
 
 @dataclass(frozen=True)
@@ -200,9 +230,55 @@ def _initial_states(worlds, config, template_state, positions):
 
 @jax.jit
 def _batch_chunk(worlds, config, options, states, t_end, max_steps):
-    return jax.vmap(_member_chunk, in_axes=(0, None, None, 0, None, None))(
+    return jax.vmap(_member_chunk, in_axes=(0, None, None, 0, 0, None))(
         worlds, config, options, states, t_end, max_steps
     )
+
+
+#: :func:`gelbots.engine.observe` of every member in one call (device arrays, leading axis B).
+_observe_batch = jax.jit(jax.vmap(engine._observe))
+
+
+def _solver_options(numerics: engine.Numerics):
+    """Traced implicit-solver settings, or None for the explicit step."""
+    if numerics.integrator == "explicit":
+        return None
+    if numerics.integrator == "implicit":
+        return imp.traced_options(imp.options_of(numerics))
+    raise GelbotsInputError(
+        f"numerics.integrator = {numerics.integrator!r}: choose explicit or implicit first"
+    )
+
+
+def run_chunks(
+    worlds: World, states: Sequence[engine.State], t_ends: Sequence[float], numerics
+) -> list[engine.State]:
+    """One compiled chunk of step attempts for every member at once.
+
+    Member k gets what ``engine.run_chunk(world_k, states[k], t_ends[k], numerics)`` gives
+    (the same attempts; values to round-off): up to ``numerics.chunk_steps`` attempts, fewer
+    if it reaches its target or fails. The call returns when every member is done.
+
+    Parameters
+    ----------
+    worlds : World
+        :func:`stack_worlds` of the members' worlds, leaves (B, ...).
+    states : sequence of B State
+    t_ends : sequence of B float
+        Target time of every member, tau0.
+    numerics : Numerics
+        Shared; ``integrator`` "explicit" or "implicit" (not "auto").
+
+    Returns
+    -------
+    list of B State
+    """
+    options = _solver_options(numerics)
+    stacked = _stack_states(list(states))
+    t_end = jnp.asarray(t_ends, dtype=jnp.float64)
+    config = engine.traced_numerics(numerics)
+    done = _batch_chunk(worlds, config, options, stacked, t_end, numerics.chunk_steps)
+    return _unstack_states(done, len(states))
 
 
 def simulate_batch(
@@ -236,12 +312,11 @@ def simulate_batch(
         raise GelbotsInputError(f"t_end = {t_end!r} must be > 0 and finite")
     if isinstance(parameters_batch, World):
         worlds = parameters_batch
-        members = None
     else:
         members = list(parameters_batch)
         if not can_batch([world_template, *members]):
             raise GelbotsInputError("the members do not match the template (see can_batch)")
-        worlds = stack_worlds(members)
+        worlds = _stack(members)
     size = int(jax.tree_util.tree_leaves(worlds)[0].shape[0])
     if positions is None:
         positions = tuple(g.reference_positions for g in worlds.gels)
@@ -253,31 +328,22 @@ def simulate_batch(
     if integrator == "auto":
         dt_stable = float(jnp.min(states.dt_stable))
         integrator = imp.choose_integrator(numerics, dt_stable, float(t_end))
-    options = None
-    if integrator == "implicit":
-        options = imp.traced_options(imp.options_of(numerics))
-    t_end_array = jnp.asarray(float(t_end), dtype=jnp.float64)
+    options = _solver_options(replace(numerics, integrator=integrator))
+    t_end_array = jnp.full(size, float(t_end), dtype=jnp.float64)
     while bool(jnp.any((states.status == 0) & (states.t < t_end_array))):
         states = _batch_chunk(worlds, config, options, states, t_end_array, numerics.chunk_steps)
-    _, treedef = jax.tree_util.tree_flatten(world_template)
-
-    def member_world(i):
-        if members is not None:
-            return members[i]
-        return jax.tree_util.tree_unflatten(
-            treedef, [a[i] for a in jax.tree_util.tree_leaves(worlds)]
-        )
-
-    result = BatchResult(states=states, observables=[], failed=np.asarray(states.status) != 0)
-    for i in range(size):
-        result.observables.append(engine.observe(member_world(i), result.state(i)))
-    return result
+    observables = jax.device_get(_observe_batch(worlds, states))
+    return BatchResult(
+        states=states,
+        observables=[jax.tree_util.tree_map(lambda a, i=i: a[i], observables) for i in range(size)],
+        failed=np.asarray(states.status) != 0,
+    )
 
 
 def run_points_batched(
     worlds: Sequence[World], t_end: float, numerics: engine.Numerics = DEFAULT_NUMERICS
 ):
-    """Sweep helper: run same-shape worlds (``can_batch(worlds)``) as one batch.
+    """Run same-shape worlds (``can_batch(worlds)``) from t = 0 to ``t_end`` as one batch.
 
     Returns
     -------
@@ -289,8 +355,10 @@ def run_points_batched(
 
 __all__ = [
     "BatchResult",
+    "batch_key",
     "can_batch",
     "member",
+    "run_chunks",
     "run_points_batched",
     "simulate_batch",
     "stack_worlds",
