@@ -1,0 +1,91 @@
+"""Scenario runs advanced together (gelbots.lockstep) equal separate runs; failures stay per run."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+from test_config import CUBE
+
+from gelbots import batch, config, engine, lockstep
+from gelbots.scenario_run import run_scenario, scenario_program
+
+# Forward Euler at a fixed dt = 2 (no halving allowed): c0 = 1e-3 and 3e-3 are stable,
+# c0 = 1e-2 fails at t = 4 (all with the same numerics and shape, so they share a batch).
+FIXED_DT = [
+    "outputs.figures=false",
+    "protocol.steps.0.duration=8",
+    'numerics.safety="off"',
+    "numerics.dt=2.0",
+    "numerics.dt_max=2.0",
+    "numerics.dt_min=2.0",
+]
+MEMBERS = {
+    "soft": ["materials.gel.c0=1e-3"],
+    "stiff": ["materials.gel.c0=3e-3"],
+    "failing": ["materials.gel.c0=1e-2"],
+    "taller": ["materials.gel.c0=1e-3", "gels.0.size=[2, 2, 3]"],  # another shape: alone
+}
+
+
+def scenario(overrides):
+    data = tomllib.loads(CUBE)
+    for text in [*FIXED_DT, *overrides]:
+        config.apply_override(data, text)
+    return config.validate_data(data, "test").resolved()
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """(outcomes of drive_together, separate results or errors, batch sizes of the chunks)."""
+    root = tmp_path_factory.mktemp("lockstep")
+    configs = {name: scenario(overrides) for name, overrides in MEMBERS.items()}
+    sizes = []
+    original = batch.run_chunks
+
+    def counting(worlds, states, t_ends, numerics):
+        sizes.append(len(states))
+        return original(worlds, states, t_ends, numerics)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(batch, "run_chunks", counting)
+        programs = [scenario_program(cfg, root / f"together_{n}") for n, cfg in configs.items()]
+        together = dict(zip(configs, lockstep.drive_together(programs), strict=True))
+    alone = {}
+    for name, cfg in configs.items():
+        try:
+            alone[name] = run_scenario(cfg, root / f"alone_{name}")
+        except engine.StepFailure as failure:
+            alone[name] = failure
+    return together, alone, sizes
+
+
+def test_members_that_share_a_shape_run_as_one_batch(runs):
+    _, _, sizes = runs
+    assert sizes and sizes[0] == 3  # soft, stiff, failing; "taller" ran on its own
+    assert set(sizes) <= {2, 3}
+
+
+@pytest.mark.parametrize("name", ["soft", "stiff", "taller"])
+def test_each_run_equals_its_separate_run(runs, name):
+    together, alone, _ = runs
+    outcome = together[name]
+    assert outcome.error is None and outcome.seconds > 0
+    run, reference = outcome.value, alone[name]
+    assert run.summary["accepted_steps"] == reference.summary["accepted_steps"]
+    assert run.summary["headline"] == pytest.approx(reference.summary["headline"], rel=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(run.outcome.state.positions[0]),
+        np.asarray(reference.outcome.state.positions[0]),
+        rtol=1e-12,
+    )
+    assert run.outcome.records == reference.outcome.records
+
+
+def test_a_failing_member_fails_alone_with_the_same_error(runs):
+    together, alone, _ = runs
+    error = together["failing"].error
+    assert isinstance(error, engine.StepFailure)
+    assert str(error) == str(alone["failing"])
+    assert "dt_min = 2 at t = 4" in str(error)
