@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from functools import partial
+from functools import lru_cache, partial
 from itertools import combinations
 from numbers import Real
 from typing import Literal
@@ -216,11 +216,15 @@ def project_onto_plates(positions, plates: Plates):
     return positions.at[2].set(z)
 
 
+@lru_cache(maxsize=128)
 def make_plate_hooks(plates: Plates):
     """The engine's (velocity hook, projection hook) pair for a set of plates.
 
     Both hooks take either one gel's arrays or tuples with one entry per gel (all gels between
     the same plates); with tuples they return tuples, and each aux entry is a tuple too.
+    Equal plates give the same two hook objects (the call is cached), so worlds built
+    separately with equal plates share compiled steps and can share a batch
+    (:func:`gelbots.batch.can_batch`).
 
     Parameters
     ----------
