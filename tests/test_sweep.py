@@ -1,4 +1,5 @@
-"""Sweeps on a real dask LocalCluster: all rows, a failing point recorded, resumable."""
+"""Sweeps on a real dask LocalCluster: all rows, a failing point recorded, resumable, batched
+points equal to separate runs."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 from test_config import CUBE, cli, write
 
 from gelbots.errors import GelbotsInputError
-from gelbots.sweep import finished_row, load_sweep
+from gelbots.sweep import finished_row, load_sweep, plan_batches, run_point
 
 SWEEP = """
 base = "cube.toml"
@@ -26,6 +27,16 @@ set = ["outputs.figures=false", "protocol.steps.0.duration=4"]
 "numerics.dt" = 1000.0
 "numerics.dt_max" = 1000.0
 "numerics.dt_min" = 600.0
+"""
+
+# One batch of three same-shape points at a fixed forward-Euler dt = 2: c0 = 1e-2 fails at t = 4.
+BATCHED = """
+base = "cube.toml"
+set = ["outputs.figures=false", "protocol.steps.0.duration=8", 'numerics.safety="off"',
+       "numerics.dt=2.0", "numerics.dt_max=2.0", "numerics.dt_min=2.0"]
+
+[grid]
+"materials.gel.c0" = [1e-3, 1e-2, 3e-3]
 """
 
 
@@ -84,3 +95,33 @@ def test_bad_sweep_file_is_one_line(tmp_path, capsys, text, words):
         assert word in err
     with pytest.raises(GelbotsInputError):
         load_sweep(path)
+
+
+def test_batched_sweep_equals_separate_runs_and_keeps_a_failing_point(tmp_path, capsys):
+    write(tmp_path, CUBE, "cube.toml")
+    path = write(tmp_path, BATCHED, "sweep.toml")
+    out = tmp_path / "sweep"
+    argv = ["sweep", str(path), "--workers", "1", "--batch-size", "3", "--out", str(out)]
+    code, stdout, stderr = cli(argv, capsys)
+    assert code == 0, stderr
+    assert "3 points: 2 ok, 1 failed, 0 skipped" in stdout
+    table = pd.read_csv(out / "results.csv")
+    separate = load_sweep(path, tmp_path / "separate")
+    for point, row in zip(separate.points, table.to_dict("records"), strict=True):
+        alone = run_point(separate.base, separate.source, point, separate.metric)
+        assert row["status"] == alone["status"]
+        if row["status"] == "ok":
+            assert row["value"] == pytest.approx(alone["value"], rel=1e-12)
+        else:
+            assert row["error"] == alone["error"] and "dt_min = 2 at t = 4" in row["error"]
+    assert list(table["status"]) == ["ok", "failed", "ok"]
+
+
+def test_plan_batches_caps_the_size_and_fills_every_worker():
+    points = list(range(10))
+    assert [len(b) for b in plan_batches(points, 4, 1)] == [4, 3, 3]
+    assert [len(b) for b in plan_batches(points, 16, 2)] == [5, 5]
+    assert plan_batches(points, 1, 2) == [[p] for p in points]
+    assert plan_batches(points[:3], 16, 8) == [[0], [1], [2]]
+    assert sum(plan_batches(points, 3, 2), []) == points
+    assert plan_batches([], 16, 2) == []

@@ -16,13 +16,19 @@ A sweep file (TOML, validated like scenarios; unknown keys are errors)::
     "plates.friction" = 3e2
 
 Every point is validated when the sweep file is loaded (a bad value is a sweep-file error).
-Each point runs as one task (:func:`run_point`) on a dask cluster (a ``LocalCluster`` of
-``n_workers`` single-threaded processes by default, or an existing scheduler) into
-``<out>/point_<k>``; it returns a row: the point's parameters, ``metric``, ``status`` ("ok",
-"failed" or "skipped"), ``error``, ``wall_time`` (s) and ``run_dir``. A failing point is
-recorded with its error and does not stop the sweep. A point whose run directory already holds
-a complete ``summary.json`` is not run again (the sweep is resumable). Results:
-``results.csv``, ``results.parquet`` and ``sweep.png`` (the metric against every axis).
+The points run on a dask cluster (a ``LocalCluster`` of ``n_workers`` single-threaded
+processes by default, or an existing scheduler), each into ``<out>/point_<k>``, in batches of
+consecutive points (:func:`plan_batches`: at most ``batch_size`` points, and at least one batch
+per worker): one task (:func:`run_points`) advances the runs of a batch together
+(:func:`gelbots.lockstep.drive_together`), so that points which share a shape
+(:func:`gelbots.batch.can_batch`) step as one vmapped batch; ``batch_size = 1`` runs every point
+on its own. Every point gives a row: its parameters, ``metric``, ``status`` ("ok", "failed" or
+"skipped"), ``error``, ``wall_time`` (s, from the start of its task to its end) and
+``run_dir``; the values equal those of separate runs (to round-off, docs/batching.md). A
+failing point is recorded with its error and stops neither its batch nor the sweep. A point
+whose run directory already holds a complete ``summary.json`` is not run again (the sweep is
+resumable). Results, written atomically: ``results.csv``, ``results.parquet`` and
+``sweep.png`` (the metric against every axis).
 """
 
 from __future__ import annotations
@@ -30,7 +36,6 @@ from __future__ import annotations
 import copy
 import itertools
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,7 +45,10 @@ from pydantic import Field, ValidationError, model_validator
 
 from gelbots import config
 from gelbots.errors import GelbotsInputError
+from gelbots.io.atomic import atomic_path
 
+#: Most points in one task (one vmapped batch where they share a shape); 1 = no batching.
+DEFAULT_BATCH_SIZE = 16
 RESULTS_CSV = "results.csv"
 RESULTS_PARQUET = "results.parquet"
 PLOT_FILE = "sweep.png"
@@ -184,25 +192,48 @@ def _metric_value(summary: dict, metric: str):
     return summary[metric]
 
 
-def run_point(base: dict, source: str, point: Point, metric: str) -> dict:
-    """Run one sweep point into its run directory (a dask task); never raises.
+def _point_program(base: dict, source: str, point: Point):
+    """The run program of a point (:func:`gelbots.scenario_run.scenario_program`)."""
+    from gelbots.scenario_run import scenario_program
+
+    cfg = _scenario(base, point.overrides, source)
+    return (yield from scenario_program(cfg, point.run_dir, overwrite=True))
+
+
+def _outcome_row(point: Point, metric: str, outcome) -> dict:
+    """The row of a finished run (status "ok" with the metric, or "failed" with the error)."""
+    error = outcome.error
+    if error is None:
+        try:
+            value = _metric_value(outcome.value.summary, metric)
+            return _row(point, metric, "ok", value, "", outcome.seconds)
+        except GelbotsInputError as missing:
+            error = missing
+    message = " ".join(f"{type(error).__name__}: {error}".split())
+    return _row(point, metric, "failed", math.nan, message, outcome.seconds)
+
+
+def run_points(base: dict, source: str, points: Sequence[Point], metric: str) -> list[dict]:
+    """Run a batch of sweep points together, each into its run directory (a dask task).
+
+    The runs advance in lockstep (:func:`gelbots.lockstep.drive_together`): the chunks of
+    points that share a shape run as one vmapped batch, the others on their own. Never
+    raises: a point that fails gets a "failed" row, the others go on.
 
     Returns
     -------
-    dict
-        The result row (status "ok" with the metric, or "failed" with the error).
+    list of dict
+        The result rows, in the order of ``points``.
     """
-    from gelbots.scenario_run import run_scenario
+    from gelbots.lockstep import drive_together
 
-    started = time.perf_counter()
-    try:
-        cfg = _scenario(base, point.overrides, source)
-        result = run_scenario(cfg, point.run_dir, overwrite=True)
-        value = _metric_value(result.summary, metric)
-        return _row(point, metric, "ok", value, "", time.perf_counter() - started)
-    except Exception as error:  # noqa: BLE001 - a failed point is a result, not a crash
-        message = " ".join(f"{type(error).__name__}: {error}".split())
-        return _row(point, metric, "failed", math.nan, message, time.perf_counter() - started)
+    outcomes = drive_together([_point_program(base, source, p) for p in points])
+    return [_outcome_row(p, metric, o) for p, o in zip(points, outcomes, strict=True)]
+
+
+def run_point(base: dict, source: str, point: Point, metric: str) -> dict:
+    """Run one sweep point on its own (:func:`run_points` of one point); never raises."""
+    return run_points(base, source, [point], metric)[0]
 
 
 def finished_row(point: Point, metric: str) -> dict | None:
@@ -226,7 +257,37 @@ def _client(scheduler: str | None, workers: int):
     return Client(cluster), cluster
 
 
-def run_sweep(sweep: Sweep, scheduler: str | None = None, workers: int = 2):
+def plan_batches(points: Sequence[Point], batch_size: int, slots: int) -> list[list[Point]]:
+    """Split points into batches of consecutive points, one task each.
+
+    Parameters
+    ----------
+    points : sequence of Point
+    batch_size : int
+        Most points per batch (>= 1).
+    slots : int
+        Tasks the cluster runs at once (worker threads): there are at least this many
+        batches while there are points for them, so that no worker idles.
+
+    Returns
+    -------
+    list of list of Point
+        Sizes differ by at most one; in point order.
+    """
+    if not points:
+        return []
+    count = max(math.ceil(len(points) / batch_size), min(len(points), slots))
+    size, extra = divmod(len(points), count)
+    bounds = [k * size + min(k, extra) for k in range(count + 1)]
+    return [list(points[a:b]) for a, b in itertools.pairwise(bounds)]
+
+
+def run_sweep(
+    sweep: Sweep,
+    scheduler: str | None = None,
+    workers: int = 2,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+):
     """Run every unfinished point on dask and write the result files.
 
     Parameters
@@ -237,6 +298,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, workers: int = 2):
         Address of a running dask scheduler (``tcp://host:8786``); default: a LocalCluster.
     workers : int
         Worker processes of the LocalCluster (>= 1).
+    batch_size : int
+        Most points per task (>= 1; :func:`plan_batches`); 1 runs every point on its own.
 
     Returns
     -------
@@ -245,22 +308,26 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, workers: int = 2):
     """
     if workers < 1:
         raise GelbotsInputError(f"--workers = {workers} must be >= 1")
+    if batch_size < 1:
+        raise GelbotsInputError(f"--batch-size = {batch_size} must be >= 1")
     sweep.out.mkdir(parents=True, exist_ok=True)
     rows = {p.index: finished_row(p, sweep.metric) for p in sweep.points}
     todo = [p for p in sweep.points if rows[p.index] is None]
     if todo:
         client, cluster = _client(scheduler, workers)
         try:
+            slots = max(1, sum(client.nthreads().values()))
+            batches = plan_batches(todo, batch_size, slots)
             futures = client.map(
-                run_point,
-                [sweep.base] * len(todo),
-                [sweep.source] * len(todo),
-                todo,
-                [sweep.metric] * len(todo),
+                run_points,
+                [sweep.base] * len(batches),
+                [sweep.source] * len(batches),
+                batches,
+                [sweep.metric] * len(batches),
                 pure=False,
             )
-            for point, row in zip(todo, client.gather(futures), strict=True):
-                rows[point.index] = row
+            for row in itertools.chain.from_iterable(client.gather(futures)):
+                rows[row["point"]] = row
         finally:
             client.close()
             if cluster is not None:
@@ -269,16 +336,18 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, workers: int = 2):
 
 
 def write_results(sweep: Sweep, rows: list[dict]):
-    """``results.csv``, ``results.parquet`` and ``sweep.png``; returns the DataFrame."""
+    """Write ``results.csv``, ``results.parquet`` and ``sweep.png`` atomically; the DataFrame."""
     import pandas as pd
 
     table = pd.DataFrame(rows)
-    table.to_csv(sweep.out / RESULTS_CSV, index=False)
+    with atomic_path(sweep.out / RESULTS_CSV) as path:
+        table.to_csv(path, index=False)
     parquet = table.copy()
     for axis in sweep.axes:  # parquet columns need one type: mixed axes are written as text
         if parquet[axis].dropna().map(type).nunique() > 1:
             parquet[axis] = parquet[axis].astype(str)
-    parquet.to_parquet(sweep.out / RESULTS_PARQUET, index=False)
+    with atomic_path(sweep.out / RESULTS_PARQUET) as path:
+        parquet.to_parquet(path, index=False)
     plot_sweep(sweep, table)
     return table
 
@@ -310,6 +379,7 @@ def plot_sweep(sweep: Sweep, table) -> Path:
 
 
 __all__ = [
+    "DEFAULT_BATCH_SIZE",
     "PLOT_FILE",
     "RESULTS_CSV",
     "RESULTS_PARQUET",
@@ -318,8 +388,10 @@ __all__ = [
     "SweepConfig",
     "finished_row",
     "load_sweep",
+    "plan_batches",
     "plot_sweep",
     "run_point",
+    "run_points",
     "run_sweep",
     "write_results",
 ]

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from gelbots.cli import app
+from gelbots.sweep import DEFAULT_BATCH_SIZE, RESULTS_CSV, load_sweep, run_sweep
 
 
 @app.command()
@@ -23,14 +24,20 @@ def sweep(
     out: Annotated[
         Path | None, typer.Option("--out", help="Sweep directory (default gelbots-out/<stem>).")
     ] = None,
+    batch_size: Annotated[
+        int,
+        typer.Option(
+            "--batch-size",
+            help="Most points per task; points of one task that share a shape run as one "
+            "vmapped batch (docs/batching.md). 1 = every point on its own.",
+        ),
+    ] = DEFAULT_BATCH_SIZE,
 ) -> None:
     """Run every point of a sweep (one run directory each) and write results.csv,
     results.parquet and sweep.png. Points with a complete summary.json are skipped, so an
     interrupted sweep continues where it stopped; failed points are recorded, not fatal."""
-    from gelbots.sweep import RESULTS_CSV, load_sweep, run_sweep
-
     spec = load_sweep(file, out)
-    table = run_sweep(spec, scheduler, workers)
+    table = run_sweep(spec, scheduler, workers, batch_size)
     counts = table["status"].value_counts().to_dict()
     summary = ", ".join(f"{counts.get(s, 0)} {s}" for s in ("ok", "failed", "skipped"))
     typer.echo(f"{len(table)} points: {summary}; results in {spec.out / RESULTS_CSV}")
