@@ -12,10 +12,12 @@ from gelbots import batch, config, engine, lockstep
 from gelbots.scenario_run import run_scenario, scenario_program
 
 # Forward Euler at a fixed dt = 2 (no halving allowed): c0 = 1e-3 and 3e-3 are stable,
-# c0 = 1e-2 fails at t = 4 (all with the same numerics and shape, so they share a batch).
+# c0 = 1e-2 fails at t = 4 (all with the same numerics and shape, so they share a batch);
+# a frame every 2 τ0 makes four rounds (chunks) per run.
 FIXED_DT = [
     "outputs.figures=false",
     "protocol.steps.0.duration=8",
+    "outputs.series_every=2",
     'numerics.safety="off"',
     "numerics.dt=2.0",
     "numerics.dt_max=2.0",
@@ -61,10 +63,12 @@ def runs(tmp_path_factory):
     return together, alone, sizes
 
 
-def test_members_that_share_a_shape_run_as_one_batch(runs):
+def test_members_that_share_a_shape_run_as_one_padded_batch(runs):
     _, _, sizes = runs
-    assert sizes and sizes[0] == 3  # soft, stiff, failing; "taller" ran on its own
-    assert set(sizes) <= {2, 3}
+    # soft, stiff and failing (padded to 4) until the failure, then soft and stiff; "taller"
+    # ran on its own
+    assert sizes[0] == 4 and sizes[-1] == 2 and set(sizes) == {2, 4}
+    assert [lockstep.padded_size(n) for n in (1, 2, 3, 5, 16, 17)] == [1, 2, 4, 8, 16, 32]
 
 
 @pytest.mark.parametrize("name", ["soft", "stiff", "taller"])

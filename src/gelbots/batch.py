@@ -143,15 +143,20 @@ def stack_worlds(worlds: Sequence[World]) -> World:
             "these worlds cannot share a batch: grid shapes, region names, strand model "
             "flags, hooks and array shapes must all be equal"
         )
-    return _stack(worlds)
+    return _stack(worlds, _stack_on_host)
 
 
-def _stack(trees):
+def _stack_on_host(column):
+    """One device array from host copies (world leaves are mostly numpy: one transfer)."""
+    return jnp.asarray(np.stack([np.asarray(x) for x in column]))
+
+
+def _stack(trees, stack=jnp.stack):
     """Same-structure pytrees as one, leaves stacked along a new leading axis (static parts
     of the first)."""
     _, treedef = jax.tree_util.tree_flatten(trees[0])
     columns = zip(*(jax.tree_util.tree_leaves(t) for t in trees), strict=True)
-    return jax.tree_util.tree_unflatten(treedef, [jnp.stack(column) for column in columns])
+    return jax.tree_util.tree_unflatten(treedef, [stack(column) for column in columns])
 
 
 @jax.jit
@@ -316,7 +321,7 @@ def simulate_batch(
         members = list(parameters_batch)
         if not can_batch([world_template, *members]):
             raise GelbotsInputError("the members do not match the template (see can_batch)")
-        worlds = _stack(members)
+        worlds = _stack(members, _stack_on_host)
     size = int(jax.tree_util.tree_leaves(worlds)[0].shape[0])
     if positions is None:
         positions = tuple(g.reference_positions for g in worlds.gels)

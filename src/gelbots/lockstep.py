@@ -13,7 +13,9 @@ whenever its state has to move on. :func:`drive_together` runs a list of them in
    series and checkpoints, phase changes) up to its next request, or to its end.
 
 Members of a group may be at different times and phases: each has its own target time, and a
-member that reaches it earlier is held until the group's chunk is done. Every program sees
+member that reaches it earlier is held until the group's chunk is done. A group is padded with
+idle members to a power of two, so that a batch that shrinks as its members finish compiles
+its chunk for a few sizes only (16, 8, 4, 2) rather than for every size. Every program sees
 the states it would see alone (the same step attempts; values to round-off, docs/batching.md).
 A program that raises (e.g. :class:`gelbots.engine.StepFailure`) ends with that error and
 the others go on. If a batched chunk itself raises (e.g. out of device memory), its requests
@@ -88,17 +90,26 @@ def _one_by_one(requests: Sequence[runner.ChunkRequest]) -> list[State | Excepti
     return results
 
 
+def padded_size(count: int) -> int:
+    """Batch size a group of ``count`` requests runs at: the next power of two (1 stays 1)."""
+    return 1 << (count - 1).bit_length()
+
+
 def _run_group(requests: Sequence[runner.ChunkRequest], stacks: _Stacks) -> list:
     """Per request, the new state, or the exception its chunk raised."""
     if len(requests) == 1:
         return _one_by_one(requests)
+    first = requests[0]
+    idle = runner.ChunkRequest(first.world, first.state, float(first.state.t), first.numerics)
+    members = [*requests, *[idle] * (padded_size(len(requests)) - len(requests))]
     try:
-        return batch.run_chunks(
-            stacks.stacked([r.world for r in requests]),
-            [r.state for r in requests],
-            [r.t_end for r in requests],
-            requests[0].numerics,
+        states = batch.run_chunks(
+            stacks.stacked([r.world for r in members]),
+            [r.state for r in members],
+            [r.t_end for r in members],
+            first.numerics,
         )
+        return states[: len(requests)]
     except Exception as error:  # noqa: BLE001 - fall back to the members' own chunks
         LOGGER.warning(
             "batched chunk of %d members failed (%s: %s); running them one by one",
@@ -153,4 +164,4 @@ def drive_together(programs: Sequence[Generator]) -> list[Outcome]:
     return outcomes
 
 
-__all__ = ["Outcome", "drive_together"]
+__all__ = ["Outcome", "drive_together", "padded_size"]
