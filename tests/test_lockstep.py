@@ -93,3 +93,17 @@ def test_a_failing_member_fails_alone_with_the_same_error(runs):
     assert isinstance(error, engine.StepFailure)
     assert str(error) == str(alone["failing"])
     assert "dt_min = 2 at t = 4" in str(error)
+
+
+def test_a_failing_batched_chunk_falls_back_to_one_by_one(runs, tmp_path, monkeypatch):
+    _, alone, _ = runs
+
+    def broken(*args):
+        raise RuntimeError("out of device memory")
+
+    monkeypatch.setattr(batch, "run_chunks", broken)
+    names = ["soft", "stiff"]
+    programs = [scenario_program(scenario(MEMBERS[n]), tmp_path / n) for n in names]
+    for name, outcome in zip(names, lockstep.drive_together(programs), strict=True):
+        assert outcome.error is None
+        assert outcome.value.summary["headline"] == alone[name].summary["headline"]

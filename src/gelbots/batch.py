@@ -5,9 +5,10 @@ values: element material fields, temperature schedules (same number of switching
 clamped / wall components, reference positions. Everything static must be the same: grid
 shapes, region names, the strand model flags of :func:`gelbots.forces.elastic_model` (e.g.
 all members with loops or none) and the hook objects (``node_velocity``, ``project``,
-``extra_energy``; build members from one template with :func:`member` to share them). Plate
-friction is a static parameter of the plate hooks (:class:`gelbots.contact.Plates`), so
-members with different friction cannot share a batch.
+``extra_energy``; build members from one template with :func:`member` to share them, or
+build plates with equal :class:`gelbots.contact.Plates`: the plate hooks are cached). The plate
+gap and friction are static parameters of the plate hooks, so members with other plates
+cannot share a batch. Details and measurements: docs/batching.md.
 
 The array leaves of the members are stacked along a new leading axis and every member runs
 its own adaptive time stepping (explicit :func:`gelbots.engine.step`, or implicit

@@ -30,6 +30,8 @@ from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import jax
+
 from gelbots import batch, runner
 from gelbots.engine import State
 from gelbots.lattice import World
@@ -109,7 +111,7 @@ def _run_group(requests: Sequence[runner.ChunkRequest], stacks: _Stacks) -> list
             [r.t_end for r in members],
             first.numerics,
         )
-        return states[: len(requests)]
+        return jax.block_until_ready(states[: len(requests)])  # device errors surface here
     except Exception as error:  # noqa: BLE001 - fall back to the members' own chunks
         LOGGER.warning(
             "batched chunk of %d members failed (%s: %s); running them one by one",
