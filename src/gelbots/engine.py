@@ -268,6 +268,29 @@ def mobility(phi, mobility0=1.0):
     return mobility0 * (1.0 - phi) / (phi * jnp.sqrt(phi))
 
 
+def node_drag(gel, volume_sum, phi_sum, mobility0=1.0):
+    """Node drag Vbar_a / Lambda(phi_bar_a) (docs/model.md §4.5), 1 at inactive nodes.
+
+    Parameters
+    ----------
+    gel : Gel
+    volume_sum, phi_sum : array, shape (Nx+1, Ny+1, Nz+1)
+        Sums over the active elements of each node of V and phi
+        (:func:`gelbots.kinematics.assemble_uniform`); Vbar_a = volume_sum / 8 and phi_bar_a
+        is the mean phi.
+    mobility0 : float
+        Lambda0 of :func:`mobility`.
+
+    Returns
+    -------
+    array, shape (Nx+1, Ny+1, Nz+1)
+        In (kT/v0) Delta0 tau0 per Delta0^2 (force per velocity).
+    """
+    count = jnp.maximum(gel.node_element_count, 1.0)
+    phi_bar = jnp.where(gel.node_mask, phi_sum / count, 0.5)
+    return jnp.where(gel.node_mask, volume_sum / 8.0 / mobility(phi_bar, mobility0), 1.0)
+
+
 def _unfolded_fraction(kinematics, gel, p_previous, dt, mode, numerics, model):
     lam_bar = kin.mean_stretch(jnp.where(gel.element_mask, kinematics.i1, 3.0))
     if mode == "steady":
@@ -378,11 +401,7 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
     drags, active, stable = [], [], []
     for gel, n in zip(world.gels, nodal, strict=True):
         data = kin.assemble_uniform(n["node_data"])
-        count = jnp.maximum(gel.node_element_count, 1.0)
-        dual_volume = data[0] / 8.0  # Vbar_a, docs/model.md §4.5
-        phi_bar = jnp.where(gel.node_mask, data[1] / count, 0.5)
-        lam = mobility(phi_bar, numerics.mobility)
-        drag = jnp.where(gel.node_mask, dual_volume / lam, 1.0)
+        drag = node_drag(gel, data[0], data[1], numerics.mobility)
         drags.append(drag)
         active.append(gel.node_mask)
         node_dt = jnp.where(gel.node_mask & (data[2] > 0.0), drag / data[2], jnp.inf)
@@ -805,10 +824,7 @@ def _observe(world: World, state: State):
                     ]
                 )
             )
-            phi_bar = jnp.where(
-                gel.node_mask, data[1] / jnp.maximum(gel.node_element_count, 1.0), 0.5
-            )
-            drags.append(jnp.where(gel.node_mask, data[0] / 8.0 / mobility(phi_bar), 1.0))
+            drags.append(node_drag(gel, data[0], data[1]))
         if world.extra_energy is not None:
             extra = jax.grad(world.extra_energy)(tuple(state.positions))
             forces = [f - e for f, e in zip(forces, extra, strict=True)]
@@ -1024,6 +1040,7 @@ __all__ = [
     "init_state",
     "max_node_speed",
     "mobility",
+    "node_drag",
     "observe",
     "run_chunk",
     "run_until_rest",

@@ -521,7 +521,7 @@ def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> 
     )
 
 
-def _diagonal_neighbours(p):
+def diagonal_neighbours(p):
     """The 4 corners joined to corner p by a face or body diagonal (docs/model.md §4.2)."""
     a, b, c = p
     return ((1 - a, 1 - b, c), (1 - a, b, 1 - c), (a, 1 - b, 1 - c), (1 - a, 1 - b, 1 - c))
@@ -554,7 +554,7 @@ def corner_forces(positions, cofactors, stiffness, pressure) -> dict:
     volume_terms = [quarter_p * cof for cof in cofactors]
     forces = {}
     for p in kin.CORNERS:
-        stretch = sum(corners[p] - corners[q] for q in _diagonal_neighbours(p))
+        stretch = sum(corners[p] - corners[q] for q in diagonal_neighbours(p))
         volume = sum(t if s else -t for s, t in zip(p, volume_terms, strict=True))
         forces[p] = spring * stretch + volume
     return forces

@@ -60,12 +60,15 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.sparse.linalg import gmres
 
-from gelbots import engine
-from gelbots.errors import GelbotsInputError
+from gelbots import engine, multigrid
+from gelbots import forces as frc
+from gelbots.errors import GelbotsInputError, require_choice
 from gelbots.lattice import World
 
 #: "auto" picks the implicit step when it spans more than this many explicit steps.
 AUTO_RATIO = 20.0
+#: Preconditioners of :class:`ImplicitOptions`.
+PRECONDITIONERS = ("multigrid", "block-jacobi")
 _ARMIJO = 1e-4
 _PARITIES = tuple((a, b, c) for a in (0, 1) for b in (0, 1) for c in (0, 1))
 
@@ -95,6 +98,10 @@ class ImplicitOptions:
         Bounds of the factor by which the error controller changes dt (> 1 and in (0, 1)).
     failure_shrink : float
         Factor applied to dt after a failed solve or a guard violation, in (0, 1).
+    preconditioner : {"multigrid", "block-jacobi"}
+        Of the GMRES solves: a geometric multigrid V-cycle per gel (:mod:`gelbots.multigrid`,
+        iteration counts independent of the gel size) or the 3 x 3 node blocks of the
+        Jacobian (cheap to build, iterations grow with the gel size).
     """
 
     error_tol: float = 1e-3
@@ -107,6 +114,7 @@ class ImplicitOptions:
     growth_limit: float = 5.0
     shrink_limit: float = 0.2
     failure_shrink: float = 0.25
+    preconditioner: str = "multigrid"
 
     def __post_init__(self) -> None:
         checks = (
@@ -124,6 +132,7 @@ class ImplicitOptions:
         for name, value, ok, rule in checks:
             if not ok:
                 raise GelbotsInputError(f"numerics.implicit.{name} = {value!r} {rule}")
+        require_choice("numerics.implicit.preconditioner", self.preconditioner, PRECONDITIONERS)
 
 
 def options_of(numerics: engine.Numerics) -> ImplicitOptions:
@@ -154,18 +163,20 @@ class _Solver:
     shrink_limit: jax.Array
     failure_shrink: jax.Array
     krylov_dim: int = dataclasses.field(default=40, metadata={"static": True})
+    preconditioner: str = dataclasses.field(default="multigrid", metadata={"static": True})
 
 
 def traced_options(options: ImplicitOptions) -> _Solver:
     """The traced form of :class:`ImplicitOptions` taken by :func:`step`."""
     if isinstance(options, _Solver):
         return options
+    static = ("krylov_dim", "preconditioner")
     values = {
         f.name: jnp.asarray(getattr(options, f.name))
         for f in dataclasses.fields(_Solver)
-        if f.name != "krylov_dim"
+        if f.name not in static
     }
-    return _Solver(**values, krylov_dim=options.krylov_dim)
+    return _Solver(**values, **{name: getattr(options, name) for name in static})
 
 
 def choose_integrator(numerics: engine.Numerics, dt_stable: float, scale: float) -> str:
@@ -306,14 +317,40 @@ def _line_search(residual, positions, delta, norm0, options: _Solver):
     return x, g, norm, norm <= (1.0 - _ARMIJO * alpha) * norm0
 
 
-def _newton(residual, guess, options: _Solver):
+def _multigrid_preconditioner(world: World, config, state: engine.State, guess, dt, t_new):
+    """Per-gel multigrid V-cycles at ``guess`` (p_U of the step start, temperatures at t_new)."""
+    model = frc.elastic_model(world)
+    hierarchies = tuple(
+        multigrid.gel_hierarchy(
+            guess[g],
+            gel,
+            state.p_u[g],
+            world.schedule.element_temperatures(t_new, world.region_index[g]),
+            model,
+            world.fixed[g],
+            dt,
+            config.mobility,
+        )
+        for g, gel in enumerate(world.gels)
+    )
+
+    def apply(r):
+        return tuple(multigrid.precondition(h, x) for h, x in zip(hierarchies, r, strict=True))
+
+    return apply
+
+
+def _block_jacobi_preconditioner(residual, guess):
+    _, jacobian = jax.linearize(residual, guess)
+    return partial(_apply_block_inverses, _diagonal_block_inverses(jacobian, guess))
+
+
+def _newton(residual, guess, preconditioner, options: _Solver):
     """Solve G(r) = 0 from ``guess``; returns (r, G(r), converged).
 
-    The block-Jacobi preconditioner is built once, at the guess, and reused by every Newton
-    iteration of the solve (the diagonal blocks change little within a step).
+    ``preconditioner`` (built once per step, at the guess) is reused by every Newton iteration
+    of the solve.
     """
-    _, jacobian = jax.linearize(residual, guess)
-    preconditioner = partial(_apply_block_inverses, _diagonal_block_inverses(jacobian, guess))
 
     def running(carry):
         _, g, _, iteration, failed = carry
@@ -394,7 +431,11 @@ def step(
         predictor = tuple(world.project(predictor))
     better = _norm(residual(predictor)) < _norm(residual(state.positions))
     guess = jax.tree_util.tree_map(partial(jnp.where, better), predictor, state.positions)
-    positions, g, converged = _newton(residual, guess, options)
+    if options.preconditioner == "multigrid":
+        preconditioner = _multigrid_preconditioner(world, config, state, guess, dt, t_new)
+    else:
+        preconditioner = _block_jacobi_preconditioner(residual, guess)
+    positions, g, converged = _newton(residual, guess, preconditioner, options)
     if world.project is not None:
         positions = tuple(world.project(positions))
     evaluation = engine.evaluate(world, config, positions, state.p_u, dt, t_new)
