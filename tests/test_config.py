@@ -319,6 +319,7 @@ IMPLICIT_OUT_OF_RANGE = {
     "growth_limit": 1.0,
     "shrink_limit": 1.0,
     "failure_shrink": 0.0,
+    "preconditioner": "ilu",
 }
 
 

@@ -495,6 +495,14 @@ class ImplicitConfig(_Model):
     failure_shrink: float = Field(
         0.25, gt=0, lt=1, description="Factor of dt after a failed solve or a guard violation."
     )
+    preconditioner: Literal["multigrid", "block-jacobi"] = Field(
+        "multigrid",
+        description=(
+            "Of the GMRES solves: 'multigrid' (a geometric multigrid V-cycle per gel; iteration "
+            "counts independent of the gel size) or 'block-jacobi' (3 x 3 node blocks; cheap to "
+            "build, more iterations on large gels)."
+        ),
+    )
 
     def to_options(self):
         """The library ``implicit.ImplicitOptions``."""
