@@ -7,9 +7,13 @@ root at 15 °C (:func:`gelbots.equilibrium.free_swelling_stretch`); the check ru
 compiled chunk (``--explicit-chunk`` explicit attempts, one implicit step). Compilation is
 timed separately (a first, identical run), so ``run_s`` is the wall time of a second run.
 
+The implicit runs use each ``--error-tol`` (the largest local error accepted per step, Δ0: how
+closely the trajectory is followed; every run reaches the same equilibrium) and each
+``--preconditioners`` entry (``multigrid`` or ``block-jacobi``).
+
 Usage::
 
-    python benchmarks/time_to_equilibrium.py --sizes 16 32 [--device cpu|gpu]
+    python benchmarks/time_to_equilibrium.py --sizes 16 32 [--error-tol 1e-2 1] [--device cpu|gpu]
 
 Prints a table and, last, one JSON line.
 """
@@ -47,7 +51,9 @@ def select_device(name: str):
         )
 
 
-def numerics_for(integrator: str, explicit_chunk: int, error_tol: float) -> engine.Numerics:
+def numerics_for(
+    integrator: str, explicit_chunk: int, error_tol: float, preconditioner: str
+) -> engine.Numerics:
     """Explicit: the engine defaults (adaptive, capped at the stability estimate); implicit:
     dt up to 1e6 tau0 under the error controller, one step per chunk."""
     if integrator == "explicit":
@@ -57,7 +63,7 @@ def numerics_for(integrator: str, explicit_chunk: int, error_tol: float) -> engi
         dt_max=1e6,
         chunk_steps=1,
         integrator="implicit",
-        implicit=ImplicitOptions(error_tol=error_tol),
+        implicit=ImplicitOptions(error_tol=error_tol, preconditioner=preconditioner),
     )
 
 
@@ -83,19 +89,21 @@ def run_once(world, numerics, positions, root: float, tol: float, t_cap: float) 
     }
 
 
-def measure(size: int, integrator: str, args) -> dict:
+def measure(size: int, integrator: str, args, error_tol=None, preconditioner=None) -> dict:
     """Compile run, then the timed run, for one cube size and integrator."""
     world = lattice.make_world(lattice.box((size,) * 3, MATERIAL), temperature=COLD)
     hot = free_swelling_stretch(MATERIAL, HOT)
     root = free_swelling_stretch(MATERIAL, COLD)
     positions = [np.asarray(world.gels[0].reference_positions) * hot]
-    numerics = numerics_for(integrator, args.explicit_chunk, args.error_tol)
+    numerics = numerics_for(integrator, args.explicit_chunk, error_tol, preconditioner)
     first = run_once(world, numerics, positions, root, args.tol, args.t_cap)
     second = run_once(world, numerics, positions, root, args.tol, args.t_cap)
     return {
         "size": size,
         "elements": size**3,
         "integrator": integrator,
+        "error_tol": error_tol,
+        "preconditioner": preconditioner,
         "compile_s": max(first["wall_s"] - second["wall_s"], 0.0),
         "run_s": second["wall_s"],
         **{k: v for k, v in second.items() if k != "wall_s"},
@@ -107,31 +115,42 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 32])
     parser.add_argument("--device", choices=("cpu", "gpu"), default="cpu")
     parser.add_argument("--tol", type=float, default=1e-4, help="relative stretch tolerance")
-    parser.add_argument("--error-tol", type=float, default=1e-2, help="implicit error_tol, Δ0")
+    parser.add_argument(
+        "--error-tol", type=float, nargs="+", default=[1e-2, 1.0], help="implicit error_tol, Δ0"
+    )
+    parser.add_argument("--preconditioners", nargs="+", default=["multigrid"])
     parser.add_argument("--explicit-chunk", type=int, default=32)
     parser.add_argument("--t-cap", type=float, default=1e6)
     parser.add_argument("--integrators", nargs="+", default=["explicit", "implicit"])
     args = parser.parse_args()
     device = select_device(args.device)
     with jax.default_device(device):
-        rows = [measure(s, i, args) for s in args.sizes for i in args.integrators]
+        rows = []
+        for size in args.sizes:
+            if "explicit" in args.integrators:
+                rows.append(measure(size, "explicit", args))
+            if "implicit" in args.integrators:
+                rows += [
+                    measure(size, "implicit", args, tol, name)
+                    for tol in args.error_tol
+                    for name in args.preconditioners
+                ]
     header = (
-        f"{'size':>6} {'integrator':<9} {'compile s':>9} {'run s':>8} {'t τ0':>9} "
-        f"{'steps':>6} {'rejects':>7} {'error':>8}"
+        f"{'size':>6} {'integrator':<9} {'error_tol':>9} {'precond':<12} {'compile s':>9} "
+        f"{'run s':>8} {'t τ0':>9} {'steps':>6} {'rejects':>7} {'error':>8} {'speed':>6}"
     )
     print(header)
     print("-" * len(header))
+    explicit_s = {r["size"]: r["run_s"] for r in rows if r["integrator"] == "explicit"}
     for r in rows:
+        r["speedup"] = explicit_s[r["size"]] / r["run_s"] if r["size"] in explicit_s else None
+        tol = "" if r["error_tol"] is None else f"{r['error_tol']:g}"
+        speed = "" if r["speedup"] is None else f"{r['speedup']:.2f}x"
         print(
-            f"{r['size']:>4}^3 {r['integrator']:<9} {r['compile_s']:>9.2f} {r['run_s']:>8.2f} "
-            f"{r['t_tau0']:>9.4g} {r['steps']:>6} {r['rejections']:>7} {r['error']:>8.1e}"
+            f"{r['size']:>4}^3 {r['integrator']:<9} {tol:>9} {r['preconditioner'] or '':<12} "
+            f"{r['compile_s']:>9.2f} {r['run_s']:>8.2f} {r['t_tau0']:>9.4g} {r['steps']:>6} "
+            f"{r['rejections']:>7} {r['error']:>8.1e} {speed:>6}"
         )
-    speedups = {}
-    for s in args.sizes:
-        by = {r["integrator"]: r for r in rows if r["size"] == s}
-        if {"explicit", "implicit"} <= set(by):
-            speedups[str(s)] = by["explicit"]["run_s"] / by["implicit"]["run_s"]
-            print(f"{s}^3: implicit is {speedups[str(s)]:.2f}x the speed of explicit")
     info = {
         "device": str(device),
         "cpu_count": os.cpu_count(),
@@ -139,11 +158,7 @@ def main() -> None:
         "jax": jax.__version__,
         "load_average_1min": os.getloadavg()[0],
     }
-    print(
-        json.dumps(
-            {"benchmark": "time_to_equilibrium", **info, "speedup": speedups, "results": rows}
-        )
-    )
+    print(json.dumps({"benchmark": "time_to_equilibrium", **info, "results": rows}))
 
 
 if __name__ == "__main__":
