@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gelbots import batch, engine, lattice
+from gelbots import batch, engine, implicit, lattice
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.material import GelMaterial
 
@@ -63,9 +63,15 @@ def test_implicit_batch_equals_individual_implicit_runs(members):
     template, worlds = members
     numerics = engine.Numerics(dt=0.5, dt_max=100.0, chunk_steps=16, integrator="implicit")
     result = batch.simulate_batch(template, worlds[:2], 300.0, numerics)
+    newton_tol = implicit.ImplicitOptions().newton_tol
     for i, world in enumerate(worlds[:2]):
         alone = engine.simulate(world, engine.init_state(world, numerics), 300.0, numerics)
         assert int(result.state(i).steps) == int(alone.steps)
+        # The float32 multigrid V-cycle rounds differently under vmap, so the Newton solves
+        # stop at slightly different points, well inside the solver tolerance.
         np.testing.assert_allclose(
-            np.asarray(result.state(i).positions[0]), np.asarray(alone.positions[0]), rtol=1e-12
+            np.asarray(result.state(i).positions[0]),
+            np.asarray(alone.positions[0]),
+            rtol=0.0,
+            atol=1e-2 * newton_tol,
         )
