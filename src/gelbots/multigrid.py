@@ -616,12 +616,16 @@ def fine_operator(hierarchy: Hierarchy, w):
 
 
 def _smooth(hierarchy: Hierarchy, index: int, z, r):
+    """:data:`SMOOTHING_SWEEPS` damped block-Jacobi sweeps (a loop, not unrolled: the V-cycle
+    sits inside every GMRES iteration, and unrolling made the implicit step slow to compile)."""
     operator = _operator(hierarchy, index)
-    inverse = hierarchy.smoothers[index].block_inverse
-    for _ in range(SMOOTHING_SWEEPS):
+    smoother = hierarchy.smoothers[index]
+
+    def sweep(_, z):
         residual = materialised(r - operator(z))
-        z = z + hierarchy.smoothers[index].damping * _apply_blocks(inverse, residual)
-    return z
+        return z + smoother.damping * _apply_blocks(smoother.block_inverse, residual)
+
+    return jax.lax.fori_loop(0, SMOOTHING_SWEEPS, sweep, z)
 
 
 def _v_cycle(hierarchy: Hierarchy, index: int, r):
