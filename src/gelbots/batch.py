@@ -346,26 +346,12 @@ def simulate_batch(
     )
 
 
-def run_points_batched(
-    worlds: Sequence[World], t_end: float, numerics: engine.Numerics = DEFAULT_NUMERICS
-):
-    """Run same-shape worlds (``can_batch(worlds)``) from t = 0 to ``t_end`` as one batch.
-
-    Returns
-    -------
-    BatchResult
-        Members in the order of ``worlds``.
-    """
-    return simulate_batch(worlds[0], worlds, t_end, numerics)
-
-
 __all__ = [
     "BatchResult",
     "batch_key",
     "can_batch",
     "member",
     "run_chunks",
-    "run_points_batched",
     "simulate_batch",
     "stack_worlds",
 ]
