@@ -124,15 +124,15 @@ import os, signal, sys
 from gelbots import engine
 from gelbots.cli import main
 
-original, calls = engine.run_until_rest, []
+original, calls = engine.run_chunk, []
 
-def run_until_rest(*args, **kwargs):
+def run_chunk(*args, **kwargs):
     calls.append(1)
-    if len(calls) == 4:
+    if len(calls) == 6:  # of 13 compiled chunks in the whole run
         os.kill(os.getpid(), signal.SIGTERM)  # a real signal, mid-run
     return original(*args, **kwargs)
 
-engine.run_until_rest = run_until_rest
+engine.run_chunk = run_chunk
 sys.argv = ["gelbots", "swell-cube", "--size", "2", "--out", sys.argv[1], "--quiet"]
 main()
 """
