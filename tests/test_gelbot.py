@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 import gelbots  # noqa: F401  (float64)
+from gelbots import engine
 from gelbots.equilibrium import free_swelling_stretch
 from gelbots.errors import GelbotsInputError
+from gelbots.implicit import ImplicitOptions
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import walking_gait
 from gelbots.scenarios.gelbot import (
@@ -178,3 +180,15 @@ def test_default_protocol_is_the_until_rest_gait():
         p.temperatures for p in walking_gait(15.0, 30.0, cycles=3).step_plans()
     ]
     assert all(step.until_rest for _, _, step in protocol.steps())
+
+
+def test_implicit_integrator_walks_the_same_stride_without_rejection_cycles(forward):
+    """Default implicit options (multigrid, newton_tol 1e-6). The pressed nodes keep their
+    height exactly; before, the Newton error walked them out of the contact band and nearly
+    every step was rejected (7329 steps, 7331 rejections in one cycle)."""
+    numerics = engine.Numerics(
+        dt=0.5, dt_max=1e4, chunk_steps=1, integrator="implicit", implicit=ImplicitOptions()
+    )
+    run = run_gelbot(SMALL, default_protocol(SMALL, cycles=1), numerics, observe_every=None)
+    assert run.strides[0] == pytest.approx(forward.strides[0], rel=0.02)
+    assert int(run.state.rejections) < 0.5 * int(run.state.steps)
