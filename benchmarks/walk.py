@@ -27,17 +27,11 @@ defaults keep the stride within 0.5 % of the explicit one on the default bot:
   ``error_tol`` 1e-3, 2.5e3 τ0 at 1e-2);
 * ``error_tol`` 1e-3 Δ0: strides within 0.5 % of explicit; 3e-3 within 0.7 % and 1e-2 (2.8x
   fewer steps than 1e-3, a 1.6-2x faster cycle) within 1.6 %;
-* ``preconditioner`` "block-jacobi" with the default ``newton_tol`` 1e-6 Δ0. With
-  "multigrid" (the ImplicitOptions default) and ``newton_tol`` 1e-6 the run stalls: a node
-  pressed on a plate (v_z = 0 in the frozen active set, so its exact new height is its old
-  one) is moved by the Newton error of every accepted step (1e-9 to 1e-8 Δ0, away from the
-  plate) until it sits just inside the contact band (``Plates.tolerance`` = 1e-6 Δ0); from
-  then on every longer step lifts it out of the band, the accepted state sees it released (a
-  velocity jump of ~2e-2 Δ0/τ0) and the step is rejected, so accepts and rejects alternate
-  with dt of order 1 τ0 (10x the steps, as many rejections). ``--newton-tol 1e-9`` cures it
-  for multigrid (the same steps and stride as block Jacobi, a cycle no faster on this small
-  grid); block Jacobi, whose 3 x 3 node blocks hold the pressed rows exactly, needs no
-  tighter tolerance (1e-9 gives the same steps and costs 20-35 % more time).
+* ``preconditioner`` "block-jacobi": on grids this small it is a little cheaper than the
+  default "multigrid", which gives the same steps, rejections and strides (measured after
+  the implicit step began holding pressed plate nodes at their height: before that, the
+  Newton error of the multigrid solve walked them out of the contact band and nearly every
+  step was rejected).
 
 Targets: main job < 120 s, one cycle < 10 s after compilation. Prints a table (with the load
 averages before and after) and, last, one JSON line: the explicit run of a design under its
