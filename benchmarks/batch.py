@@ -29,13 +29,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
-import sys
 import time
 
 import jax
 import numpy as np
+from _common import machine_info, select_device
 
 from gelbots import batch, engine, lattice, lockstep, runner
 from gelbots.physics.material import GelMaterial
@@ -46,17 +44,6 @@ from gelbots.scenarios.gelbot import GelBotDesign, build_gelbot, default_numeric
 CUBE_NUMERICS = engine.Numerics(dt=0.5, dt_max=8.0, chunk_steps=256)
 BOT = GelBotDesign(end_size=(2, 2, 4), middle_size=(6, 2, 2), loop_blocks=())
 BOT_STEP_TIME = 60.0
-
-
-def select_device(name: str):
-    """The first JAX device of a platform ("cpu" or "gpu"); exits with a message if absent."""
-    try:
-        return jax.devices(name)[0]
-    except RuntimeError:
-        sys.exit(
-            f"no {name} device: install jax with CUDA (pip install -e . 'jax[cuda12]') "
-            f"or use --device cpu"
-        )
 
 
 def timed(function, repeats: int) -> float:
@@ -192,13 +179,7 @@ def main() -> None:
             rows = measure(kind, args.batches, args.repeats, limit)
             print_table(kind, rows, device)
             results[mode] = rows
-    info = {
-        "device": str(device),
-        "cpu_count": os.cpu_count(),
-        "machine": platform.machine(),
-        "jax": jax.__version__,
-        "load_average_1min": os.getloadavg()[0],
-    }
+    info = machine_info(device)
     print(
         json.dumps(
             {

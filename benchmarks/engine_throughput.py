@@ -21,10 +21,10 @@ import argparse
 import json
 import math
 import os
-import platform
 import time
 
 import jax
+from _common import machine_info
 
 from gelbots import engine, lattice
 from gelbots.physics.material import GelMaterial
@@ -87,13 +87,7 @@ def main() -> None:
             f"{r['model']:<6} {r['size']:>6}^3 {r['compile_s']:>9.2f} {r['ms_per_step']:>9.3f} "
             f"{r['element_steps_per_s']:>11.3g} {r['element_steps_per_cpu_s']:>14.3g}"
         )
-    info = {
-        "device": str(jax.devices()[0]),
-        "cpu_count": os.cpu_count(),
-        "machine": platform.machine(),
-        "jax": jax.__version__,
-        "load_average_1min": os.getloadavg()[0],
-    }
+    info = machine_info(jax.devices()[0])
     print(json.dumps({"benchmark": "engine_throughput", **info, "results": rows}))
 
 

@@ -19,28 +19,17 @@ import argparse
 import json
 import math
 import resource
-import sys
 import time
 
 import jax
 import jax.numpy as jnp
+from _common import select_device
 
 from gelbots import engine, lattice
 from gelbots.physics.material import GelMaterial
 
 MATERIAL = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 BUDGET_GIB = 24.0
-
-
-def select_device(name: str):
-    """The first JAX device of a platform ("cpu" or "gpu"); exits with a message if absent."""
-    try:
-        return jax.devices(name)[0]
-    except RuntimeError:
-        sys.exit(
-            f"no {name} device: install jax with CUDA (pip install -e . 'jax[cuda12]') "
-            f"or use --device cpu"
-        )
 
 
 def tree_bytes(tree) -> int:

@@ -23,13 +23,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
-import sys
 import time
 
 import jax
 import numpy as np
+from _common import machine_info, select_device
 
 from gelbots import engine, lattice
 from gelbots.equilibrium import free_swelling_stretch
@@ -38,17 +36,6 @@ from gelbots.physics.material import GelMaterial
 
 MATERIAL = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 HOT, COLD = 30.0, 15.0
-
-
-def select_device(name: str):
-    """The first JAX device of a platform ("cpu" or "gpu"); exits with a message if absent."""
-    try:
-        return jax.devices(name)[0]
-    except RuntimeError:
-        sys.exit(
-            f"no {name} device: install jax with CUDA (pip install -e . 'jax[cuda12]') "
-            f"or use --device cpu"
-        )
 
 
 def numerics_for(
@@ -151,13 +138,7 @@ def main() -> None:
             f"{r['compile_s']:>9.2f} {r['run_s']:>8.2f} {r['t_tau0']:>9.4g} {r['steps']:>6} "
             f"{r['rejections']:>7} {r['error']:>8.1e} {speed:>6}"
         )
-    info = {
-        "device": str(device),
-        "cpu_count": os.cpu_count(),
-        "machine": platform.machine(),
-        "jax": jax.__version__,
-        "load_average_1min": os.getloadavg()[0],
-    }
+    info = machine_info(device)
     print(json.dumps({"benchmark": "time_to_equilibrium", **info, "results": rows}))
 
 
