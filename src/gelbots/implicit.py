@@ -379,17 +379,17 @@ def _newton(residual, guess, preconditioner, options: _Solver):
     return x, g, ~failed & (_max_abs(g) <= options.newton_tol)
 
 
-def _hold_stopped_components(world: World, config, state: engine.State, positions, dt, t_new):
-    """Components whose velocity at the solution is exactly zero (a node pressed on a plate,
-    v_z = max(0, F_z/drag) = 0 under the frozen contact set) keep their start value, the exact
-    backward-Euler solution there. The Newton solve leaves them off by up to ``newton_tol``,
-    and over many steps such an error would walk a pressed node out of the plate's contact
-    band, release it and make the error controller reject step after step."""
-    frozen = _frozen_contact(world, state.positions)
-    velocities = engine.evaluate(frozen, config, positions, state.p_u, dt, t_new).velocities
+def _hold_stopped_components(start, positions, g):
+    """Components whose velocity at the solution is zero keep their start value, the exact
+    backward-Euler solution there (a node pressed on a plate: v_z = max(0, F_z/drag) = 0 under
+    the frozen contact set; clamped and wall components). They are found from the final
+    residual without another evaluation: G = r - r_n - dt v equals r - r_n exactly where v is
+    zero. The Newton solve leaves such a component off by up to ``newton_tol``, and over many
+    steps that error walked pressed nodes out of the plate's contact band, released them and
+    made the error controller reject step after step."""
     return tuple(
-        jnp.where(v == 0.0, x0, x)
-        for v, x0, x in zip(velocities, state.positions, positions, strict=True)
+        jnp.where(residual == x - x0, x0, x)
+        for x0, x, residual in zip(start, positions, g, strict=True)
     )
 
 
@@ -450,8 +450,7 @@ def step(
     else:
         preconditioner = _block_jacobi_preconditioner(residual, guess)
     positions, g, converged = _newton(residual, guess, preconditioner, options)
-    if world.node_velocity is not None:
-        positions = _hold_stopped_components(world, config, state, positions, dt, t_new)
+    positions = _hold_stopped_components(state.positions, positions, g)
     if world.project is not None:
         positions = tuple(world.project(positions))
     evaluation = engine.evaluate(world, config, positions, state.p_u, dt, t_new)
