@@ -281,11 +281,11 @@ def test_gelbot_defaults_are_resolved():
 def test_numerics_table_sets_integrator_and_implicit_options(tmp_path):
     text = CUBE + (
         "[numerics]\nintegrator = 'auto'\ndt_max = 100\n"
-        "[numerics.implicit]\nerror_tol = 1e-4\nkrylov_dim = 20\n"
+        "[numerics.implicit]\nerror_tol = 1e-4\nkrylov_dim = 30\n"
     )
     numerics = config.load_scenario(write(tmp_path, text)).numerics.to_numerics()
     assert numerics.integrator == "auto" and numerics.dt_max == 100.0
-    assert numerics.implicit == ImplicitOptions(error_tol=1e-4, krylov_dim=20)
+    assert numerics.implicit == ImplicitOptions(error_tol=1e-4, krylov_dim=30)
     default = config.load_scenario(write(tmp_path, CUBE)).numerics.to_numerics()
     assert default.integrator == "explicit" and default.implicit == ImplicitOptions()
 
@@ -313,6 +313,7 @@ IMPLICIT_OUT_OF_RANGE = {
     "newton_tol": -1e-12,
     "max_iterations": 0,
     "linear_tol": 1.0,
+    "forcing_max": 0.0,
     "krylov_dim": 0,
     "max_restarts": 0,
     "max_backtracks": -1,

@@ -81,7 +81,9 @@ def test_trajectory_agrees_with_the_explicit_integrator(cube):
 
 def test_newton_failure_cuts_the_step_and_retries(cube):
     world, hot = cube
-    numerics = _implicit(dt=1e3, max_iterations=1, linear_tol=1e-12, newton_tol=1e-9)
+    numerics = _implicit(
+        dt=1e3, max_iterations=1, linear_tol=1e-12, forcing_max=1e-12, newton_tol=1e-9
+    )
     state = engine.init_state(world, numerics, positions=hot)
     state = engine.run_chunk(world, state, 1e4, numerics)
     assert int(state.status) == 0

@@ -477,10 +477,22 @@ class ImplicitConfig(_Model):
         10, ge=1, description="Newton iterations per attempt before it counts as failed."
     )
     linear_tol: float = Field(
-        1e-3, gt=0, lt=1, description="Relative residual of the GMRES solve of a Newton step."
+        1e-3,
+        gt=0,
+        lt=1,
+        description="Tightest relative residual of the GMRES solve of a Newton step.",
+    )
+    forcing_max: float = Field(
+        0.1,
+        gt=0,
+        lt=1,
+        description=(
+            "Loosest relative residual of a GMRES solve (the first Newton iteration's; later "
+            "ones tighten with the Newton convergence, Eisenstat-Walker, down to linear_tol)."
+        ),
     )
     krylov_dim: int = Field(
-        40, ge=1, description="GMRES restart length (memory: this many node-state vectors)."
+        20, ge=1, description="GMRES restart length (memory: 2 krylov_dim + 1 node-state vectors)."
     )
     max_restarts: int = Field(5, ge=1, description="GMRES restart cycles per Newton step.")
     max_backtracks: int = Field(

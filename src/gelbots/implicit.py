@@ -9,13 +9,19 @@ solved by Newton's method, matrix-free:
 
 * the Jacobian dG/dr = I - dt dv/dr is applied by ``jax.linearize`` (one linearisation per
   Newton iteration, then one cheap Jacobian-vector product per Krylov iteration);
-* the linear system dG/dr delta = -G is solved by restarted GMRES
-  (``jax.scipy.sparse.linalg.gmres``) to a relative residual ``linear_tol``, preconditioned by
-  block Jacobi over nodes: the 3 x 3 diagonal block of every node. Nodes two apart along some
+* the linear system dG/dr delta = -G is solved by restarted, right-preconditioned flexible
+  GMRES (:func:`gelbots.krylov.fgmres`: its tolerance bounds the true residual) to the relative
+  residual eta_k, the Eisenstat-Walker forcing term (choice 2, SIAM J. Sci. Comput. 17, 16,
+  1996): eta_0 = ``forcing_max``, eta_k = 0.9 (|G_k| / |G_k-1|)^2 (kept >= 0.9 eta_k-1^2 when
+  that exceeds 0.1), and no smaller than needed to bring max |G| to newton_tol / 2, all within
+  [``linear_tol``, ``forcing_max``]. Early iterations, far from the root, are solved loosely;
+  the last ones as tightly as the quadratic convergence can use;
+* the preconditioner is a geometric multigrid V-cycle (:mod:`gelbots.multigrid`) or block
+  Jacobi over nodes: the 3 x 3 diagonal block of every node. Nodes two apart along some
   axis share no element, so v at a node does not depend on the position of another node of
   its parity class (i mod 2, j mod 2, k mod 2); 2^3 classes x 3 components = 24 products with
-  the Jacobian give all diagonal blocks at once;
-* the preconditioner is built once per step, at the initial guess;
+  the Jacobian give all diagonal blocks at once. It is built once per step, at the initial
+  guess;
 * a backtracking line search halves the Newton step until |G|_2 decreases (Armijo, 1e-4);
 * the solve has converged when max |G| <= ``newton_tol`` (Delta0). A step whose solve did
   not converge is never accepted: it is cut by ``failure_shrink`` and retried; below
@@ -58,9 +64,8 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.sparse.linalg import gmres
 
-from gelbots import engine, multigrid
+from gelbots import engine, krylov, multigrid
 from gelbots import forces as frc
 from gelbots.errors import GelbotsInputError, require_choice
 from gelbots.lattice import World
@@ -87,9 +92,14 @@ class ImplicitOptions:
     max_iterations : int
         Newton iterations per attempt before it counts as failed.
     linear_tol : float
-        Relative residual of the GMRES solve of each Newton step.
+        Tightest relative residual asked of the GMRES solve of a Newton step (the forcing
+        term never goes below it).
+    forcing_max : float
+        Loosest relative residual of a GMRES solve, that of the first Newton iteration (the
+        Eisenstat-Walker forcing term stays at or below it; with forcing_max <= linear_tol
+        every solve uses linear_tol).
     krylov_dim : int
-        GMRES restart length (memory: this many vectors of the node state).
+        GMRES restart length (memory: 2 krylov_dim + 1 vectors of the node state).
     max_restarts : int
         GMRES restart cycles per Newton step.
     max_backtracks : int
@@ -108,7 +118,8 @@ class ImplicitOptions:
     newton_tol: float = 1e-6
     max_iterations: int = 10
     linear_tol: float = 1e-3
-    krylov_dim: int = 40
+    forcing_max: float = 0.1
+    krylov_dim: int = 20
     max_restarts: int = 5
     max_backtracks: int = 10
     growth_limit: float = 5.0
@@ -122,6 +133,7 @@ class ImplicitOptions:
             ("newton_tol", self.newton_tol, 0.0 <= self.newton_tol < math.inf, "must be >= 0"),
             ("max_iterations", self.max_iterations, self.max_iterations >= 1, "must be >= 1"),
             ("linear_tol", self.linear_tol, 0.0 < self.linear_tol < 1.0, "must be in (0, 1)"),
+            ("forcing_max", self.forcing_max, 0.0 < self.forcing_max < 1.0, "must be in (0, 1)"),
             ("krylov_dim", self.krylov_dim, self.krylov_dim >= 1, "must be >= 1"),
             ("max_restarts", self.max_restarts, self.max_restarts >= 1, "must be >= 1"),
             ("max_backtracks", self.max_backtracks, self.max_backtracks >= 0, "must be >= 0"),
@@ -157,12 +169,13 @@ class _Solver:
     newton_tol: jax.Array
     max_iterations: jax.Array
     linear_tol: jax.Array
+    forcing_max: jax.Array
     max_restarts: jax.Array
     max_backtracks: jax.Array
     growth_limit: jax.Array
     shrink_limit: jax.Array
     failure_shrink: jax.Array
-    krylov_dim: int = dataclasses.field(default=40, metadata={"static": True})
+    krylov_dim: int = dataclasses.field(default=20, metadata={"static": True})
     preconditioner: str = dataclasses.field(default="multigrid", metadata={"static": True})
 
 
@@ -345,37 +358,50 @@ def _block_jacobi_preconditioner(residual, guess):
     return partial(_apply_block_inverses, _diagonal_block_inverses(jacobian, guess))
 
 
+def _forcing(eta_previous, ratio, norm, options: _Solver):
+    """The Eisenstat-Walker forcing term of the next linear solve (module doc).
+
+    eta_previous : forcing term of the last solve; ratio : |G_k| / |G_k-1| (2-norms);
+    norm : |G_k|_2."""
+    eta = 0.9 * ratio**2
+    safeguard = 0.9 * eta_previous**2
+    eta = jnp.where(safeguard > 0.1, jnp.maximum(eta, safeguard), eta)
+    eta = jnp.maximum(eta, 0.5 * options.newton_tol / jnp.maximum(norm, 1e-300))
+    return jnp.maximum(jnp.minimum(eta, options.forcing_max), options.linear_tol)
+
+
 def _newton(residual, guess, preconditioner, options: _Solver):
     """Solve G(r) = 0 from ``guess``; returns (r, G(r), converged).
 
     ``preconditioner`` (built once per step, at the guess) is reused by every Newton iteration
-    of the solve.
+    of the solve; each linear solve stops at the forcing term of :func:`_forcing`.
     """
 
     def running(carry):
-        _, g, _, iteration, failed = carry
+        _, g, _, iteration, failed, _ = carry
         return (_max_abs(g) > options.newton_tol) & ~failed & (iteration < options.max_iterations)
 
     def iterate(carry):
-        x, g, norm, iteration, _ = carry
+        x, g, norm, iteration, _, eta = carry
         _, jacobian = jax.linearize(residual, x)
         minus_g = jax.tree_util.tree_map(jnp.negative, g)
-        delta, _ = gmres(
+        solve = krylov.fgmres(
             jacobian,
             minus_g,
-            tol=options.linear_tol,
-            atol=0.0,
+            preconditioner,
+            tol=eta,
             restart=options.krylov_dim,
-            maxiter=options.max_restarts,
-            M=preconditioner,
-            solve_method="incremental",
+            max_restarts=options.max_restarts,
         )
-        x, g, norm, found = _line_search(residual, x, delta, norm, options)
-        return x, g, norm, iteration + 1, ~found
+        x, g, new_norm, found = _line_search(residual, x, solve.x, norm, options)
+        eta = _forcing(eta, new_norm / norm, new_norm, options)
+        return x, g, new_norm, iteration + 1, ~found, eta
 
     g = residual(guess)
-    carry = (guess, g, _norm(g), jnp.int32(0), ~jnp.isfinite(_norm(g)))
-    x, g, _, _, failed = jax.lax.while_loop(running, iterate, carry)
+    norm = _norm(g)
+    eta = jnp.maximum(options.forcing_max, options.linear_tol)
+    carry = (guess, g, norm, jnp.int32(0), ~jnp.isfinite(norm), eta)
+    x, g, _, _, failed, _ = jax.lax.while_loop(running, iterate, carry)
     return x, g, ~failed & (_max_abs(g) <= options.newton_tol)
 
 

@@ -1,0 +1,194 @@
+"""Right-preconditioned flexible GMRES over pytrees (the linear solves of :mod:`gelbots.implicit`).
+
+Solves A x = b for a linear operator A given as a function, with a preconditioner M applied on
+the right: the Krylov space is built from A M, and the solution is x = sum_k y_k z_k with the
+preconditioned vectors z_k = M v_k kept (the flexible variant, Saad 1993, SIAM J. Sci. Comput.
+14, 461), so the result needs no extra application of M.
+
+Why not ``jax.scipy.sparse.linalg.gmres``: it preconditions on the left, so its tolerance bounds
+|M (b - A x)|, not the true residual |b - A x|; and it recomputes the residual (one more A and M)
+after every restart cycle, converged or not. Here the tolerance bounds the true residual (up to
+round-off in the Arnoldi recurrence), which an inexact Newton method with a forcing term needs
+(:mod:`gelbots.implicit`), and a converged solve stops at once.
+
+Orthogonalisation: modified Gram-Schmidt over the basis vectors built so far (k dot products in
+iteration k: the cost follows the iterations used, not the cycle length). The
+Hessenberg matrix is reduced to triangular form by Givens rotations as it grows, so the
+residual norm of every iterate is known without forming it.
+
+Vectors are pytrees of float arrays (in the implicit step: tuples over gels of node fields).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class KrylovResult:
+    """Outcome of :func:`fgmres`.
+
+    Attributes
+    ----------
+    x : pytree
+        Approximate solution.
+    residual_norm : scalar
+        Estimated |b - A x|_2 (the Givens recurrence; exact in exact arithmetic).
+    iterations : int32 scalar
+        Applications of A M (Krylov iterations over all cycles).
+    converged : bool scalar
+        residual_norm <= tol |b|_2.
+    """
+
+    x: object
+    residual_norm: jax.Array
+    iterations: jax.Array
+    converged: jax.Array
+
+
+def _combine(coefficients, basis):
+    """sum_k c_k basis[k] for a stacked pytree basis (leading axis k)."""
+    return jax.tree_util.tree_map(lambda v: jnp.tensordot(coefficients, v, axes=1), basis)
+
+
+def _dot(x, y):
+    leaves = zip(jax.tree_util.tree_leaves(x), jax.tree_util.tree_leaves(y), strict=True)
+    return sum(jnp.vdot(u, v) for u, v in leaves)
+
+
+def _norm(tree):
+    return jnp.sqrt(sum(jnp.sum(leaf * leaf) for leaf in jax.tree_util.tree_leaves(tree)))
+
+
+def _scaled_sum(alpha, x, beta, y):
+    return jax.tree_util.tree_map(lambda u, v: alpha * u + beta * v, x, y)
+
+
+def _set(basis, k, value):
+    return jax.tree_util.tree_map(lambda v, x: v.at[k].set(x), basis, value)
+
+
+def _get(basis, k):
+    return jax.tree_util.tree_map(lambda v: v[k], basis)
+
+
+def _givens(a, b):
+    """(c, s) with [c s; -s c] [a; b] = [r; 0]."""
+    r = jnp.hypot(a, b)
+    safe = jnp.where(r > 0.0, r, 1.0)
+    return jnp.where(r > 0.0, a / safe, 1.0), jnp.where(r > 0.0, b / safe, 0.0)
+
+
+def _cycle(operator, preconditioner, b, x0, target, restart, iterations, budget):
+    """One GMRES cycle of at most ``restart`` iterations from x0; returns (x, |r|, iterations)."""
+    r0 = _scaled_sum(1.0, b, -1.0, operator(x0))
+    beta = _norm(r0)
+    dtype = beta.dtype
+    zeros_like_stack = jax.tree_util.tree_map(
+        lambda leaf: jnp.zeros((restart + 1, *leaf.shape), leaf.dtype), b
+    )
+    basis = _set(
+        zeros_like_stack, 0, jax.tree_util.tree_map(lambda v: v / jnp.where(beta > 0, beta, 1), r0)
+    )
+    directions = jax.tree_util.tree_map(lambda v: v[:restart], zeros_like_stack)
+    triangle = jnp.eye(restart, dtype=dtype)  # unused columns stay identity: solvable system
+    rhs = jnp.zeros(restart + 1, dtype).at[0].set(beta)
+    rotations = jnp.zeros((restart, 2), dtype)
+
+    def running(carry):
+        k, _, _, _, rhs, _, used = carry
+        return (k < restart) & (jnp.abs(rhs[k]) > target) & (used < budget)
+
+    def iterate(carry):
+        k, basis, directions, triangle, rhs, rotations, used = carry
+        z = preconditioner(_get(basis, k))
+        w = operator(z)
+
+        def orthogonalise(j, state):  # modified Gram-Schmidt against basis[0..k]
+            w, column = state
+            v = _get(basis, j)
+            h = _dot(v, w)
+            return _scaled_sum(1.0, w, -h, v), column.at[j].set(h)
+
+        w, column = jax.lax.fori_loop(0, k + 1, orthogonalise, (w, jnp.zeros(restart + 1, dtype)))
+        norm_w = _norm(w)
+        basis = _set(
+            basis, k + 1, jax.tree_util.tree_map(lambda v: v / jnp.where(norm_w > 0, norm_w, 1), w)
+        )
+        column = column.at[k + 1].set(norm_w)
+
+        def rotate(j, col):
+            c, s = rotations[j]
+            a, b_ = col[j], col[j + 1]
+            turned = col.at[j].set(c * a + s * b_).at[j + 1].set(-s * a + c * b_)
+            return jnp.where(j < k, turned, col)
+
+        column = jax.lax.fori_loop(0, restart, rotate, column)
+        c, s = _givens(column[k], column[k + 1])
+        column = column.at[k].set(c * column[k] + s * column[k + 1]).at[k + 1].set(0.0)
+        rotations = rotations.at[k].set(jnp.stack([c, s]))
+        rhs = rhs.at[k + 1].set(-s * rhs[k]).at[k].set(c * rhs[k])
+        triangle = triangle.at[:, k].set(column[:restart])
+        directions = _set(directions, k, z)
+        return k + 1, basis, directions, triangle, rhs, rotations, used + 1
+
+    carry = (jnp.int32(0), basis, directions, triangle, rhs, rotations, iterations)
+    k, _, directions, triangle, rhs, _, iterations = jax.lax.while_loop(running, iterate, carry)
+    used_rhs = jnp.where(jnp.arange(restart) < k, rhs[:restart], 0.0)
+    y = jax.scipy.linalg.solve_triangular(triangle, used_rhs, lower=False)
+    x = _scaled_sum(1.0, x0, 1.0, _combine(y, directions))
+    return x, jnp.abs(rhs[k]), iterations
+
+
+def fgmres(operator, b, preconditioner=None, *, tol=1e-3, restart=20, max_restarts=5):
+    """Solve A x = b from x = 0 by restarted, right-preconditioned flexible GMRES.
+
+    Parameters
+    ----------
+    operator : callable
+        x -> A x on pytrees shaped like ``b``.
+    b : pytree of float arrays
+        Right-hand side.
+    preconditioner : callable or None
+        v -> M v, an approximation of A^-1 v (None: identity).
+    tol : float or scalar array
+        Stop when |b - A x|_2 <= tol |b|_2.
+    restart : int
+        Krylov vectors per cycle (static; memory is 2 ``restart`` + 1 vectors).
+    max_restarts : int or scalar array
+        Cycles at most, so at most ``restart`` x ``max_restarts`` iterations.
+
+    Returns
+    -------
+    KrylovResult
+    """
+    if preconditioner is None:
+
+        def preconditioner(v):
+            return v
+
+    x0 = jax.tree_util.tree_map(jnp.zeros_like, b)
+    target = tol * _norm(b)
+    budget = restart * max_restarts
+
+    def running(carry):
+        _, norm, iterations, cycles = carry
+        return (norm > target) & (iterations < budget) & (cycles < max_restarts)
+
+    def cycle(carry):
+        x, _, iterations, cycles = carry
+        x, norm, iterations = _cycle(
+            operator, preconditioner, b, x, target, restart, iterations, budget
+        )
+        return x, norm, iterations, cycles + 1
+
+    carry = (x0, _norm(b), jnp.int32(0), jnp.int32(0))
+    x, norm, iterations, _ = jax.lax.while_loop(running, cycle, carry)
+    return KrylovResult(x, norm, iterations, norm <= target)
+
+
+__all__ = ["KrylovResult", "fgmres"]
