@@ -5,7 +5,8 @@ equilibrium at 30 °C (reference lattice scaled by lam(30 °C)) and is cooled to
 stops when every element stretch V^(1/3) is within ``--tol`` (relative) of the free-swelling
 root at 15 °C (:func:`gelbots.equilibrium.free_swelling_stretch`); the check runs after every
 compiled chunk (``--explicit-chunk`` explicit attempts, one implicit step). Compilation is
-timed separately (a first, identical run), so ``run_s`` is the wall time of a second run.
+timed separately: ``compile_s`` is the wall time of a first chunk from a fresh state (compile
+plus one chunk of work), and ``run_s`` that of the whole run afterwards.
 
 The implicit runs use each ``--error-tol`` (the largest local error accepted per step, Δ0: how
 closely the trajectory is followed; every run reaches the same equilibrium) and each
@@ -54,12 +55,17 @@ def numerics_for(
     )
 
 
-def run_once(world, numerics, positions, root: float, tol: float, t_cap: float) -> dict:
-    """Advance chunk by chunk until max |V^(1/3)/root - 1| <= tol; wall time and counts."""
+def run_once(
+    world, numerics, positions, root: float, tol: float, t_cap: float, max_chunks=None
+) -> dict:
+    """Advance chunk by chunk until max |V^(1/3)/root - 1| <= tol (or ``max_chunks``); wall
+    time and counts."""
     started = time.perf_counter()
     state = engine.init_state(world, numerics, positions=positions)
     error = math.inf
-    while float(state.t) < t_cap:
+    chunks = 0
+    while float(state.t) < t_cap and (max_chunks is None or chunks < max_chunks):
+        chunks += 1
         state = engine.run_chunk(world, state, t_cap, numerics)
         if int(state.status) != 0:
             raise RuntimeError(f"step failure at t = {float(state.t)}")
@@ -77,13 +83,13 @@ def run_once(world, numerics, positions, root: float, tol: float, t_cap: float) 
 
 
 def measure(size: int, integrator: str, args, error_tol=None, preconditioner=None) -> dict:
-    """Compile run, then the timed run, for one cube size and integrator."""
+    """First chunk (compiles), then the timed run, for one cube size and integrator."""
     world = lattice.make_world(lattice.box((size,) * 3, MATERIAL), temperature=COLD)
     hot = free_swelling_stretch(MATERIAL, HOT)
     root = free_swelling_stretch(MATERIAL, COLD)
     positions = [np.asarray(world.gels[0].reference_positions) * hot]
     numerics = numerics_for(integrator, args.explicit_chunk, error_tol, preconditioner)
-    first = run_once(world, numerics, positions, root, args.tol, args.t_cap)
+    first = run_once(world, numerics, positions, root, args.tol, args.t_cap, max_chunks=1)
     second = run_once(world, numerics, positions, root, args.tol, args.t_cap)
     return {
         "size": size,
@@ -91,7 +97,7 @@ def measure(size: int, integrator: str, args, error_tol=None, preconditioner=Non
         "integrator": integrator,
         "error_tol": error_tol,
         "preconditioner": preconditioner,
-        "compile_s": max(first["wall_s"] - second["wall_s"], 0.0),
+        "compile_s": first["wall_s"],
         "run_s": second["wall_s"],
         **{k: v for k, v in second.items() if k != "wall_s"},
     }
