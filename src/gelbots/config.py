@@ -492,7 +492,7 @@ class ImplicitConfig(_Model):
         ),
     )
     krylov_dim: int = Field(
-        20, ge=1, description="GMRES restart length (memory: 2 krylov_dim + 1 node-state vectors)."
+        40, ge=1, description="GMRES restart length (memory: 2 krylov_dim + 1 node-state vectors)."
     )
     max_restarts: int = Field(5, ge=1, description="GMRES restart cycles per Newton step.")
     max_backtracks: int = Field(

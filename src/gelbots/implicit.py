@@ -119,7 +119,7 @@ class ImplicitOptions:
     max_iterations: int = 10
     linear_tol: float = 1e-3
     forcing_max: float = 0.1
-    krylov_dim: int = 20
+    krylov_dim: int = 40
     max_restarts: int = 5
     max_backtracks: int = 10
     growth_limit: float = 5.0
@@ -175,7 +175,7 @@ class _Solver:
     growth_limit: jax.Array
     shrink_limit: jax.Array
     failure_shrink: jax.Array
-    krylov_dim: int = dataclasses.field(default=20, metadata={"static": True})
+    krylov_dim: int = dataclasses.field(default=40, metadata={"static": True})
     preconditioner: str = dataclasses.field(default="multigrid", metadata={"static": True})
 
 
