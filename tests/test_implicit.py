@@ -106,11 +106,11 @@ def test_repeated_newton_failure_raises_step_failure_with_the_last_good_state(cu
 
 def test_auto_rule():
     numerics = engine.Numerics(dt=0.5, dt_max=1e3, safety=1.0)
-    assert implicit.choose_integrator(numerics, 2.0, 1e3) == "implicit"  # 1e3 > 20 x 2
-    assert implicit.choose_integrator(numerics, 2.0, 30.0) == "explicit"  # 30 < 40
-    assert implicit.choose_integrator(numerics, 100.0, 1e4) == "explicit"  # 1e3 < 2e3
+    assert implicit.choose_integrator(numerics, 2.0, 1e3) == "implicit"  # 1e3 > 100 x 2
+    assert implicit.choose_integrator(numerics, 2.0, 30.0) == "explicit"  # 30 < 200
+    assert implicit.choose_integrator(numerics, 100.0, 1e4) == "explicit"  # 1e3 < 1e4
     capped = engine.Numerics(dt=0.5, dt_max=4.0)
-    assert implicit.choose_integrator(capped, 1.0, 1e6) == "explicit"  # dt_max = 4 < 20 x 1
+    assert implicit.choose_integrator(capped, 1.0, 1e6) == "explicit"  # dt_max = 4 < 100 x 1
     uncapped = engine.Numerics(dt=0.5, dt_max=1e3, safety=None)
     assert implicit.choose_integrator(uncapped, 1e-3, 1e6) == "explicit"  # explicit: dt_max
 

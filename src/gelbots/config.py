@@ -532,7 +532,7 @@ class NumericsConfig(_Model):
         'estimate, cheap steps. "implicit": backward Euler (Newton-Krylov), dt set by '
         "[numerics.implicit] error_tol up to dt_max (raise dt_max, e.g. to 1e5). "
         '"auto": chosen for every interval between output frames: implicit when a step of '
-        "min(dt_max, interval) spans more than 20 explicit steps, else explicit "
+        "min(dt_max, interval) spans more than 100 explicit steps, else explicit "
         "(implicit.choose_integrator; always explicit with dt_max = 4). See docs/performance.md.",
     )
     dt: PositiveFloat = Field(0.5, description="Initial time step, τ0.")

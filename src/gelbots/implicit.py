@@ -49,7 +49,7 @@ new state as in the explicit step (:mod:`gelbots.engine`).
 
 Choosing the integrator (``Numerics.integrator = "auto"``, :func:`choose_integrator`): the
 implicit step is used when the requested step scale (min of ``dt_max`` and the observation
-interval, or the time to ``t_end``) exceeds :data:`AUTO_RATIO` = 20 explicit steps
+interval, or the time to ``t_end``) exceeds :data:`AUTO_RATIO` = 100 explicit steps
 (``safety`` x dt_stable, docs/model.md §4.6, at most ``dt_max``).
 
 Time in tau0, lengths in Delta0.
@@ -70,8 +70,10 @@ from gelbots import forces as frc
 from gelbots.errors import GelbotsInputError, require_choice
 from gelbots.lattice import World
 
-#: "auto" picks the implicit step when it spans more than this many explicit steps.
-AUTO_RATIO = 20.0
+#: "auto" picks the implicit step when it spans more than this many explicit steps: about the
+#: measured break-even on a 2-core CPU, where an implicit step costs as much as 90-150 explicit
+#: ones (free 16^3 and 32^3 cubes, the walking bot; docs/performance.md).
+AUTO_RATIO = 100.0
 #: Preconditioners of :class:`ImplicitOptions`.
 PRECONDITIONERS = ("multigrid", "block-jacobi")
 _ARMIJO = 1e-4
