@@ -153,3 +153,21 @@ def test_options_are_validated():
         engine.Numerics(integrator="rk4")
     with pytest.raises(GelbotsInputError, match="ImplicitOptions"):
         implicit.options_of(engine.Numerics(implicit={"error_tol": 1.0}))
+
+
+def test_forcing_term_follows_eisenstat_walker_within_its_bounds():
+    options = implicit.traced_options(
+        implicit.ImplicitOptions(linear_tol=1e-4, forcing_max=0.1, newton_tol=1e-8)
+    )
+
+    def forcing(eta_previous, ratio, norm):
+        return float(implicit._forcing(eta_previous, ratio, norm, options))
+
+    assert forcing(0.1, 0.1, 1.0) == pytest.approx(0.9 * 0.1**2)  # 0.9 (|G_k|/|G_k-1|)^2
+    assert forcing(0.1, 0.9, 1.0) == pytest.approx(0.1)  # capped at forcing_max
+    assert forcing(1e-3, 1e-4, 1.0) == pytest.approx(1e-4)  # never below linear_tol
+    # no tighter than needed to reach newton_tol / 2 from |G| = 1e-6
+    assert forcing(1e-3, 1e-3, 1e-6) == pytest.approx(0.5 * 1e-8 / 1e-6)
+    # safeguard: a large previous term keeps 0.9 eta^2 even after a big drop of |G|
+    strict = implicit.traced_options(implicit.ImplicitOptions(linear_tol=1e-4, forcing_max=0.9))
+    assert float(implicit._forcing(0.8, 1e-3, 1.0, strict)) == pytest.approx(0.9 * 0.8**2)
