@@ -83,13 +83,13 @@ def _givens(a, b):
     return jnp.where(r > 0.0, a / safe, 1.0), jnp.where(r > 0.0, b / safe, 0.0)
 
 
-def _cycle(operator, preconditioner, b, x0, target, restart, iterations, budget):
-    """One GMRES cycle of at most ``restart`` iterations from x0; returns (x, |r|, iterations)."""
-    r0 = _scaled_sum(1.0, b, -1.0, operator(x0))
+def _cycle(operator, preconditioner, x0, r0, target, restart, iterations, budget):
+    """One GMRES cycle of at most ``restart`` iterations from x0 with residual r0 = b - A x0;
+    returns (x, |r|, iterations)."""
     beta = _norm(r0)
     dtype = beta.dtype
     zeros_like_stack = jax.tree_util.tree_map(
-        lambda leaf: jnp.zeros((restart + 1, *leaf.shape), leaf.dtype), b
+        lambda leaf: jnp.zeros((restart + 1, *leaf.shape), leaf.dtype), r0
     )
     basis = _set(
         zeros_like_stack, 0, jax.tree_util.tree_map(lambda v: v / jnp.where(beta > 0, beta, 1), r0)
@@ -181,8 +181,12 @@ def fgmres(operator, b, preconditioner=None, *, tol=1e-3, restart=20, max_restar
 
     def cycle(carry):
         x, _, iterations, cycles = carry
+        # the first cycle starts from x = 0, where the residual is b: no product needed
+        r0 = jax.lax.cond(
+            cycles > 0, lambda x: _scaled_sum(1.0, b, -1.0, operator(x)), lambda x: b, x
+        )
         x, norm, iterations = _cycle(
-            operator, preconditioner, b, x, target, restart, iterations, budget
+            operator, preconditioner, x, r0, target, restart, iterations, budget
         )
         return x, norm, iterations, cycles + 1
 
