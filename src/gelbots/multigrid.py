@@ -615,9 +615,9 @@ def fine_operator(hierarchy: Hierarchy, w):
     return _operator(hierarchy, 0)(w)
 
 
-def _smooth(hierarchy: Hierarchy, index: int, z, r):
-    """:data:`SMOOTHING_SWEEPS` damped block-Jacobi sweeps (a loop, not unrolled: the V-cycle
-    sits inside every GMRES iteration, and unrolling made the implicit step slow to compile)."""
+def _smooth(hierarchy: Hierarchy, index: int, z, r, sweeps: int = SMOOTHING_SWEEPS):
+    """``sweeps`` damped block-Jacobi sweeps (a loop, not unrolled: the V-cycle sits inside
+    every GMRES iteration, and unrolling made the implicit step slow to compile)."""
     operator = _operator(hierarchy, index)
     smoother = hierarchy.smoothers[index]
 
@@ -625,7 +625,15 @@ def _smooth(hierarchy: Hierarchy, index: int, z, r):
         residual = materialised(r - operator(z))
         return z + smoother.damping * _apply_blocks(smoother.block_inverse, residual)
 
-    return jax.lax.fori_loop(0, SMOOTHING_SWEEPS, sweep, z)
+    return jax.lax.fori_loop(0, sweeps, sweep, z)
+
+
+def _pre_smooth(hierarchy: Hierarchy, index: int, r):
+    """:data:`SMOOTHING_SWEEPS` sweeps from z = 0. The first needs no product with A (its
+    residual is r), which saves a sixth of the V-cycle; the result is the same."""
+    smoother = hierarchy.smoothers[index]
+    z = smoother.damping * _apply_blocks(smoother.block_inverse, r)
+    return _smooth(hierarchy, index, z, r, SMOOTHING_SWEEPS - 1)
 
 
 def _v_cycle(hierarchy: Hierarchy, index: int, r):
@@ -634,7 +642,7 @@ def _v_cycle(hierarchy: Hierarchy, index: int, r):
     axes = hierarchy.axes[index]
     free = hierarchy.smoothers[index].free
     coarse_free = hierarchy.smoothers[index + 1].free
-    z = _smooth(hierarchy, index, jnp.zeros_like(r), r)
+    z = _pre_smooth(hierarchy, index, r)
     residual = free * (r - _operator(hierarchy, index)(z))
     coarse_rhs = coarse_free * restrict(residual, axes, coarse_free.shape[1:])
     correction = coarse_free * _v_cycle(hierarchy, index + 1, coarse_rhs)
