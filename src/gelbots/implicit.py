@@ -372,8 +372,8 @@ def _forcing(eta_previous, ratio, norm, options: _Solver):
     return jnp.maximum(jnp.minimum(eta, options.forcing_max), options.linear_tol)
 
 
-def _newton(residual, guess, preconditioner, options: _Solver):
-    """Solve G(r) = 0 from ``guess``; returns (r, G(r), converged).
+def _newton(residual, guess, g, preconditioner, options: _Solver):
+    """Solve G(r) = 0 from ``guess``, where G is ``g``; returns (r, G(r), converged).
 
     ``preconditioner`` (built once per step, at the guess) is reused by every Newton iteration
     of the solve; each linear solve stops at the forcing term of :func:`_forcing`.
@@ -399,7 +399,6 @@ def _newton(residual, guess, preconditioner, options: _Solver):
         eta = _forcing(eta, new_norm / norm, new_norm, options)
         return x, g, new_norm, iteration + 1, ~found, eta
 
-    g = residual(guess)
     norm = _norm(g)
     eta = jnp.maximum(options.forcing_max, options.linear_tol)
     carry = (guess, g, norm, jnp.int32(0), ~jnp.isfinite(norm), eta)
@@ -471,13 +470,16 @@ def step(
     predictor = _axpy(dt, state.velocities, state.positions)
     if world.project is not None:
         predictor = tuple(world.project(predictor))
-    better = _norm(residual(predictor)) < _norm(residual(state.positions))
-    guess = jax.tree_util.tree_map(partial(jnp.where, better), predictor, state.positions)
+    g_predictor, g_start = residual(predictor), residual(state.positions)
+    better = _norm(g_predictor) < _norm(g_start)
+    guess, g_guess = jax.tree_util.tree_map(
+        partial(jnp.where, better), (predictor, g_predictor), (state.positions, g_start)
+    )
     if options.preconditioner == "multigrid":
         preconditioner = _multigrid_preconditioner(world, config, state, guess, dt, t_new)
     else:
         preconditioner = _block_jacobi_preconditioner(residual, guess)
-    positions, g, converged = _newton(residual, guess, preconditioner, options)
+    positions, g, converged = _newton(residual, guess, g_guess, preconditioner, options)
     positions = _hold_stopped_components(state.positions, positions, g)
     if world.project is not None:
         positions = tuple(world.project(positions))
