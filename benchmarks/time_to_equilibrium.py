@@ -10,11 +10,14 @@ plus one chunk of work), and ``run_s`` that of the whole run afterwards.
 
 The implicit runs use each ``--error-tol`` (the largest local error accepted per step, Δ0: how
 closely the trajectory is followed; every run reaches the same equilibrium) and each
-``--preconditioners`` entry (``multigrid`` or ``block-jacobi``).
+``--preconditioners`` entry (``multigrid`` or ``block-jacobi``). ``inf`` is the end-state mode
+(no error control): its first step is ``--end-state-dt`` τ0, far beyond the cube's slowest
+relaxation time (about 700 τ0 at 32^3), so backward Euler goes to the equilibrium in one or two
+steps without following the path.
 
 Usage::
 
-    python benchmarks/time_to_equilibrium.py --sizes 16 32 [--error-tol 1e-2 1] [--device cpu|gpu]
+    python benchmarks/time_to_equilibrium.py --sizes 16 32 [--error-tol 1e-2 1 inf] [--device cpu|gpu]
 
 Prints a table and, last, one JSON line.
 """
@@ -39,16 +42,15 @@ MATERIAL = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 HOT, COLD = 30.0, 15.0
 
 
-def numerics_for(
-    integrator: str, explicit_chunk: int, error_tol: float, preconditioner: str
-) -> engine.Numerics:
+def numerics_for(integrator: str, args, error_tol: float, preconditioner: str) -> engine.Numerics:
     """Explicit: the engine defaults (adaptive, capped at the stability estimate); implicit:
-    dt up to 1e6 tau0 under the error controller, one step per chunk."""
+    dt from 0.5 tau0 (``args.end_state_dt`` when error_tol is inf) up to 1e9 tau0 under the
+    error controller, one step per chunk."""
     if integrator == "explicit":
-        return engine.Numerics(dt=0.5, dt_max=8.0, chunk_steps=explicit_chunk)
+        return engine.Numerics(dt=0.5, dt_max=8.0, chunk_steps=args.explicit_chunk)
     return engine.Numerics(
-        dt=0.5,
-        dt_max=1e6,
+        dt=args.end_state_dt if math.isinf(error_tol) else 0.5,
+        dt_max=1e9,
         chunk_steps=1,
         integrator="implicit",
         implicit=ImplicitOptions(error_tol=error_tol, preconditioner=preconditioner),
@@ -88,7 +90,7 @@ def measure(size: int, integrator: str, args, error_tol=None, preconditioner=Non
     hot = free_swelling_stretch(MATERIAL, HOT)
     root = free_swelling_stretch(MATERIAL, COLD)
     positions = [np.asarray(world.gels[0].reference_positions) * hot]
-    numerics = numerics_for(integrator, args.explicit_chunk, error_tol, preconditioner)
+    numerics = numerics_for(integrator, args, error_tol, preconditioner)
     first = run_once(world, numerics, positions, root, args.tol, args.t_cap, max_chunks=1)
     second = run_once(world, numerics, positions, root, args.tol, args.t_cap)
     return {
@@ -109,11 +111,18 @@ def main() -> None:
     parser.add_argument("--device", choices=("cpu", "gpu"), default="cpu")
     parser.add_argument("--tol", type=float, default=1e-4, help="relative stretch tolerance")
     parser.add_argument(
-        "--error-tol", type=float, nargs="+", default=[1e-2, 1.0], help="implicit error_tol, Δ0"
+        "--error-tol",
+        type=float,
+        nargs="+",
+        default=[1e-2, 1.0, math.inf],
+        help="implicit error_tol, Δ0 (inf: end state only)",
+    )
+    parser.add_argument(
+        "--end-state-dt", type=float, default=1e7, help="first implicit step when error_tol = inf"
     )
     parser.add_argument("--preconditioners", nargs="+", default=["multigrid"])
     parser.add_argument("--explicit-chunk", type=int, default=32)
-    parser.add_argument("--t-cap", type=float, default=1e6)
+    parser.add_argument("--t-cap", type=float, default=1e9)
     parser.add_argument("--integrators", nargs="+", default=["explicit", "implicit"])
     args = parser.parse_args()
     device = select_device(args.device)
@@ -144,8 +153,13 @@ def main() -> None:
             f"{r['compile_s']:>9.2f} {r['run_s']:>8.2f} {r['t_tau0']:>9.4g} {r['steps']:>6} "
             f"{r['rejections']:>7} {r['error']:>8.1e} {speed:>6}"
         )
+    for r in rows:  # strict JSON has no infinity
+        if r["error_tol"] is not None and math.isinf(r["error_tol"]):
+            r["error_tol"] = "inf"
     info = machine_info(device)
-    print(json.dumps({"benchmark": "time_to_equilibrium", **info, "results": rows}))
+    print(
+        json.dumps({"benchmark": "time_to_equilibrium", **info, "results": rows}, allow_nan=False)
+    )
 
 
 if __name__ == "__main__":

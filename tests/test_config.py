@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 import tomllib
@@ -288,6 +289,16 @@ def test_numerics_table_sets_integrator_and_implicit_options(tmp_path):
     assert numerics.implicit == ImplicitOptions(error_tol=1e-4, krylov_dim=30)
     default = config.load_scenario(write(tmp_path, CUBE)).numerics.to_numerics()
     assert default.integrator == "explicit" and default.implicit == ImplicitOptions()
+
+
+def test_infinite_error_tol_is_read_and_written_back(tmp_path):
+    text = CUBE + "[numerics]\nintegrator = 'implicit'\n[numerics.implicit]\nerror_tol = inf\n"
+    cfg = config.load_scenario(write(tmp_path, text))
+    assert cfg.numerics.to_numerics().implicit.error_tol == math.inf
+    again = tomllib.loads(config.to_toml(config.config_dict(cfg)))
+    assert again["numerics"]["implicit"]["error_tol"] == math.inf
+    with pytest.raises(GelbotsInputError, match="numerics.implicit.error_tol"):
+        config.load_scenario(write(tmp_path, text.replace("= inf", "= nan")))
 
 
 def test_implicit_table_is_allowed_with_the_explicit_integrator(tmp_path, capsys):

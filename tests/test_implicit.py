@@ -55,6 +55,19 @@ def test_free_cube_equilibrium_equals_the_root_and_the_explicit_one(cube):
     np.testing.assert_allclose(stretches["implicit"], stretches["explicit"], rtol=1e-6)
 
 
+def test_end_state_mode_jumps_to_the_equilibrium_in_one_step(cube):
+    # error_tol = inf: no error control; a step far beyond the relaxation time (a few tau0
+    # for this cube) damps every mode by about tau/dt, and Newton solves v(r) = 0
+    world, hot = cube
+    numerics = _implicit(error_tol=math.inf, dt=1e6, dt_max=1e9)
+    state = engine.init_state(world, numerics, positions=hot)
+    state = engine.run_chunk(world, state, 1e6, numerics)
+    assert int(state.rejections) == 0 and int(state.steps) == 1
+    assert float(state.t) == 1e6 and float(state.dt) == 5e6  # grown by growth_limit
+    stretch = np.cbrt(engine.observe(world, state)["gels"][0]["volume"])
+    np.testing.assert_allclose(stretch, LAMBDA_15C, rtol=1e-6)
+
+
 def test_trajectory_agrees_with_the_explicit_integrator(cube):
     world, hot = cube
     times = [2.0, 5.0, 10.0, 20.0, 40.0]
@@ -149,6 +162,8 @@ def test_block_between_plates_stays_between_them_and_presses_on_them():
 def test_options_are_validated():
     with pytest.raises(GelbotsInputError, match="error_tol"):
         implicit.ImplicitOptions(error_tol=0.0)
+    with pytest.raises(GelbotsInputError, match="error_tol"):
+        implicit.ImplicitOptions(error_tol=math.nan)
     with pytest.raises(GelbotsInputError, match="integrator"):
         engine.Numerics(integrator="rk4")
     with pytest.raises(GelbotsInputError, match="ImplicitOptions"):

@@ -467,8 +467,11 @@ class ImplicitConfig(_Model):
     ignored with ``integrator = "explicit"``.
     """
 
-    error_tol: PositiveFloat = Field(
-        1e-3, description="Largest accepted local error estimate per step, Δ0."
+    error_tol: Annotated[float, Field(gt=0)] = Field(
+        1e-3,
+        description="Largest accepted local error estimate per step, Δ0; inf accepts every "
+        "converged step (end state only: with a first step dt far beyond the gel's relaxation "
+        "time, backward Euler goes to the equilibrium in one or two steps).",
     )
     newton_tol: NonNegativeFloat = Field(
         1e-6, description="Newton solve converged when max |residual| <= newton_tol, Δ0."

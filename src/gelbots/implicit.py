@@ -35,6 +35,13 @@ dt 0.9 (error_tol/error)^(1/2), limited to [``shrink_limit``, ``growth_limit``] 
 ``dt_max``. Near equilibrium v -> 0, so dt grows without bound (up to ``dt_max``): the last
 steps are Newton iterations on v(r) = 0 and reach the equilibrium in a few large steps.
 
+End state only (``error_tol = inf``): every converged step is accepted and dt grows by
+``growth_limit`` per step. A first step much longer than the slowest relaxation time of the gel
+(``Numerics.dt``) then goes to the equilibrium at once: backward Euler damps a mode of
+relaxation time tau by 1 / (1 + dt / tau), and with dt -> inf its equation becomes v(r) = 0,
+solved by Newton's method from the start state (pseudo-transient continuation). The path is
+not followed, so this is for states whose end does not depend on it (no friction).
+
 Contact (plates, :mod:`gelbots.contact`): the active set is frozen during a Newton solve. The
 ``node_velocity`` hook decides which nodes are on a plate from the positions at the start of
 the step (r_n, already projected into the gap); within the solve it applies its pressed /
@@ -88,7 +95,8 @@ class ImplicitOptions:
     Parameters
     ----------
     error_tol : float
-        Largest accepted local error estimate per step, Delta0.
+        Largest accepted local error estimate per step, Delta0; ``inf`` accepts every converged
+        step (end state only, module doc).
     newton_tol : float
         Convergence of the Newton solve: max |G| <= newton_tol, Delta0.
     max_iterations : int
@@ -131,7 +139,12 @@ class ImplicitOptions:
 
     def __post_init__(self) -> None:
         checks = (
-            ("error_tol", self.error_tol, 0.0 < self.error_tol < math.inf, "must be > 0"),
+            (
+                "error_tol",
+                self.error_tol,
+                self.error_tol > 0.0,
+                "must be > 0 (inf: no error control)",
+            ),
             ("newton_tol", self.newton_tol, 0.0 <= self.newton_tol < math.inf, "must be >= 0"),
             ("max_iterations", self.max_iterations, self.max_iterations >= 1, "must be >= 1"),
             ("linear_tol", self.linear_tol, 0.0 < self.linear_tol < 1.0, "must be in (0, 1)"),
