@@ -91,34 +91,38 @@ def _cycle(operator, preconditioner, x0, r0, target, restart, iterations, budget
     zeros_like_stack = jax.tree_util.tree_map(
         lambda leaf: jnp.zeros((restart + 1, *leaf.shape), leaf.dtype), r0
     )
-    basis = _set(
-        zeros_like_stack, 0, jax.tree_util.tree_map(lambda v: v / jnp.where(beta > 0, beta, 1), r0)
-    )
+    v0 = jax.tree_util.tree_map(lambda v: v / jnp.where(beta > 0, beta, 1), r0)
+    basis = _set(zeros_like_stack, 0, v0)
     directions = jax.tree_util.tree_map(lambda v: v[:restart], zeros_like_stack)
     triangle = jnp.eye(restart, dtype=dtype)  # unused columns stay identity: solvable system
     rhs = jnp.zeros(restart + 1, dtype).at[0].set(beta)
     rotations = jnp.zeros((restart, 2), dtype)
 
     def running(carry):
-        k, _, _, _, rhs, _, used = carry
+        k, _, _, _, _, rhs, _, used = carry
         return (k < restart) & (jnp.abs(rhs[k]) > target) & (used < budget)
 
     def iterate(carry):
-        k, basis, directions, triangle, rhs, rotations, used = carry
-        z = preconditioner(_get(basis, k))
+        k, v_k, basis, directions, triangle, rhs, rotations, used = carry
+        z = preconditioner(v_k)
         w = operator(z)
+        directions = _set(directions, k, z)
 
-        def orthogonalise(j, state):  # modified Gram-Schmidt against basis[0..k]
-            w, column = state
+        # modified Gram-Schmidt against basis[0..k]. The basis goes through the loop's state and
+        # the newest vector v_k through the outer carry: read from a closure (or basis[k] at
+        # the top of the iteration), it made XLA copy the whole basis twice per iteration.
+        def orthogonalise(j, state):
+            basis, w, column = state
             v = _get(basis, j)
             h = _dot(v, w)
-            return _scaled_sum(1.0, w, -h, v), column.at[j].set(h)
+            return basis, _scaled_sum(1.0, w, -h, v), column.at[j].set(h)
 
-        w, column = jax.lax.fori_loop(0, k + 1, orthogonalise, (w, jnp.zeros(restart + 1, dtype)))
-        norm_w = _norm(w)
-        basis = _set(
-            basis, k + 1, jax.tree_util.tree_map(lambda v: v / jnp.where(norm_w > 0, norm_w, 1), w)
+        basis, w, column = jax.lax.fori_loop(
+            0, k + 1, orthogonalise, (basis, w, jnp.zeros(restart + 1, dtype))
         )
+        norm_w = _norm(w)
+        v_next = jax.tree_util.tree_map(lambda v: v / jnp.where(norm_w > 0, norm_w, 1), w)
+        basis = _set(basis, k + 1, v_next)
         column = column.at[k + 1].set(norm_w)
 
         def rotate(j, col):
@@ -133,11 +137,10 @@ def _cycle(operator, preconditioner, x0, r0, target, restart, iterations, budget
         rotations = rotations.at[k].set(jnp.stack([c, s]))
         rhs = rhs.at[k + 1].set(-s * rhs[k]).at[k].set(c * rhs[k])
         triangle = triangle.at[:, k].set(column[:restart])
-        directions = _set(directions, k, z)
-        return k + 1, basis, directions, triangle, rhs, rotations, used + 1
+        return k + 1, v_next, basis, directions, triangle, rhs, rotations, used + 1
 
-    carry = (jnp.int32(0), basis, directions, triangle, rhs, rotations, iterations)
-    k, _, directions, triangle, rhs, _, iterations = jax.lax.while_loop(running, iterate, carry)
+    carry = (jnp.int32(0), v0, basis, directions, triangle, rhs, rotations, iterations)
+    k, _, _, directions, triangle, rhs, _, iterations = jax.lax.while_loop(running, iterate, carry)
     used_rhs = jnp.where(jnp.arange(restart) < k, rhs[:restart], 0.0)
     y = jax.scipy.linalg.solve_triangular(triangle, used_rhs, lower=False)
     x = _scaled_sum(1.0, x0, 1.0, _combine(y, directions))
