@@ -407,6 +407,7 @@ def _newton(residual, guess, g, preconditioner, options: _Solver):
             tol=eta,
             restart=options.krylov_dim,
             max_restarts=options.max_restarts,
+            storage=multigrid.PRECISION if options.preconditioner == "multigrid" else None,
         )
         x, g, new_norm, found = _line_search(residual, x, solve.x, norm, options)
         eta = _forcing(eta, new_norm / norm, new_norm, options)

@@ -50,11 +50,6 @@ class KrylovResult:
     converged: jax.Array
 
 
-def _combine(coefficients, basis):
-    """sum_k c_k basis[k] for a stacked pytree basis (leading axis k)."""
-    return jax.tree_util.tree_map(lambda v: jnp.tensordot(coefficients, v, axes=1), basis)
-
-
 def _dot(x, y):
     leaves = zip(jax.tree_util.tree_leaves(x), jax.tree_util.tree_leaves(y), strict=True)
     return sum(jnp.vdot(u, v) for u, v in leaves)
@@ -83,17 +78,21 @@ def _givens(a, b):
     return jnp.where(r > 0.0, a / safe, 1.0), jnp.where(r > 0.0, b / safe, 0.0)
 
 
-def _cycle(operator, preconditioner, x0, r0, target, restart, iterations, budget):
-    """One GMRES cycle of at most ``restart`` iterations from x0 with residual r0 = b - A x0;
-    returns (x, |r|, iterations)."""
+def _cycle(operator, preconditioner, x0, r0, target, restart, iterations, budget, storage):
+    """One GMRES cycle of at most ``restart`` iterations from x0 with residual r0 = b - A x0,
+    the preconditioned vectors kept in the dtype ``storage`` (None: r0's); returns
+    (x, |r|, iterations)."""
     beta = _norm(r0)
     dtype = beta.dtype
-    zeros_like_stack = jax.tree_util.tree_map(
-        lambda leaf: jnp.zeros((restart + 1, *leaf.shape), leaf.dtype), r0
-    )
     v0 = jax.tree_util.tree_map(lambda v: v / jnp.where(beta > 0, beta, 1), r0)
-    basis = _set(zeros_like_stack, 0, v0)
-    directions = jax.tree_util.tree_map(lambda v: v[:restart], zeros_like_stack)
+    basis = _set(
+        jax.tree_util.tree_map(lambda leaf: jnp.zeros((restart + 1, *leaf.shape), leaf.dtype), r0),
+        0,
+        v0,
+    )
+    directions = jax.tree_util.tree_map(
+        lambda leaf: jnp.zeros((restart, *leaf.shape), storage or leaf.dtype), r0
+    )
     triangle = jnp.eye(restart, dtype=dtype)  # unused columns stay identity: solvable system
     rhs = jnp.zeros(restart + 1, dtype).at[0].set(beta)
     rotations = jnp.zeros((restart, 2), dtype)
@@ -104,9 +103,12 @@ def _cycle(operator, preconditioner, x0, r0, target, restart, iterations, budget
 
     def iterate(carry):
         k, v_k, basis, directions, triangle, rhs, rotations, used = carry
-        z = preconditioner(v_k)
-        w = operator(z)
-        directions = _set(directions, k, z)
+        stored = jax.tree_util.tree_map(
+            lambda v, d: v.astype(d.dtype), preconditioner(v_k), directions
+        )
+        z = jax.tree_util.tree_map(lambda v, x: v.astype(x.dtype), stored, x0)
+        w = operator(z)  # of the stored (rounded) vector, so the Arnoldi relation holds exactly
+        directions = _set(directions, k, stored)
 
         # modified Gram-Schmidt against basis[0..k]. The basis goes through the loop's state and
         # the newest vector v_k through the outer carry: read from a closure (or basis[k] at
@@ -125,13 +127,12 @@ def _cycle(operator, preconditioner, x0, r0, target, restart, iterations, budget
         basis = _set(basis, k + 1, v_next)
         column = column.at[k + 1].set(norm_w)
 
-        def rotate(j, col):
+        def rotate(j, col):  # the rotations of the earlier columns, in order
             c, s = rotations[j]
             a, b_ = col[j], col[j + 1]
-            turned = col.at[j].set(c * a + s * b_).at[j + 1].set(-s * a + c * b_)
-            return jnp.where(j < k, turned, col)
+            return col.at[j].set(c * a + s * b_).at[j + 1].set(-s * a + c * b_)
 
-        column = jax.lax.fori_loop(0, restart, rotate, column)
+        column = jax.lax.fori_loop(0, k, rotate, column)
         c, s = _givens(column[k], column[k + 1])
         column = column.at[k].set(c * column[k] + s * column[k + 1]).at[k + 1].set(0.0)
         rotations = rotations.at[k].set(jnp.stack([c, s]))
@@ -143,11 +144,15 @@ def _cycle(operator, preconditioner, x0, r0, target, restart, iterations, budget
     k, _, _, directions, triangle, rhs, _, iterations = jax.lax.while_loop(running, iterate, carry)
     used_rhs = jnp.where(jnp.arange(restart) < k, rhs[:restart], 0.0)
     y = jax.scipy.linalg.solve_triangular(triangle, used_rhs, lower=False)
-    x = _scaled_sum(1.0, x0, 1.0, _combine(y, directions))
+
+    def add_direction(j, x):  # x += y_j z_j over the k directions built, in x's precision
+        return jax.tree_util.tree_map(lambda x, d: x + y[j] * d[j].astype(x.dtype), x, directions)
+
+    x = jax.lax.fori_loop(0, k, add_direction, x0)
     return x, jnp.abs(rhs[k]), iterations
 
 
-def fgmres(operator, b, preconditioner=None, *, tol=1e-3, restart=20, max_restarts=5):
+def fgmres(operator, b, preconditioner=None, *, tol=1e-3, restart=20, max_restarts=5, storage=None):
     """Solve A x = b from x = 0 by restarted, right-preconditioned flexible GMRES.
 
     Parameters
@@ -164,6 +169,11 @@ def fgmres(operator, b, preconditioner=None, *, tol=1e-3, restart=20, max_restar
         Krylov vectors per cycle (static; memory is 2 ``restart`` + 1 vectors).
     max_restarts : int or scalar array
         Cycles at most, so at most ``restart`` x ``max_restarts`` iterations.
+    storage : dtype or None
+        Of the kept preconditioned vectors z_k (None: that of ``b``). A narrower type (float32
+        for a float32 preconditioner) halves their memory and traffic and costs no accuracy:
+        each z_k is rounded before A is applied to it, so the method stays exact for the
+        vectors it keeps (the preconditioner just becomes the rounded one).
 
     Returns
     -------
@@ -189,7 +199,7 @@ def fgmres(operator, b, preconditioner=None, *, tol=1e-3, restart=20, max_restar
             cycles > 0, lambda x: _scaled_sum(1.0, b, -1.0, operator(x)), lambda x: b, x
         )
         x, norm, iterations = _cycle(
-            operator, preconditioner, x, r0, target, restart, iterations, budget
+            operator, preconditioner, x, r0, target, restart, iterations, budget, storage
         )
         return x, norm, iterations, cycles + 1
 
