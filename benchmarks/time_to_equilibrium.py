@@ -4,9 +4,11 @@ A neo-Hookean cube (phi0 = 0.1, c0 = 1e-3) of size^3 elements starts at its free
 equilibrium at 30 °C (reference lattice scaled by lam(30 °C)) and is cooled to 15 °C. The run
 stops when every element stretch V^(1/3) is within ``--tol`` (relative) of the free-swelling
 root at 15 °C (:func:`gelbots.equilibrium.free_swelling_stretch`); the check runs after every
-compiled chunk (``--explicit-chunk`` explicit attempts, one implicit step). Compilation is
-timed separately: ``compile_s`` is the wall time of a first chunk from a fresh state (compile
-plus one chunk of work), and ``run_s`` that of the whole run afterwards.
+compiled chunk (``--explicit-chunk`` explicit attempts, by default the engine's 256, so the
+explicit run may go up to 255 steps past the first time it is within; one implicit step).
+Compilation is timed separately: ``compile_s`` is the wall time of a first chunk from a fresh
+state (compile plus one chunk of work), and ``run_s`` the best of ``--repeat`` whole runs
+afterwards (this machine's timings vary by 20-30 % from run to run).
 
 The implicit runs use each ``--error-tol`` (the largest local error accepted per step, Δ0: how
 closely the trajectory is followed; every run reaches the same equilibrium) and each
@@ -85,14 +87,18 @@ def run_once(
 
 
 def measure(size: int, integrator: str, args, error_tol=None, preconditioner=None) -> dict:
-    """First chunk (compiles), then the timed run, for one cube size and integrator."""
+    """First chunk (compiles), then the best of the timed runs, for one cube size and integrator."""
     world = lattice.make_world(lattice.box((size,) * 3, MATERIAL), temperature=COLD)
     hot = free_swelling_stretch(MATERIAL, HOT)
     root = free_swelling_stretch(MATERIAL, COLD)
     positions = [np.asarray(world.gels[0].reference_positions) * hot]
     numerics = numerics_for(integrator, args, error_tol, preconditioner)
     first = run_once(world, numerics, positions, root, args.tol, args.t_cap, max_chunks=1)
-    second = run_once(world, numerics, positions, root, args.tol, args.t_cap)
+    runs = [
+        run_once(world, numerics, positions, root, args.tol, args.t_cap)
+        for _ in range(max(args.repeat, 1))
+    ]
+    second = min(runs, key=lambda run: run["wall_s"])
     return {
         "size": size,
         "elements": size**3,
@@ -121,7 +127,8 @@ def main() -> None:
         "--end-state-dt", type=float, default=1e7, help="first implicit step when error_tol = inf"
     )
     parser.add_argument("--preconditioners", nargs="+", default=["multigrid"])
-    parser.add_argument("--explicit-chunk", type=int, default=32)
+    parser.add_argument("--explicit-chunk", type=int, default=256)
+    parser.add_argument("--repeat", type=int, default=1, help="timed runs; the best is shown")
     parser.add_argument("--t-cap", type=float, default=1e9)
     parser.add_argument("--integrators", nargs="+", default=["explicit", "implicit"])
     args = parser.parse_args()
