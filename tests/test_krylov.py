@@ -57,6 +57,30 @@ def test_tolerance_bounds_the_true_residual_and_stops_early(system):
     assert int(loose.iterations) < int(tight.iterations)
 
 
+def test_float32_directions_keep_the_solve_exact(system):
+    # the preconditioned vectors are rounded to float32 before A is applied to them, so the
+    # residual estimate stays the true one and the solution reaches float64 accuracy
+    matrix, rhs = system
+    inverse = jnp.asarray(np.linalg.inv(matrix + 0.3 * np.eye(N)))
+
+    def preconditioner(tree):  # float64 values: rounding them to float32 changes them
+        return _pytree(inverse @ _flat(tree))
+
+    result = fgmres(
+        _operator(matrix),
+        _pytree(jnp.asarray(rhs)),
+        preconditioner,
+        tol=1e-11,
+        restart=N,
+        storage=jnp.float32,
+    )
+    assert bool(result.converged)
+    assert result.x[0].dtype == jnp.float64
+    np.testing.assert_allclose(_flat(result.x), np.linalg.solve(matrix, rhs), atol=1e-10)
+    true_residual = np.linalg.norm(rhs - matrix @ np.asarray(_flat(result.x)))
+    np.testing.assert_allclose(float(result.residual_norm), true_residual, rtol=1e-2, atol=1e-12)
+
+
 def test_a_good_right_preconditioner_cuts_the_iterations(system):
     matrix, rhs = system
     rng = np.random.default_rng(4)
