@@ -72,10 +72,8 @@ class Cubes:
         rng = np.random.default_rng(0)
         return [
             batch.member(
-                self.template,
-                materials=[GelMaterial(phi0=0.1, c0=float(c), n=math.inf)],
-                temperature=float(t),
-            )
+                self.template, materials=[GelMaterial(phi0=0.1, c0=float(c), n=math.inf)]
+            ).with_schedule(float(t))
             for c, t in zip(rng.uniform(1e-3, 3e-3, count), rng.uniform(15, 25, count), strict=True)
         ]
 

@@ -19,7 +19,7 @@ def members():
     template = lattice.make_world(lattice.box((2, 2, 2), NEO), temperature=15.0)
     choices = [(1e-3, 15.0), (2e-3, 15.0), (1e-3, 20.0), (3e-3, 25.0)]
     worlds = [
-        batch.member(template, materials=[GelMaterial(phi0=0.1, c0=c, n=math.inf)], temperature=t)
+        batch.member(template, materials=[GelMaterial(phi0=0.1, c0=c, n=math.inf)]).with_schedule(t)
         for c, t in choices
     ]
     return template, worlds

@@ -8,7 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gelbots import engine, lattice, schedule
+from gelbots import engine, lattice
+from gelbots.stimuli import schedule
 from gelbots.equilibrium import free_swelling_roots
 from gelbots.errors import GelbotsInputError, SimulationError
 from gelbots.physics import stress

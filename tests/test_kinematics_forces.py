@@ -44,12 +44,17 @@ def _steady(world, g, x):
     return frc.steady_unfolded_fraction(lam, world.gels[g].fields, frc.elastic_model(world))
 
 
+def _uniform(gel, temperature):
+    """The environment of a gel at one temperature (°C)."""
+    return {"temperature": jnp.full(gel.shape, temperature)}
+
+
 @jax.jit
 def _forces(world, xs, temperature=T):
     """Analytic forces of every gel, steady p_U, uniform temperature."""
     model = frc.elastic_model(world)
     return tuple(
-        frc.gel_forces(x, gel, _steady(world, g, x), jnp.full(gel.shape, temperature), model)[0]
+        frc.gel_forces(x, gel, _steady(world, g, x), _uniform(gel, temperature), model)[0]
         for g, (gel, x) in enumerate(zip(world.gels, xs, strict=True))
     )
 
@@ -58,14 +63,14 @@ def _forces(world, xs, temperature=T):
 def _forces_autodiff(world, xs):
     model = frc.elastic_model(world)
     return tuple(
-        frc.gel_forces_autodiff(x, gel, _steady(world, g, x), jnp.full(gel.shape, T), model)
+        frc.gel_forces_autodiff(x, gel, _steady(world, g, x), _uniform(gel, T), model)
         for g, (gel, x) in enumerate(zip(world.gels, xs, strict=True))
     )
 
 
 def _energy_of_gel0(world, x, p_u):
     gel = world.gels[0]
-    return frc.gel_energy(x, gel, p_u, jnp.full(gel.shape, T), frc.elastic_model(world))
+    return frc.gel_energy(x, gel, p_u, _uniform(gel, T), frc.elastic_model(world))
 
 
 _energy_and_gradient = jax.jit(jax.value_and_grad(_energy_of_gel0, argnums=1))

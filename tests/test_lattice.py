@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from gelbots import lattice, schedule
+from gelbots import lattice
+from gelbots.stimuli import schedule
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.langevin import zeta
 from gelbots.physics.material import GelMaterial
@@ -154,7 +155,7 @@ def test_world_regions_and_constraints():
     assert world.region_names == ("L", "M")
     np.testing.assert_array_equal(np.asarray(world.region_index[0])[:, 0, 0], [0, 1])
     np.testing.assert_array_equal(world.region_index[1], 1)
-    np.testing.assert_array_equal(np.asarray(world.schedule.values), [[15.0, 30.0]])
+    np.testing.assert_array_equal(np.asarray(world.temperature.schedule.values), [[15.0, 30.0]])
     walled = world.frictionless_wall(0, "z-").clamp(1, "x+")
     fixed = np.asarray(walled.fixed[0])
     assert fixed[2, :, :, 0].all() and not fixed[2, :, :, 1].any() and not fixed[:2].any()

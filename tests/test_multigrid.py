@@ -26,16 +26,16 @@ def _perturbed(shape, material, stretch=1.1, noise=0.05, seed=0):
     x = np.asarray(gel.reference_positions) * stretch
     x = jnp.asarray(x + noise * rng.standard_normal(x.shape))
     zeros = jnp.zeros(gel.element_mask.shape)
-    return world, gel, x, zeros, jnp.full(gel.element_mask.shape, 15.0)
+    return world, gel, x, zeros, {"temperature": jnp.full(gel.element_mask.shape, 15.0)}
 
 
-def _hierarchy(world, gel, x, p_u, temperature, dt, fixed=None):
+def _hierarchy(world, gel, x, p_u, environment, dt, fixed=None):
     """A float64 hierarchy (the engine builds it in float32)."""
     model = frc.elastic_model(world)
-    coefficients = _coefficients(x, gel, p_u, temperature, model)
+    coefficients = _coefficients(x, gel, p_u, environment, model)
     volume = kin.element_kinematics(x).volume
     sums = kin.assemble_uniform(jnp.stack([volume, gel.fields.phi0 / volume]))
-    drag = engine.node_drag(gel, sums[0], sums[1]) / dt
+    drag = frc.node_drag(gel, sums[0], sums[1]) / dt
     fixed = np.zeros(x.shape, bool) if fixed is None else fixed
     free = jnp.asarray(~fixed & np.asarray(gel.node_mask)[None], jnp.float64)
     return _build(x, coefficients, drag, free, gel.node_element_count)
@@ -49,15 +49,15 @@ _element_matvec = jax.jit(multigrid._element_matvec)
 
 
 def test_element_hessian_equals_the_force_jacobian_without_the_prestress_term():
-    world, gel, x, p_u, temperature = _perturbed((3, 4, 5), FJC)
+    world, gel, x, p_u, environment = _perturbed((3, 4, 5), FJC)
     model = frc.elastic_model(world)
     w = jnp.asarray(np.random.default_rng(1).standard_normal(x.shape))
-    lin = multigrid.linearise(x, multigrid.element_coefficients(x, gel, p_u, temperature, model))
+    lin = multigrid.linearise(x, multigrid.element_coefficients(x, gel, p_u, environment, model))
     _, force_change = jax.jvp(
-        lambda y: -frc.gel_forces(y, gel, p_u, temperature, model)[0], (x,), (w,)
+        lambda y: -frc.gel_forces(y, gel, p_u, environment, model)[0], (x,), (w,)
     )
     # The prestress term eta' d2V w, eta' = -P_eff held fixed, from autodiff of the volume.
-    response = frc.element_response(kin.element_kinematics(x), gel, p_u, temperature, model)
+    response = frc.element_response(kin.element_kinematics(x), gel, p_u, environment, model)
 
     def prestress_energy(y):
         return jnp.sum(-response.pressure * kin.element_kinematics(y).volume)
@@ -70,8 +70,8 @@ def test_element_hessian_equals_the_force_jacobian_without_the_prestress_term():
 
 @pytest.mark.parametrize("shape", [(5, 7, 3), (1, 3, 2)])
 def test_coarse_operators_are_exactly_galerkin(shape):
-    world, gel, x, p_u, temperature = _perturbed(shape, NEO)
-    h = _hierarchy(world, gel, x, p_u, temperature, dt=10.0)
+    world, gel, x, p_u, environment = _perturbed(shape, NEO)
+    h = _hierarchy(world, gel, x, p_u, environment, dt=10.0)
     rng = np.random.default_rng(2)
     fine_nodes = x.shape[1:]
     operators = [lambda w: _fine_operator(h, w)]
@@ -125,9 +125,9 @@ def test_preconditioned_iterations_do_not_grow_with_the_gel_size():
     hot = free_swelling_stretch(NEO, 30.0)
     counts = {}
     for size in (4, 8, 16):
-        world, gel, x, p_u, temperature = _perturbed((size,) * 3, NEO, stretch=hot, noise=0.0)
+        world, gel, x, p_u, environment = _perturbed((size,) * 3, NEO, stretch=hot, noise=0.0)
         for dt in (10.0, 1e4):
-            h = _hierarchy(world, gel, x, p_u, temperature, dt)
+            h = _hierarchy(world, gel, x, p_u, environment, dt)
             b = jnp.asarray(np.random.default_rng(4).standard_normal(x.shape))
             counts[size, dt] = _pcg_iterations(h, b, 1e-6)
     for dt in (10.0, 1e4):
@@ -136,11 +136,11 @@ def test_preconditioned_iterations_do_not_grow_with_the_gel_size():
 
 
 def test_dirichlet_components_are_returned_unchanged_and_never_corrected():
-    world, gel, x, p_u, temperature = _perturbed((4, 3, 3), NEO)
+    world, gel, x, p_u, environment = _perturbed((4, 3, 3), NEO)
     fixed = np.zeros(x.shape, bool)
     fixed[:, 0] = True  # clamped face x = 0
     fixed[2, :, :, 0] = True  # wall z = 0
-    h = _hierarchy(world, gel, x, p_u, temperature, dt=5.0, fixed=fixed)
+    h = _hierarchy(world, gel, x, p_u, environment, dt=5.0, fixed=fixed)
     r = jnp.asarray(np.random.default_rng(5).standard_normal(x.shape))
     precondition = jax.jit(multigrid.precondition)
     out = np.asarray(precondition(h, r))
@@ -153,8 +153,8 @@ def test_dirichlet_components_are_returned_unchanged_and_never_corrected():
 
 
 def test_one_element_gel_is_solved_exactly():
-    world, gel, x, p_u, temperature = _perturbed((1, 1, 1), NEO)
-    h = _hierarchy(world, gel, x, p_u, temperature, dt=1.0)
+    world, gel, x, p_u, environment = _perturbed((1, 1, 1), NEO)
+    h = _hierarchy(world, gel, x, p_u, environment, dt=1.0)
     assert h.coarse == ()
     b = jnp.asarray(np.random.default_rng(6).standard_normal(x.shape))
     z = _v_cycle(h, b)

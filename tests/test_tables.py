@@ -76,13 +76,13 @@ def test_tabulated_forces_match_direct_forces_to_round_off():
     world = lattice.make_world(gel, temperature=20.0)
     rng = np.random.default_rng(3)
     x = jnp.asarray(np.asarray(gel.reference_positions) * 1.6 + rng.normal(0, 0.05, (3, 4, 4, 5)))
-    temperature = jnp.full(gel.shape, 20.0)
+    environment = {"temperature": jnp.full(gel.shape, 20.0)}
     results = []
     for use_tables in (True, False):
         model = frc.elastic_model(world, use_tables=use_tables)
         lam_bar = kinematics.mean_stretch(kinematics.first_invariant(x))
         p_u = frc.steady_unfolded_fraction(lam_bar, gel.fields, model)
-        forces, response = frc.gel_forces(x, gel, p_u, temperature, model)
+        forces, response = frc.gel_forces(x, gel, p_u, environment, model)
         results.append((np.asarray(p_u), np.asarray(forces), np.asarray(response.stiffness)))
     (p_t, f_t, s_t), (p_d, f_d, s_d) = results
     assert 0.0 < p_d.min() and p_d.max() < 1.0  # inside the unfolding transition

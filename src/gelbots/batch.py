@@ -1,7 +1,8 @@
 """Many gels or bots of one shape at once: ``jax.vmap`` over worlds (docs/model.md §4.8 per member).
 
 Members of a batch are :class:`~gelbots.lattice.World` objects that differ only in array
-values: element material fields, temperature schedules (same number of switching times),
+values: element material fields, stimulus values (temperature schedules with the same number of
+switching times, the same kinds of spatial profiles),
 clamped / wall components, reference positions. Everything static must be the same: grid
 shapes, region names, the strand model flags of :func:`gelbots.forces.elastic_model` (e.g.
 all members with loops or none) and the hook objects (``node_velocity``, ``project``,
@@ -43,8 +44,9 @@ from gelbots.physics.material import GelMaterial
 DEFAULT_NUMERICS = engine.Numerics()
 
 
-def member(template: World, materials: Sequence | None = None, temperature=None) -> World:
-    """A batch member: the template with other materials and / or another temperature.
+def member(template: World, materials: Sequence | None = None) -> World:
+    """A batch member: the template with other materials (other stimuli: the template's
+    ``with_schedule`` / ``with_stimulus``, whose values batch as well).
 
     Parameters
     ----------
@@ -53,8 +55,6 @@ def member(template: World, materials: Sequence | None = None, temperature=None)
     materials : sequence, optional
         Per gel, a sequence with one GelMaterial per local region of that gel (in the order
         of ``gel.region_names``), or one GelMaterial for all its regions. Default: unchanged.
-    temperature : float or TemperatureSchedule, optional
-        Constant temperature (°C) or schedule (see :func:`gelbots.lattice.make_world`).
 
     Returns
     -------
@@ -79,8 +79,6 @@ def member(template: World, materials: Sequence | None = None, temperature=None)
             fields = lattice.element_fields(np.asarray(gel.region_id), chosen)
             gels.append(replace(gel, fields=fields, materials=chosen))
         world = replace(world, gels=tuple(gels))
-    if temperature is not None:
-        world = world.with_schedule(temperature)
     return world
 
 
@@ -198,7 +196,7 @@ def _initial_state(world: World, config, template_state: engine.State, positions
     if world.project is not None:
         positions = tuple(world.project(positions))
     evaluation = engine.evaluate(
-        world, config, positions, template_state.p_u, 0.0, template_state.t, mode="steady"
+        world, config, positions, template_state, 0.0, template_state.t, mode="steady"
     )
     return replace(
         template_state,

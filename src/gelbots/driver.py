@@ -26,7 +26,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from gelbots import engine, schedule
+from gelbots import engine
+from gelbots.stimuli import schedule
 from gelbots.engine import Numerics, State
 from gelbots.errors import GelbotsInputError
 from gelbots.lattice import World

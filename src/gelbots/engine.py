@@ -9,7 +9,7 @@ elements containing a. Forward Euler advances r (docs/model.md §4.6); the per-s
 of docs/model.md §4.8:
 
 1. trial positions r + dt v (v cached from the last accepted state), then the ``project`` hook;
-2. element kinematics, temperature from the schedule at t + dt, p_U (steady, or the exact
+2. element kinematics, the stimulus fields at t + dt (:mod:`gelbots.stimuli`), p_U (steady, or the exact
    kinetic update at frozen lam_bar, docs/model.md §6.2), forces (:mod:`gelbots.forces`) plus
    -grad of the ``extra_energy`` hook;
 3. node drag, velocities (the ``node_velocity`` hook or F/drag), constraints (fixed velocity
@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 
@@ -43,6 +43,7 @@ from gelbots import forces as frc
 from gelbots import kinematics as kin
 from gelbots.errors import GelbotsInputError, SimulationError
 from gelbots.lattice import World
+from gelbots.stimuli import base as stimulus_base
 
 P_U_MODES = ("steady", "kinetic")
 FORCE_PATHS = ("analytic", "autodiff")
@@ -197,6 +198,9 @@ class State:
         Node velocities at ``positions`` and ``t`` (Delta0/tau0): the next Euler increment.
     p_u : tuple of arrays (Nx, Ny, Nz)
         Unfolded fraction of the looped strands (0 without loops).
+    stimulus_state : dict of str to tuple of arrays (Nx, Ny, Nz)
+        Per-element state of every stimulus that has one (:mod:`gelbots.stimuli.base`), by
+        stimulus name, one array per gel ({} when none has).
     dt_stable : scalar
         Stability estimate of docs/model.md §4.6 at ``positions`` (tau0).
     steps, rejections, streak : int scalars
@@ -212,6 +216,7 @@ class State:
     positions: tuple
     velocities: tuple
     p_u: tuple
+    stimulus_state: dict
     dt_stable: jax.Array
     steps: jax.Array
     rejections: jax.Array
@@ -257,38 +262,11 @@ class StepFailure(SimulationError):
 class _Evaluation:
     velocities: tuple
     p_u: tuple
+    stimulus_state: dict
     dt_stable: jax.Array
     code: jax.Array
     fail_gel: jax.Array
     fail_element: jax.Array
-
-
-def mobility(phi, mobility0=1.0):
-    """Lambda(phi) = Lambda0 (1 - phi) phi^(-3/2) (docs/model.md eq. 2.1/4.3), same shape as phi."""
-    return mobility0 * (1.0 - phi) / (phi * jnp.sqrt(phi))
-
-
-def node_drag(gel, volume_sum, phi_sum, mobility0=1.0):
-    """Node drag Vbar_a / Lambda(phi_bar_a) (docs/model.md §4.5), 1 at inactive nodes.
-
-    Parameters
-    ----------
-    gel : Gel
-    volume_sum, phi_sum : array, shape (Nx+1, Ny+1, Nz+1)
-        Sums over the active elements of each node of V and phi
-        (:func:`gelbots.kinematics.assemble_uniform`); Vbar_a = volume_sum / 8 and phi_bar_a
-        is the mean phi.
-    mobility0 : float
-        Lambda0 of :func:`mobility`.
-
-    Returns
-    -------
-    array, shape (Nx+1, Ny+1, Nz+1)
-        In (kT/v0) Delta0 tau0 per Delta0^2 (force per velocity).
-    """
-    count = jnp.maximum(gel.node_element_count, 1.0)
-    phi_bar = jnp.where(gel.node_mask, phi_sum / count, 0.5)
-    return jnp.where(gel.node_mask, volume_sum / 8.0 / mobility(phi_bar, mobility0), 1.0)
 
 
 def _unfolded_fraction(kinematics, gel, p_previous, dt, mode, numerics, model):
@@ -346,21 +324,36 @@ def _first_bad_element(element_code):
     return code.astype(jnp.int32), jnp.where(bad, first // _CODE_BASE, 0).astype(jnp.int32)
 
 
-def _stiffness_sum(response, gel, temperature):
+def _stiffness_sum(response, gel, environment):
     """k per element for the stability estimate (docs/model.md §4.6)."""
-    dpdphi = frc.pressure_derivative(response, gel, temperature)
+    dpdphi = frc.pressure_derivative(response, gel, environment)
     k = (2.0 / 3.0) * response.stiffness + jnp.abs(response.pressure)
     return jnp.where(gel.element_mask, k + response.phi * jnp.abs(dpdphi), 0.0)
 
 
-def _element_stage(world: World, numerics, mode, g, positions, p_previous, dt, t, model):
-    """Step 1 of docs/model.md §4.8 for gel g: p_U, failure codes, and what the node stage needs."""
+def element_site(world: World, g: int, positions) -> stimulus_base.ElementSite:
+    """Where the elements of gel ``g`` are at ``positions`` (active nodes), for the stimuli."""
+    centroids = jax.lax.stop_gradient(kin.element_centroids(positions))
+    return stimulus_base.ElementSite(world.region_index[g], centroids, g)
+
+
+def gel_states(stimulus_state, g: int) -> dict:
+    """The stimulus states of gel ``g`` (name -> array) from a state's per-gel tuples."""
+    return {name: per_gel[g] for name, per_gel in stimulus_state.items()}
+
+
+def _element_stage(world: World, numerics, mode, g, positions, previous, dt, t, model):
+    """Step 1 of docs/model.md §4.8 for gel g: stimulus states and environment, p_U, failure
+    codes, and what the node stage needs."""
     gel = world.gels[g]
+    p_previous, states_previous = previous
     x = frc.active_positions(positions, gel)
-    temperature = world.schedule.element_temperatures(t, world.region_index[g])
+    site = element_site(world, g, x)
+    states = stimulus_base.advance_states(world.stimuli, states_previous, t, dt, site)
+    environment = stimulus_base.gel_environment(world.stimuli, t, site, states)
     kinematics = kin.element_kinematics(x)
     p = _unfolded_fraction(kinematics, gel, p_previous, dt, mode, numerics, model)
-    response = frc.element_response(kinematics, gel, p, temperature, model)
+    response = frc.element_response(kinematics, gel, p, environment, model)
     mask = gel.element_mask
     nodal = {
         "positions": x,
@@ -371,13 +364,13 @@ def _element_stage(world: World, numerics, mode, g, positions, p_previous, dt, t
             [
                 jnp.where(mask, response.volume, 0.0),
                 jnp.where(mask, response.phi, 0.0),
-                _stiffness_sum(response, gel, temperature),
+                _stiffness_sum(response, gel, environment),
             ]
         ),
         "p_u": p,
-        "temperature": temperature,
+        "environment": environment,
     }
-    return nodal, p, _element_codes(kinematics, response, gel)
+    return nodal, (p, states), _element_codes(kinematics, response, gel)
 
 
 def _node_stage(world: World, numerics, model, nodal, positions, t):
@@ -393,7 +386,7 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
             forces.append(kin.assemble_corners(corners))
         else:
             forces.append(
-                frc.gel_forces_autodiff(n["positions"], gel, n["p_u"], n["temperature"], model)
+                frc.gel_forces_autodiff(n["positions"], gel, n["p_u"], n["environment"], model)
             )
     if world.extra_energy is not None:
         extra = jax.grad(world.extra_energy)(tuple(positions))
@@ -401,7 +394,7 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
     drags, active, stable = [], [], []
     for gel, n in zip(world.gels, nodal, strict=True):
         data = kin.assemble_uniform(n["node_data"])
-        drag = node_drag(gel, data[0], data[1], numerics.mobility)
+        drag = frc.node_drag(gel, data[0], data[1], numerics.mobility)
         drags.append(drag)
         active.append(gel.node_mask)
         node_dt = jnp.where(gel.node_mask & (data[2] > 0.0), drag / data[2], jnp.inf)
@@ -420,8 +413,9 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
     return velocities, jnp.min(jnp.stack(stable)), node_bad
 
 
-def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previous, dt, t):
-    """Velocities, p_U, stability estimate and guards at the given positions and time.
+def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, previous, dt, t):
+    """Velocities, p_U, stimulus states, stability estimate and guards at the given positions
+    and time; ``previous`` = (p_U, stimulus states) at the start of the step.
 
     The node stage runs only when every element passed its guards: a trial with a bad
     element is rejected whatever its velocities (they are then zero and dt_stable inf), and
@@ -430,8 +424,19 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previ
     is reported.
     """
     model = frc.elastic_model(world)
+    p_previous, stimulus_previous = previous
     stages = [
-        _element_stage(world, numerics, mode, g, positions[g], p_previous[g], dt, t, model)
+        _element_stage(
+            world,
+            numerics,
+            mode,
+            g,
+            positions[g],
+            (p_previous[g], gel_states(stimulus_previous, g)),
+            dt,
+            t,
+            model,
+        )
         for g in range(len(world.gels))
     ]
     nodal = tuple(s[0] for s in stages)
@@ -456,7 +461,8 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, p_previ
         fail_element = jnp.where(bad, e, fail_element)
     return _Evaluation(
         velocities,
-        tuple(s[1] for s in stages),
+        tuple(s[1][0] for s in stages),
+        {name: tuple(s[1][1][name] for s in stages) for name in stimulus_previous},
         stable,
         code,
         fail_gel.astype(jnp.int32),
@@ -475,7 +481,7 @@ def traced_numerics(numerics):
     return _step_config(numerics)
 
 
-def evaluate(world: World, numerics, positions, p_previous, dt, t, mode: str | None = None):
+def evaluate(world: World, numerics, positions, start: State, dt, t, mode: str | None = None):
     """Steps 2-4 of docs/model.md §4.8 at given positions and time (jit-friendly; for other
     integrators, :mod:`gelbots.implicit`, and batched runs, :mod:`gelbots.batch`).
 
@@ -485,12 +491,13 @@ def evaluate(world: World, numerics, positions, p_previous, dt, t, mode: str | N
     numerics : Numerics or its traced form (:func:`traced_numerics`)
     positions : tuple of arrays (3, Nx+1, Ny+1, Nz+1)
         Node positions per gel, Delta0 (the ``project`` hook is not applied).
-    p_previous : tuple of arrays (Nx, Ny, Nz)
-        Unfolded fraction at the start of the step (kinetic mode).
+    start : State
+        The state at the start of the step: its unfolded fraction (kinetic mode) and stimulus
+        states are advanced over ``dt``.
     dt : scalar
-        Step that leads to ``positions``, tau0 (kinetic p_U update).
+        Step that leads to ``positions``, tau0 (kinetic p_U and stimulus-state updates).
     t : scalar
-        Time of ``positions``, tau0 (temperatures).
+        Time of ``positions``, tau0 (stimulus fields).
     mode : {"steady", "kinetic"} or None
         p_U mode (default: that of ``numerics``).
 
@@ -498,12 +505,14 @@ def evaluate(world: World, numerics, positions, p_previous, dt, t, mode: str | N
     -------
     evaluation
         With ``velocities`` (tuple of (3, Nx+1, Ny+1, Nz+1), Delta0/tau0, constraints and
-        hooks applied), ``p_u`` (tuple of (Nx, Ny, Nz)), ``dt_stable`` (tau0), ``code``
+        hooks applied), ``p_u`` (tuple of (Nx, Ny, Nz)), ``stimulus_state`` (name -> tuple
+        of (Nx, Ny, Nz)), ``dt_stable`` (tau0), ``code``
         (failure code, 0 = fine; :data:`REASONS`), ``fail_gel``, ``fail_element``.
     """
     config = _step_config(numerics)
     mode = config.p_u_mode if mode is None else mode
-    return _evaluate(world, config, mode, positions, p_previous, dt, t)
+    previous = (start.p_u, start.stimulus_state)
+    return _evaluate(world, config, mode, positions, previous, dt, t)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -516,8 +525,10 @@ def init_state(
     positions: Sequence | None = None,
     p_u: Sequence | None = None,
     t0: float = 0.0,
+    stimulus_state: Mapping | None = None,
 ) -> State:
-    """Initial state: positions (default: the reference), cached velocities and p_U.
+    """Initial state: positions (default: the reference), cached velocities, p_U and the
+    stimulus states.
 
     Parameters
     ----------
@@ -531,6 +542,9 @@ def init_state(
         initial positions). Ignored in steady mode.
     t0 : float
         Initial time in tau0.
+    stimulus_state : mapping of str to sequence of arrays (Nx, Ny, Nz), optional
+        Per-element state of the stimuli that have one (default: their initial states at
+        ``positions``, :meth:`gelbots.stimuli.base.Stimulus.initial_state`).
 
     Returns
     -------
@@ -539,7 +553,7 @@ def init_state(
     Raises
     ------
     GelbotsInputError
-        On positions or p_U of the wrong shape.
+        On positions, p_U or stimulus states of the wrong shape.
     StepFailure
         If the initial configuration already violates a guard (e.g. an inverted element).
     """
@@ -553,6 +567,14 @@ def init_state(
     else:
         p_u = tuple(jnp.asarray(p, dtype=jnp.float64) for p in p_u)
         _check_shapes("p_u", p_u, [g.shape for g in gels])
+    if stimulus_state is None:
+        stimulus_state = initial_stimulus_state(world, positions)
+    stimulus_state = {
+        name: tuple(jnp.asarray(a, dtype=jnp.float64) for a in per_gel)
+        for name, per_gel in stimulus_state.items()
+    }
+    for name, per_gel in stimulus_state.items():
+        _check_shapes(f"stimulus_state[{name!r}]", per_gel, [g.shape for g in gels])
     t0 = jnp.asarray(float(t0), dtype=jnp.float64)
     # A zero-length step through the compiled chunk evaluates the initial state (velocities,
     # p_U, stability estimate, guards) without compiling a second program.
@@ -562,6 +584,7 @@ def init_state(
         positions=positions,
         velocities=tuple(jnp.zeros_like(x) for x in positions),
         p_u=p_u,
+        stimulus_state=stimulus_state,
         dt_stable=jnp.asarray(jnp.inf, dtype=jnp.float64),
         steps=jnp.asarray(0, dtype=jnp.int64),
         rejections=jnp.asarray(0, dtype=jnp.int64),
@@ -581,6 +604,23 @@ def init_state(
         steps=blank.steps,
         streak=blank.streak,
     )
+
+
+def initial_stimulus_state(world: World, positions) -> dict:
+    """Initial per-element state of every stimulus that has one, at ``positions``.
+
+    Returns
+    -------
+    dict of str to tuple of arrays (Nx, Ny, Nz)
+        By stimulus name, one array per gel ({} when no stimulus has a state).
+    """
+    per_gel = [
+        stimulus_base.initial_states(
+            world.stimuli, element_site(world, g, frc.active_positions(x, gel))
+        )
+        for g, (gel, x) in enumerate(zip(world.gels, positions, strict=True))
+    ]
+    return {name: tuple(states[name] for states in per_gel) for name in per_gel[0]}
 
 
 @jax.jit
@@ -633,7 +673,8 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
     trial = tuple(x + dt_try * v for x, v in zip(state.positions, state.velocities, strict=True))
     if world.project is not None:
         trial = tuple(world.project(trial))
-    evaluation = _evaluate(world, numerics, numerics.p_u_mode, trial, state.p_u, dt_try, t_try)
+    previous = (state.p_u, state.stimulus_state)
+    evaluation = _evaluate(world, numerics, numerics.p_u_mode, trial, previous, dt_try, t_try)
     ok = evaluation.code == OK
     reject = active & ~ok
     streak = state.streak + 1
@@ -648,6 +689,7 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
         positions=trial,
         velocities=evaluation.velocities,
         p_u=evaluation.p_u,
+        stimulus_state=evaluation.stimulus_state,
         dt_stable=evaluation.dt_stable,
         steps=state.steps + 1,
         rejections=state.rejections,
@@ -663,6 +705,7 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
         positions=state.positions,
         velocities=state.velocities,
         p_u=state.p_u,
+        stimulus_state=state.stimulus_state,
         dt_stable=state.dt_stable,
         steps=state.steps,
         rejections=state.rejections + 1,
@@ -674,7 +717,7 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
     )
     accept = active & ~reject
     # big arrays: one select each (accepted trial or old state); scalars: rejected/accepted/old
-    arrays = ("positions", "velocities", "p_u")
+    arrays = ("positions", "velocities", "p_u", "stimulus_state")
     new = {
         name: jax.tree_util.tree_map(
             partial(jnp.where, accept), getattr(accepted, name), getattr(state, name)
@@ -745,21 +788,43 @@ def _resolve_integrator(numerics: Numerics, state: State, scale: float) -> Numer
 # Diagnostics
 
 
-def element_temperatures(world: World, t) -> tuple:
-    """Temperature (°C) of every element of every gel at time ``t``: tuple of (Nx, Ny, Nz)."""
-    return tuple(world.schedule.element_temperatures(t, index) for index in world.region_index)
-
-
-def total_free_energy(world: World, positions, p_u, t):
-    """Free energy of the world, sum of U_m (docs/model.md §4.3) plus the ``extra_energy`` hook.
+def environment(world: World, positions, t, stimulus_state) -> tuple:
+    """The stimulus fields of every element of every gel (:mod:`gelbots.stimuli.base`).
 
     Parameters
     ----------
     world : World
     positions : tuple of arrays (3, Nx+1, Ny+1, Nz+1)
-    p_u : tuple of arrays (Nx, Ny, Nz)
+        Node positions, Delta0 (where position-dependent fields are evaluated).
     t : scalar
-        Time in tau0 (sets the temperatures).
+        Time in tau0.
+    stimulus_state : dict of str to tuple of arrays
+        :attr:`State.stimulus_state`.
+
+    Returns
+    -------
+    tuple of dict
+        Per gel, field name -> array (Nx, Ny, Nz) (e.g. ``"temperature"`` in °C).
+    """
+    return tuple(
+        stimulus_base.gel_environment(
+            world.stimuli,
+            t,
+            element_site(world, g, frc.active_positions(x, gel)),
+            gel_states(stimulus_state, g),
+        )
+        for g, (gel, x) in enumerate(zip(world.gels, positions, strict=True))
+    )
+
+
+def total_free_energy(world: World, state: State):
+    """Free energy of the world, sum of U_m (docs/model.md §4.3) plus the ``extra_energy`` hook.
+
+    Parameters
+    ----------
+    world : World
+    state : State
+        Its positions, p_U, time and stimulus states (the stimulus fields) are used.
 
     Returns
     -------
@@ -767,17 +832,17 @@ def total_free_energy(world: World, positions, p_u, t):
         In (kT/v0) Delta0^3.
     """
     model = frc.elastic_model(world)
-    temperatures = element_temperatures(world, t)
+    fields = environment(world, state.positions, state.t, state.stimulus_state)
     total = sum(
-        frc.gel_energy(x, gel, p, temp, model)
-        for x, gel, p, temp in zip(positions, world.gels, p_u, temperatures, strict=True)
+        frc.gel_energy(x, gel, p, env, model)
+        for x, gel, p, env in zip(state.positions, world.gels, state.p_u, fields, strict=True)
     )
     if world.extra_energy is not None:
-        total = total + world.extra_energy(tuple(positions))
+        total = total + world.extra_energy(tuple(state.positions))
     return total
 
 
-def _gel_observables(gel, x, v, p, temperature):
+def _gel_observables(gel, x, v, p, fields):
     kinematics = kin.element_kinematics(x)
     mask = gel.element_mask
     volume = jnp.where(mask, kinematics.volume, 0.0)
@@ -795,17 +860,17 @@ def _gel_observables(gel, x, v, p, temperature):
         "phi": phi,
         "p_u": jnp.where(mask, p, 0.0),
         "lam_bar": lam_bar,
-        "temperature": temperature,
+        **fields,
     }
 
 
 @jax.jit
 def _observe(world: World, state: State):
-    temperatures = element_temperatures(world, state.t)
+    fields = environment(world, state.positions, state.t, state.stimulus_state)
     gels = tuple(
-        _gel_observables(gel, x, v, p, temp)
-        for gel, x, v, p, temp in zip(
-            world.gels, state.positions, state.velocities, state.p_u, temperatures, strict=True
+        _gel_observables(gel, x, v, p, env)
+        for gel, x, v, p, env in zip(
+            world.gels, state.positions, state.velocities, state.p_u, fields, strict=True
         )
     )
     aux = {}
@@ -813,7 +878,7 @@ def _observe(world: World, state: State):
         model = frc.elastic_model(world)
         forces, drags = [], []
         for g, gel in enumerate(world.gels):
-            f = frc.gel_forces(state.positions[g], gel, state.p_u[g], temperatures[g], model)
+            f = frc.gel_forces(state.positions[g], gel, state.p_u[g], fields[g], model)
             forces.append(f[0])
             response = f[1]
             data = kin.assemble_uniform(
@@ -824,7 +889,7 @@ def _observe(world: World, state: State):
                     ]
                 )
             )
-            drags.append(node_drag(gel, data[0], data[1]))
+            drags.append(frc.node_drag(gel, data[0], data[1]))
         if world.extra_energy is not None:
             extra = jax.grad(world.extra_energy)(tuple(state.positions))
             forces = [f - e for f, e in zip(forces, extra, strict=True)]
@@ -838,7 +903,7 @@ def _observe(world: World, state: State):
     return {
         "t": state.t,
         "dt": state.dt,
-        "energy": total_free_energy(world, state.positions, state.p_u, state.t),
+        "energy": total_free_energy(world, state),
         "max_speed": jnp.max(jnp.stack([g["max_speed"] for g in gels])),
         "gels": gels,
         "aux": aux,
@@ -854,8 +919,9 @@ def observe(world: World, state: State) -> dict:
         ``t``, ``dt`` (tau0); ``energy`` (total free energy, (kT/v0) Delta0^3); ``max_speed``
         (largest node speed, Delta0/tau0); ``gels``: one dict per gel with ``centroid`` (3,)
         (polymer-mass centroid), ``mean_stretch`` (mean of V^1/3 over active elements),
-        ``max_speed``, and per-element (Nx, Ny, Nz) ``volume``, ``phi``, ``p_u``, ``lam_bar``,
-        ``temperature`` (°C; inactive elements hold 0 except the temperature); ``aux``: the
+        ``max_speed``, and per-element (Nx, Ny, Nz) ``volume``, ``phi``, ``p_u``, ``lam_bar``
+        (inactive elements hold 0) and every stimulus field by name (e.g. ``temperature`` in
+        °C, given in inactive elements too); ``aux``: the
         ``node_velocity`` hook's aux dict at this state ({} without a hook).
     """
     return jax.device_get(_observe(world, state))
@@ -1038,9 +1104,9 @@ __all__ = [
     "StepFailure",
     "evaluate",
     "init_state",
+    "environment",
+    "initial_stimulus_state",
     "max_node_speed",
-    "mobility",
-    "node_drag",
     "observe",
     "run_chunk",
     "run_until_rest",

@@ -44,9 +44,10 @@ from gelbots import kinematics as kin
 from gelbots import tables
 from gelbots.physics.chains import unfolded_fraction_steady, unfolded_fraction_update
 from gelbots.physics.flory_huggins import (
-    mixing_free_energy,
-    osmotic_pressure,
-    osmotic_pressure_derivative,
+    chi_zero,
+    mixing_free_energy_chi,
+    osmotic_pressure_chi,
+    osmotic_pressure_derivative_chi,
 )
 from gelbots.physics.langevin import fjc_strand_free_energy, zeta
 
@@ -400,7 +401,7 @@ def _safe(kinematics, mask):
     return jnp.where(mask, kinematics.volume, 1.0), jnp.where(mask, kinematics.i1, 3.0)
 
 
-def element_energy(kinematics, gel, p_u, temperature, model: ElasticModel):
+def element_energy(kinematics, gel, p_u, environment, model: ElasticModel):
     """Free energy U_m of every element (docs/model.md §4.3), (kT/v0) Delta0^3; 0 when inactive.
 
     Parameters
@@ -410,8 +411,9 @@ def element_energy(kinematics, gel, p_u, temperature, model: ElasticModel):
     gel : Gel
     p_u : array, shape (Nx, Ny, Nz)
         Unfolded fraction; its gradient is stopped (report eq. 11).
-    temperature : array, shape (Nx, Ny, Nz)
-        Element temperature in °C.
+    environment : mapping of str to array (Nx, Ny, Nz)
+        The stimulus fields of the elements (:mod:`gelbots.stimuli`), read by the physics by
+        name (chi0 of report eq. 8 from ``"temperature"``, °C).
     model : ElasticModel
 
     Returns
@@ -427,19 +429,21 @@ def element_energy(kinematics, gel, p_u, temperature, model: ElasticModel):
     energy = (
         strand_energy_density(i1, fields, p_u, model)
         - 0.5 * fields.c0 * zeta0 * jnp.log(volume)
-        + volume * mixing_free_energy(phi, temperature, fields.chi1)
+        + volume * mixing_free_energy_chi(phi, chi_zero(environment), fields.chi1)
     )  # docs/model.md §4.3
     return jnp.where(mask, energy, 0.0)
 
 
-def gel_energy(positions, gel, p_u, temperature, model: ElasticModel):
+def gel_energy(positions, gel, p_u, environment, model: ElasticModel):
     """Total free energy of one gel, (kT/v0) Delta0^3.
 
     Parameters
     ----------
     positions : array, shape (3, Nx+1, Ny+1, Nz+1)
     gel : Gel
-    p_u, temperature : array, shape (Nx, Ny, Nz)
+    p_u : array, shape (Nx, Ny, Nz)
+    environment : mapping of str to array (Nx, Ny, Nz)
+        Stimulus fields (see :func:`element_energy`).
     model : ElasticModel
 
     Returns
@@ -447,7 +451,7 @@ def gel_energy(positions, gel, p_u, temperature, model: ElasticModel):
     scalar
     """
     kinematics = kin.element_kinematics(active_positions(positions, gel))
-    return jnp.sum(element_energy(kinematics, gel, p_u, temperature, model))
+    return jnp.sum(element_energy(kinematics, gel, p_u, environment, model))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -486,14 +490,16 @@ class ElementResponse:
     extension: jax.Array
 
 
-def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> ElementResponse:
+def element_response(kinematics, gel, p_u, environment, model: ElasticModel) -> ElementResponse:
     """Stiffness, pressure and state of every element (docs/model.md §4.4, §6.9).
 
     Parameters
     ----------
     kinematics : ElementKinematics
     gel : Gel
-    p_u, temperature : array, shape (Nx, Ny, Nz)
+    p_u : array, shape (Nx, Ny, Nz)
+    environment : mapping of str to array (Nx, Ny, Nz)
+        Stimulus fields (see :func:`element_energy`).
     model : ElasticModel
 
     Returns
@@ -507,7 +513,7 @@ def element_response(kinematics, gel, p_u, temperature, model: ElasticModel) -> 
     stiffness = strand_stiffness(i1, fields, p_u, model)
     zeta0 = reference_zeta(lam_bar, fields, p_u, model)
     phi = kin.polymer_fraction(fields.phi0, volume)
-    pressure = osmotic_pressure(phi, temperature, fields.chi1) + 0.5 * fields.c0 * zeta0 * (
+    pressure = osmotic_pressure_chi(phi, chi_zero(environment), fields.chi1) + 0.5 * fields.c0 * zeta0 * (
         phi / fields.phi0
     )  # P_eff, docs/model.md eq. (4.2)
     return ElementResponse(
@@ -560,14 +566,16 @@ def corner_forces(positions, cofactors, stiffness, pressure) -> dict:
     return forces
 
 
-def gel_forces(positions, gel, p_u, temperature, model: ElasticModel):
+def gel_forces(positions, gel, p_u, environment, model: ElasticModel):
     """Node forces of one gel, hand-written (docs/model.md eqs. 4.1-4.2), and element response.
 
     Parameters
     ----------
     positions : array, shape (3, Nx+1, Ny+1, Nz+1)
     gel : Gel
-    p_u, temperature : array, shape (Nx, Ny, Nz)
+    p_u : array, shape (Nx, Ny, Nz)
+    environment : mapping of str to array (Nx, Ny, Nz)
+        Stimulus fields (see :func:`element_energy`).
     model : ElasticModel
 
     Returns
@@ -578,21 +586,23 @@ def gel_forces(positions, gel, p_u, temperature, model: ElasticModel):
     """
     x = active_positions(positions, gel)
     kinematics = kin.element_kinematics(x)
-    response = element_response(kinematics, gel, p_u, temperature, model)
+    response = element_response(kinematics, gel, p_u, environment, model)
     corners = corner_forces(x, kinematics.cofactors, response.stiffness, response.pressure)
     return kin.assemble_corners(corners), response
 
 
-def gel_forces_autodiff(positions, gel, p_u, temperature, model: ElasticModel):
+def gel_forces_autodiff(positions, gel, p_u, environment, model: ElasticModel):
     """Node forces of one gel as -jax.grad of its energy (p_U frozen); reference path.
 
     Parameters and units as :func:`gel_forces`; returns only the forces.
     """
-    return -jax.grad(gel_energy)(positions, gel, p_u, temperature, model)
+    return -jax.grad(gel_energy)(positions, gel, p_u, environment, model)
 
 
-def pressure_derivative(response: ElementResponse, gel, temperature):
+def pressure_derivative(response: ElementResponse, gel, environment):
     """dP_eff/dphi = dpi_FH/dphi + c0 zeta0_eff/(2 phi0) per element (docs/model.md §4.6).
+
+    ``environment``: the elements' stimulus fields (see :func:`element_energy`).
 
     Returns
     -------
@@ -601,6 +611,38 @@ def pressure_derivative(response: ElementResponse, gel, temperature):
     """
     fields = gel.fields
     return (
-        osmotic_pressure_derivative(response.phi, temperature, fields.chi1)
+        osmotic_pressure_derivative_chi(response.phi, chi_zero(environment), fields.chi1)
         + 0.5 * fields.c0 * response.zeta0 / fields.phi0
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# Polymer-solvent drag
+
+
+def mobility(phi, mobility0=1.0):
+    """Lambda(phi) = Lambda0 (1 - phi) phi^(-3/2) (docs/model.md eq. 2.1/4.3), same shape as phi."""
+    return mobility0 * (1.0 - phi) / (phi * jnp.sqrt(phi))
+
+
+def node_drag(gel, volume_sum, phi_sum, mobility0=1.0):
+    """Node drag Vbar_a / Lambda(phi_bar_a) (docs/model.md §4.5), 1 at inactive nodes.
+
+    Parameters
+    ----------
+    gel : Gel
+    volume_sum, phi_sum : array, shape (Nx+1, Ny+1, Nz+1)
+        Sums over the active elements of each node of V and phi
+        (:func:`gelbots.kinematics.assemble_uniform`); Vbar_a = volume_sum / 8 and phi_bar_a
+        is the mean phi.
+    mobility0 : float
+        Lambda0 of :func:`mobility`.
+
+    Returns
+    -------
+    array, shape (Nx+1, Ny+1, Nz+1)
+        In (kT/v0) Delta0 tau0 per Delta0^2 (force per velocity).
+    """
+    count = jnp.maximum(gel.node_element_count, 1.0)
+    phi_bar = jnp.where(gel.node_mask, phi_sum / count, 0.5)
+    return jnp.where(gel.node_mask, volume_sum / 8.0 / mobility(phi_bar, mobility0), 1.0)

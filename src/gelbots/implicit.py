@@ -50,7 +50,7 @@ released rule and friction law to the forces at the iterate, so the residual is 
 new positions into the gap, and the accepted state is evaluated with the live hook. A contact
 change between steps changes v, which the error estimate sees and resolves by a smaller step.
 
-p_U and temperatures are taken at t_n + dt (steady p_U at r; kinetic p_U by the exact update
+p_U, stimulus states and fields are taken at t_n + dt (steady p_U at r; kinetic p_U by the exact update
 at the lam_bar of r), consistent with backward Euler. The guards of docs/model.md §4.6 apply to the
 new state as in the explicit step (:mod:`gelbots.engine`).
 
@@ -270,7 +270,7 @@ def _residual_function(world: World, config, state: engine.State, dt, t_new):
     frozen = _frozen_contact(world, state.positions)
 
     def residual(positions):
-        velocities = engine.evaluate(frozen, config, positions, state.p_u, dt, t_new).velocities
+        velocities = engine.evaluate(frozen, config, positions, state, dt, t_new).velocities
         return jax.tree_util.tree_map(
             lambda x, x0, v: x - x0 - dt * v, positions, state.positions, velocities
         )
@@ -346,14 +346,16 @@ def _line_search(residual, positions, delta, norm0, options: _Solver):
 
 
 def _multigrid_preconditioner(world: World, config, state: engine.State, guess, dt, t_new):
-    """Per-gel multigrid V-cycles at ``guess`` (p_U of the step start, temperatures at t_new)."""
+    """Per-gel multigrid V-cycles at ``guess`` (p_U and stimulus states of the step start,
+    stimulus fields at t_new)."""
     model = frc.elastic_model(world)
+    fields = engine.environment(world, guess, t_new, state.stimulus_state)
     hierarchies = tuple(
         multigrid.gel_hierarchy(
             guess[g],
             gel,
             state.p_u[g],
-            world.schedule.element_temperatures(t_new, world.region_index[g]),
+            fields[g],
             model,
             world.fixed[g],
             dt,
@@ -497,7 +499,7 @@ def step(
     positions = _hold_stopped_components(state.positions, positions, g)
     if world.project is not None:
         positions = tuple(world.project(positions))
-    evaluation = engine.evaluate(world, config, positions, state.p_u, dt, t_new)
+    evaluation = engine.evaluate(world, config, positions, state, dt, t_new)
 
     change = jax.tree_util.tree_map(jnp.subtract, evaluation.velocities, state.velocities)
     error = 0.5 * dt * _max_abs(change)
@@ -531,6 +533,7 @@ def step(
         positions=pick(positions, state.positions),
         velocities=pick(evaluation.velocities, state.velocities),
         p_u=pick(evaluation.p_u, state.p_u),
+        stimulus_state=pick(evaluation.stimulus_state, state.stimulus_state),
         dt_stable=pick(evaluation.dt_stable, state.dt_stable),
         steps=state.steps + accept,
         rejections=state.rejections + reject,

@@ -28,7 +28,8 @@ import numpy as np
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.langevin import zeta
 from gelbots.physics.material import GelMaterial
-from gelbots.schedule import TemperatureSchedule, as_schedule
+from gelbots.stimuli.base import Stimulus
+from gelbots.stimuli.temperature import TEMPERATURE, Temperature, temperature_stimulus
 
 FACES = ("x-", "x+", "y-", "y+", "z-", "z+")
 
@@ -485,7 +486,7 @@ def face_nodes(gel: Gel, face: str) -> np.ndarray:
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class World:
-    """Several gels, their temperature schedule, constraints and engine hooks.
+    """Several gels, their stimuli, constraints and engine hooks.
 
     Build it with :func:`make_world`.
 
@@ -493,10 +494,12 @@ class World:
     ----------
     gels : tuple of Gel
         The gels; each has its own node set.
-    schedule : TemperatureSchedule
-        Temperature per region and time; its columns follow ``region_names``.
+    stimuli : dict of str to Stimulus
+        The inputs acting on the gels, by name (:mod:`gelbots.stimuli`); always holds
+        ``"temperature"`` (a :class:`~gelbots.stimuli.temperature.Temperature` whose schedule
+        columns follow ``region_names``).
     region_index : tuple of int arrays, shape (Nx, Ny, Nz) per gel
-        Column of ``schedule`` (world region) of every element.
+        World region of every element (column of per-region tables).
     fixed : tuple of bool arrays, shape (3, Nx+1, Ny+1, Nz+1) per gel
         Velocity components held at zero (clamped nodes: all three; a frictionless wall: the
         wall-normal component; docs/model.md §5).
@@ -518,7 +521,7 @@ class World:
     """
 
     gels: tuple[Gel, ...]
-    schedule: TemperatureSchedule
+    stimuli: dict[str, Stimulus]
     region_index: tuple[jax.Array, ...]
     fixed: tuple[jax.Array, ...]
     region_names: tuple[str, ...] = _static(())
@@ -558,9 +561,31 @@ class World:
         (n, l) = next(iter(pairs))
         return int(n), int(l)
 
+    @property
+    def temperature(self) -> Temperature:
+        """The temperature stimulus."""
+        return self.stimuli[TEMPERATURE]
+
     def with_schedule(self, temperature) -> World:
-        """A copy with another schedule (or constant temperature in °C)."""
-        return replace(self, schedule=as_schedule(temperature).for_regions(self.region_names))
+        """A copy whose temperature stimulus has another region schedule (or a constant
+        temperature in °C); its spatial profiles are kept."""
+        stimulus = self.temperature.with_schedule(temperature, self.region_names)
+        return self.with_stimulus(TEMPERATURE, stimulus)
+
+    def with_stimulus(self, name: str, stimulus: Stimulus) -> World:
+        """A copy with the stimulus ``name`` added or replaced.
+
+        Parameters
+        ----------
+        name : str
+            Its name (the temperature stimulus must be a Temperature).
+        stimulus : Stimulus
+        """
+        if not isinstance(stimulus, Stimulus):
+            raise GelbotsInputError(f"stimulus {name!r} must be a Stimulus, got {stimulus!r}")
+        if name == TEMPERATURE and not isinstance(stimulus, Temperature):
+            raise GelbotsInputError(f"the {TEMPERATURE!r} stimulus must be a Temperature")
+        return replace(self, stimuli={**self.stimuli, name: stimulus})
 
     def with_fixed(self, gel_index: int, components) -> World:
         """A copy with more velocity components held at zero on one gel.
@@ -637,9 +662,9 @@ def make_world(
     ----------
     gels : Gel or sequence of Gel
         The gels (names must be unique).
-    temperature : float or TemperatureSchedule
-        Constant temperature in °C, or a schedule (uniform, per world region in world order,
-        or with named columns).
+    temperature : float, TemperatureSchedule or Temperature
+        Constant temperature in °C, a schedule (uniform, per world region in world order,
+        or with named columns), or a whole temperature stimulus (schedule and profiles).
     node_velocity, project, extra_energy : callable, optional
         Engine hooks (see :class:`World`).
 
@@ -685,7 +710,7 @@ def make_world(
     fixed = tuple(np.zeros((3, *np.shape(g.node_mask)), dtype=bool) for g in gels)
     return World(
         gels=gels,
-        schedule=as_schedule(temperature).for_regions(region_names),
+        stimuli={TEMPERATURE: _temperature(temperature, region_names)},
         region_index=region_index,
         fixed=fixed,
         region_names=tuple(region_names),
@@ -696,3 +721,9 @@ def make_world(
         project=project,
         extra_energy=extra_energy,
     )
+
+
+def _temperature(temperature, region_names) -> Temperature:
+    if isinstance(temperature, Temperature):
+        return temperature.with_schedule(temperature.schedule, region_names)
+    return temperature_stimulus(temperature, region_names)

@@ -48,7 +48,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gelbots import engine
 from gelbots import forces as frc
 from gelbots import kinematics as kin
 
@@ -135,16 +134,16 @@ def linearise(positions, coefficients) -> Linearisation:
     return Linearisation(i1_gradient, volume_gradient, tuple(coefficients))
 
 
-def _coefficients_and_state(positions, gel, p_u, temperature, model):
+def _coefficients_and_state(positions, gel, p_u, environment, model):
     """(W', W'', eta''), V and phi of every element at active ``positions``."""
     kinematics = kin.element_kinematics(positions)
-    response = frc.element_response(kinematics, gel, p_u, temperature, model)
+    response = frc.element_response(kinematics, gel, p_u, environment, model)
     mask = gel.element_mask
     i1 = jnp.where(mask, kinematics.i1, 3.0)
     _, curvature = jax.jvp(
         lambda s: frc.strand_stiffness(s, gel.fields, p_u, model), (i1,), (jnp.ones_like(i1),)
     )
-    bulk = frc.pressure_derivative(response, gel, temperature) * response.phi / response.volume
+    bulk = frc.pressure_derivative(response, gel, environment) * response.phi / response.volume
     coefficients = (
         response.stiffness,
         jnp.where(mask, curvature, 0.0),
@@ -153,7 +152,7 @@ def _coefficients_and_state(positions, gel, p_u, temperature, model):
     return coefficients, response.volume, response.phi
 
 
-def element_coefficients(positions, gel, p_u, temperature, model):
+def element_coefficients(positions, gel, p_u, environment, model):
     """W', W'', eta'' of every element, a tuple of 3 arrays (Nx, Ny, Nz) (module doc).
 
     Parameters
@@ -161,12 +160,14 @@ def element_coefficients(positions, gel, p_u, temperature, model):
     positions : array, shape (3, Nx+1, Ny+1, Nz+1)
         Linearisation positions, Delta0.
     gel : Gel
-    p_u, temperature : array, shape (Nx, Ny, Nz)
-        Unfolded fraction (held fixed) and temperature, °C.
+    p_u : array, shape (Nx, Ny, Nz)
+        Unfolded fraction (held fixed).
+    environment : mapping of str to array (Nx, Ny, Nz)
+        Stimulus fields of the elements (:func:`gelbots.engine.environment`).
     model : ElasticModel
     """
     x = frc.active_positions(positions, gel)
-    return _coefficients_and_state(x, gel, p_u, temperature, model)[0]
+    return _coefficients_and_state(x, gel, p_u, environment, model)[0]
 
 
 def convex_part(coefficients):
@@ -520,7 +521,7 @@ def build(positions, coefficients, drag, free, node_element_count) -> Hierarchy:
     return dataclasses.replace(hierarchy, smoothers=smoothers, coarse_inverse=inverse)
 
 
-def gel_hierarchy(positions, gel, p_u, temperature, model, fixed, dt, mobility0=1.0) -> Hierarchy:
+def gel_hierarchy(positions, gel, p_u, environment, model, fixed, dt, mobility0=1.0) -> Hierarchy:
     """The hierarchy of one gel of a world at a linearisation point.
 
     Parameters
@@ -528,8 +529,10 @@ def gel_hierarchy(positions, gel, p_u, temperature, model, fixed, dt, mobility0=
     positions : array, shape (3, Nx+1, Ny+1, Nz+1)
         Linearisation positions, Delta0.
     gel : Gel
-    p_u, temperature : array, shape (Nx, Ny, Nz)
-        Unfolded fraction (held fixed) and element temperatures, °C.
+    p_u : array, shape (Nx, Ny, Nz)
+        Unfolded fraction (held fixed).
+    environment : mapping of str to array (Nx, Ny, Nz)
+        Stimulus fields of the elements (:func:`gelbots.engine.environment`).
     model : ElasticModel
     fixed : bool array, shape (3, Nx+1, Ny+1, Nz+1)
         Components held at zero velocity (``World.fixed``).
@@ -539,12 +542,12 @@ def gel_hierarchy(positions, gel, p_u, temperature, model, fixed, dt, mobility0=
         Lambda0 of the drag (docs/model.md eq. 4.3).
     """
     x = frc.active_positions(positions, gel)
-    coefficients, volume, phi = _coefficients_and_state(x, gel, p_u, temperature, model)
+    coefficients, volume, phi = _coefficients_and_state(x, gel, p_u, environment, model)
     mask = gel.element_mask
     sums = kin.assemble_uniform(
         jnp.stack([jnp.where(mask, volume, 0.0), jnp.where(mask, phi, 0.0)])
     )
-    drag = engine.node_drag(gel, sums[0], sums[1], mobility0)
+    drag = frc.node_drag(gel, sums[0], sums[1], mobility0)
     free = ~fixed & gel.node_mask[None]
     inputs = (x, coefficients, drag / dt, free, gel.node_element_count)
     return build(*jax.tree_util.tree_map(lambda a: jnp.asarray(a, PRECISION), inputs))

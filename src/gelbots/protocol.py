@@ -6,8 +6,8 @@ fixed time or until the gel comes to rest, optionally with a linear ramp from th
 temperatures. Two ways to run one:
 
 * all steps of fixed duration (and one ramp time): :func:`temperature_schedule` gives the whole
-  protocol as one :class:`gelbots.schedule.TemperatureSchedule` (a JAX pytree, T_region(t) by
-  :meth:`~gelbots.schedule.TemperatureSchedule.region_temperatures` inside jitted code);
+  protocol as one :class:`gelbots.stimuli.schedule.TemperatureSchedule` (a JAX pytree, T_region(t) by
+  :meth:`~gelbots.stimuli.schedule.TemperatureSchedule.region_temperatures` inside jitted code);
 * with until-rest steps: :func:`gelbots.driver.drive_protocol` walks
   :meth:`Protocol.step_plans`, runs each :class:`StepPlan` with its own one-step schedule
   (:func:`gelbots.driver.step_schedule`) and stops it at rest (after the ramp) or at its cap.
@@ -24,7 +24,7 @@ from numbers import Real
 from types import MappingProxyType
 from typing import NamedTuple
 
-from gelbots import schedule
+from gelbots.stimuli import schedule
 from gelbots.errors import GelbotsInputError
 
 INITIAL = -1  # cycle index of the initial (non-repeated) steps
@@ -300,7 +300,7 @@ def temperature_schedule(protocol: Protocol) -> schedule.TemperatureSchedule:
     ----------
     protocol : Protocol
         Every step must have a fixed duration, and every step after the first the same ramp
-        (a :class:`~gelbots.schedule.TemperatureSchedule` has one ramp time).
+        (a :class:`~gelbots.stimuli.schedule.TemperatureSchedule` has one ramp time).
 
     Returns
     -------

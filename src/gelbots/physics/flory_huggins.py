@@ -61,15 +61,32 @@ def chi(phi, temperature_c, chi1=CHI1):
     return chi0(temperature_c) + chi1 * phi
 
 
-def osmotic_pressure(phi, temperature_c, chi1=CHI1):
-    """Mixing (osmotic) pressure pi_FH = -[phi + ln(1-phi) + chi phi^2] (report eq. 8).
+def chi_zero(environment):
+    """chi0 of every element from its environment (report eq. 8): the sum of the chi terms of
+    the stimulus fields it holds; today chi0(T) of the ``"temperature"`` field (°C).
+
+    Parameters
+    ----------
+    environment : mapping of str to array
+        Named per-element fields (:func:`gelbots.stimuli.base.gel_environment`).
+
+    Returns
+    -------
+    array
+        chi0, dimensionless, the fields' shape.
+    """
+    return chi0(environment["temperature"])
+
+
+def osmotic_pressure_chi(phi, chi_zero_value, chi1=CHI1):
+    """Mixing (osmotic) pressure pi_FH = -[phi + ln(1-phi) + (chi0 + chi1 phi) phi^2] (eq. 8).
 
     Parameters
     ----------
     phi : array_like
         Polymer volume fraction, in (0, 1).
-    temperature_c : array_like
-        Temperature in °C, broadcastable with ``phi``.
+    chi_zero_value : array_like
+        chi0 (dimensionless), broadcastable with ``phi``.
     chi1 : float
         Concentration coefficient of chi.
 
@@ -78,20 +95,20 @@ def osmotic_pressure(phi, temperature_c, chi1=CHI1):
     array
         pi_FH in kT/v0, broadcast shape. Positive (swelling) in good solvent.
     """
-    xp = array_namespace(phi, temperature_c)
+    xp = array_namespace(phi, chi_zero_value)
     phi = xp.asarray(phi, dtype=float)
-    return -(phi + xp.log1p(-phi) + chi(phi, temperature_c, chi1) * phi**2)
+    return -(phi + xp.log1p(-phi) + (chi_zero_value + chi1 * phi) * phi**2)
 
 
-def osmotic_pressure_derivative(phi, temperature_c, chi1=CHI1):
+def osmotic_pressure_derivative_chi(phi, chi_zero_value, chi1=CHI1):
     """d pi_FH / d phi = phi/(1-phi) - 2 chi0 phi - 3 chi1 phi^2.
 
     Parameters
     ----------
     phi : array_like
         Polymer volume fraction, in (0, 1).
-    temperature_c : array_like
-        Temperature in °C, broadcastable with ``phi``.
+    chi_zero_value : array_like
+        chi0 (dimensionless), broadcastable with ``phi``.
     chi1 : float
         Concentration coefficient of chi.
 
@@ -100,12 +117,12 @@ def osmotic_pressure_derivative(phi, temperature_c, chi1=CHI1):
     array
         d pi_FH / d phi in kT/v0, broadcast shape.
     """
-    xp = array_namespace(phi, temperature_c)
+    xp = array_namespace(phi, chi_zero_value)
     phi = xp.asarray(phi, dtype=float)
-    return phi / (1.0 - phi) - 2.0 * chi0(temperature_c) * phi - 3.0 * chi1 * phi**2
+    return phi / (1.0 - phi) - 2.0 * chi_zero_value * phi - 3.0 * chi1 * phi**2
 
 
-def mixing_free_energy(phi, temperature_c, chi1=CHI1):
+def mixing_free_energy_chi(phi, chi_zero_value, chi1=CHI1):
     """Mixing free energy per unit *current* volume (docs/model.md eq. 2.3).
 
     f_FH = (1-phi) ln(1-phi) + chi0 phi (1-phi) - (chi1/2) phi^3, which gives back
@@ -115,8 +132,8 @@ def mixing_free_energy(phi, temperature_c, chi1=CHI1):
     ----------
     phi : array_like
         Polymer volume fraction, in (0, 1).
-    temperature_c : array_like
-        Temperature in °C, broadcastable with ``phi``.
+    chi_zero_value : array_like
+        chi0 (dimensionless), broadcastable with ``phi``.
     chi1 : float
         Concentration coefficient of chi.
 
@@ -125,8 +142,21 @@ def mixing_free_energy(phi, temperature_c, chi1=CHI1):
     array
         f_FH in kT/v0, broadcast shape.
     """
-    xp = array_namespace(phi, temperature_c)
+    xp = array_namespace(phi, chi_zero_value)
     phi = xp.asarray(phi, dtype=float)
-    return (
-        (1.0 - phi) * xp.log1p(-phi) + chi0(temperature_c) * phi * (1.0 - phi) - 0.5 * chi1 * phi**3
-    )
+    return (1.0 - phi) * xp.log1p(-phi) + chi_zero_value * phi * (1.0 - phi) - 0.5 * chi1 * phi**3
+
+
+def osmotic_pressure(phi, temperature_c, chi1=CHI1):
+    """:func:`osmotic_pressure_chi` at chi0(T), T in °C (kT/v0)."""
+    return osmotic_pressure_chi(phi, chi0(temperature_c), chi1)
+
+
+def osmotic_pressure_derivative(phi, temperature_c, chi1=CHI1):
+    """:func:`osmotic_pressure_derivative_chi` at chi0(T), T in °C (kT/v0)."""
+    return osmotic_pressure_derivative_chi(phi, chi0(temperature_c), chi1)
+
+
+def mixing_free_energy(phi, temperature_c, chi1=CHI1):
+    """:func:`mixing_free_energy_chi` at chi0(T), T in °C (kT/v0)."""
+    return mixing_free_energy_chi(phi, chi0(temperature_c), chi1)

@@ -1,4 +1,4 @@
-"""Element temperature as a function of time: piecewise-constant tables with optional ramps.
+"""Per-region temperature tables in time: piecewise constant with optional ramps.
 
 One :class:`TemperatureSchedule` is a table of switching times ``times`` (K,) and the
 temperatures that hold from each time on, ``values`` (K, R), one column per region (R = 1: the

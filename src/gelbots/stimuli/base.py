@@ -1,0 +1,138 @@
+"""What every stimulus provides, and the environment the engine assembles from them.
+
+A *stimulus* is an input that changes the gel from outside: temperature today; light,
+chemical fuel and others later (report "future work"). The engine knows none of them by name.
+It asks every stimulus of the world for its named per-element fields at time t (its
+*environment*, e.g. ``{"temperature": T}`` with T of shape (Nx, Ny, Nz)) and hands that mapping
+to the physics (:mod:`gelbots.forces`), which reads the fields it couples to by name. This is
+the way jax-md hands ``kT`` through to an energy function.
+
+A stimulus may also carry a per-element *state* with its own update, e.g. the fraction of
+photo-switched chromophores of a light-responsive gel: :meth:`Stimulus.initial_state` gives it,
+:meth:`Stimulus.advance` moves it over one time step (the engine calls it with the step's
+environment and stores the result in :attr:`gelbots.engine.State.stimulus_state`), and
+:meth:`Stimulus.fields` may expose it in the environment.
+
+Every stimulus is a frozen dataclass registered as a JAX pytree: its numbers are leaves, so
+replacing a stimulus by one with other values between protocol steps does not recompile the
+engine's compiled chunk.
+
+Units: time in tau0, lengths in Delta0 (lab frame), temperatures in °C.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import jax
+
+from gelbots.errors import GelbotsInputError
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class ElementSite:
+    """Where the elements of one gel are, for a stimulus to evaluate its fields there.
+
+    Attributes
+    ----------
+    region_index : int array, shape (Nx, Ny, Nz)
+        World region of every element (column of a per-region table).
+    centroids : array, shape (3, Nx, Ny, Nz)
+        Current element centres in the lab frame, Delta0 (their gradient is stopped: a field
+        that depends on position does not add a force).
+    gel_index : int
+        Which gel of the world (static).
+    """
+
+    region_index: jax.Array
+    centroids: jax.Array
+    gel_index: int = field(default=0, metadata={"static": True})
+
+
+class Stimulus:
+    """Base of every stimulus (subclasses are frozen pytree dataclasses).
+
+    Subclasses implement :meth:`fields`; a stimulus with a per-element state also overrides
+    :meth:`initial_state` and :meth:`advance`.
+    """
+
+    def fields(self, t, site: ElementSite, state) -> dict[str, jax.Array]:
+        """Named per-element fields of this stimulus at time ``t``.
+
+        Parameters
+        ----------
+        t : scalar
+            Time, tau0 (may be traced).
+        site : ElementSite
+            The gel's elements.
+        state : array or None
+            This stimulus's per-element state of the gel (None for a stateless stimulus).
+
+        Returns
+        -------
+        dict of str to array (Nx, Ny, Nz)
+        """
+        raise NotImplementedError
+
+    def initial_state(self, site: ElementSite):
+        """Per-element state of one gel at the start of a run (None: no state)."""
+        del site
+        return None
+
+    def advance(self, state, t, dt, site: ElementSite):
+        """The state after a step of ``dt`` ending at ``t`` (exact update; None: no state)."""
+        del t, dt, site
+        return state
+
+
+def gel_environment(
+    stimuli: Mapping[str, Stimulus], t, site: ElementSite, states: Mapping
+) -> dict[str, jax.Array]:
+    """The environment of one gel: the fields of all stimuli, merged.
+
+    Parameters
+    ----------
+    stimuli : mapping of str to Stimulus
+        The world's stimuli by name.
+    t : scalar
+        Time, tau0.
+    site : ElementSite
+    states : mapping of str to array
+        Per-element state of this gel for every stimulus that has one.
+
+    Returns
+    -------
+    dict of str to array (Nx, Ny, Nz)
+
+    Raises
+    ------
+    GelbotsInputError
+        If two stimuli give a field of the same name.
+    """
+    environment: dict[str, jax.Array] = {}
+    for name, stimulus in stimuli.items():
+        for key, value in stimulus.fields(t, site, states.get(name)).items():
+            if key in environment:
+                raise GelbotsInputError(f"stimulus {name!r} sets field {key!r} a second time")
+            environment[key] = value
+    return environment
+
+
+def initial_states(stimuli: Mapping[str, Stimulus], site: ElementSite) -> dict:
+    """Per-element state of one gel for every stimulus that has one (name -> array)."""
+    states = {}
+    for name, stimulus in stimuli.items():
+        state = stimulus.initial_state(site)
+        if state is not None:
+            states[name] = state
+    return states
+
+
+def advance_states(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt, site) -> dict:
+    """Every stimulus state of one gel after a step of ``dt`` ending at ``t``."""
+    return {name: stimuli[name].advance(state, t, dt, site) for name, state in states.items()}
+
+
+__all__ = ["ElementSite", "Stimulus", "advance_states", "gel_environment", "initial_states"]
