@@ -79,15 +79,22 @@ def state_to_arrays(state: State) -> dict[str, Any]:
     Returns
     -------
     dict
-        One entry per :class:`~gelbots.engine.State` field: a 0-d array for scalars, and for
+        One entry per :class:`~gelbots.engine.State` field: a 0-d array for scalars, for
         the per-gel tuples (``positions``, ``velocities``, ``p_u``) a dict ``{"gel0": ...,
-        "gel1": ...}`` of arrays (3, Nx+1, Ny+1, Nz+1) or (Nx, Ny, Nz).
+        "gel1": ...}`` of arrays (3, Nx+1, Ny+1, Nz+1) or (Nx, Ny, Nz), and for
+        ``stimulus_state`` such a dict per stimulus name.
     """
+
+    def per_gel(value):
+        return {f"gel{g}": np.asarray(x) for g, x in enumerate(value)}
+
     arrays: dict[str, Any] = {}
     for field in dataclasses.fields(state):
         value = getattr(state, field.name)
         if isinstance(value, tuple):
-            arrays[field.name] = {f"gel{g}": np.asarray(x) for g, x in enumerate(value)}
+            arrays[field.name] = per_gel(value)
+        elif isinstance(value, Mapping):
+            arrays[field.name] = {name: per_gel(v) for name, v in value.items()}
         else:
             arrays[field.name] = np.asarray(value)
     return arrays
@@ -132,20 +139,34 @@ def state_from_arrays(template: State, arrays: Mapping[str, Any]) -> State:
             raise GelbotsInputError(f"checkpoint has no array {name!r}")
         expected = getattr(template, name)
         if isinstance(expected, tuple):
-            stored = arrays[name]
-            keys = [f"gel{g}" for g in range(len(expected))]
-            if not isinstance(stored, Mapping) or list(stored) != keys:
-                raise GelbotsInputError(
-                    f"checkpoint array {name!r} must hold {keys}, got "
-                    f"{list(stored) if isinstance(stored, Mapping) else type(stored).__name__}"
-                )
-            values[name] = tuple(
-                _restore_leaf(f"{name}/{k}", e, stored[k])
-                for k, e in zip(keys, expected, strict=True)
-            )
+            values[name] = _restore_per_gel(name, expected, arrays[name])
+        elif isinstance(expected, Mapping):
+            stored = _stored_group(name, arrays[name], list(expected))
+            values[name] = {
+                key: _restore_per_gel(f"{name}/{key}", e, stored[key])
+                for key, e in expected.items()
+            }
         else:
             values[name] = _restore_leaf(name, expected, arrays[name])
     return State(**values)
+
+
+def _stored_group(name: str, stored, keys: list[str]) -> Mapping:
+    # HDF5 groups come back with sorted keys: compare as sets
+    if not isinstance(stored, Mapping) or sorted(stored) != sorted(keys):
+        raise GelbotsInputError(
+            f"checkpoint array {name!r} must hold {keys}, got "
+            f"{list(stored) if isinstance(stored, Mapping) else type(stored).__name__}"
+        )
+    return stored
+
+
+def _restore_per_gel(name: str, expected: tuple, stored) -> tuple:
+    keys = [f"gel{g}" for g in range(len(expected))]
+    stored = _stored_group(name, stored, keys)
+    return tuple(
+        _restore_leaf(f"{name}/{k}", e, stored[k]) for k, e in zip(keys, expected, strict=True)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
