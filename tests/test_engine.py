@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from gelbots import engine, lattice
-from gelbots.stimuli import schedule
 from gelbots.equilibrium import free_swelling_roots
 from gelbots.errors import GelbotsInputError, SimulationError
 from gelbots.physics import stress
 from gelbots.physics.material import GelMaterial
+from gelbots.stimuli import schedule
 
 NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 FJC = GelMaterial(phi0=0.1, c0=1e-3, n=4.0)

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from gelbots import lattice
-from gelbots.stimuli import schedule
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.langevin import zeta
 from gelbots.physics.material import GelMaterial
+from gelbots.stimuli import schedule
 
 NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 FJC = GelMaterial(phi0=0.1, c0=1e-3, n=4.0)

@@ -51,7 +51,9 @@ def _deformed(world, seed=0):
     rng = np.random.default_rng(seed)
     x = np.asarray(world.gels[0].reference_positions)
     scale = np.array([1.3, 0.8, 1.1])[:, None, None, None]
-    return x * scale + np.array([2.0, -1.0, 0.5])[:, None, None, None] + rng.normal(0, 0.05, x.shape)
+    return (
+        x * scale + np.array([2.0, -1.0, 0.5])[:, None, None, None] + rng.normal(0, 0.05, x.shape)
+    )
 
 
 def test_linear_gradient_gives_its_formula_at_the_current_element_centres():
@@ -102,11 +104,21 @@ def test_timed_profile_ramps_on_and_switches_off():
     world = _world()
     step = profiles.timed(profiles.gradient([0, 0, 0.0]), start=0.0)  # zero field: no effect
     offset = profiles.timed(
-        profiles.element_array([np.full((6, 3, 2), 10.0)], [(6, 3, 2)]), start=5.0, ramp=4.0, stop=20.0
+        profiles.element_array([np.full((6, 3, 2), 10.0)], [(6, 3, 2)]),
+        start=5.0,
+        ramp=4.0,
+        stop=20.0,
     )
     ramped = _with_profiles(world, step, offset)
     x = np.asarray(world.gels[0].reference_positions)
-    for t, expected in [(0.0, 20.0), (5.0, 20.0), (6.0, 22.5), (9.0, 30.0), (19.9, 30.0), (20.0, 20.0)]:
+    for t, expected in [
+        (0.0, 20.0),
+        (5.0, 20.0),
+        (6.0, 22.5),
+        (9.0, 30.0),
+        (19.9, 30.0),
+        (20.0, 20.0),
+    ]:
         np.testing.assert_allclose(_temperatures(ramped, x, t), expected, atol=1e-12)
 
 
@@ -123,7 +135,9 @@ def test_element_array_round_trips_through_a_file(tmp_path, suffix):
     loaded = profiles.load_element_arrays(path, [g.name for g in world.gels])
     field = profiles.element_array(loaded, [g.shape for g in world.gels])
     x = _deformed(world)
-    np.testing.assert_array_equal(_temperatures(_with_profiles(world, field), x, 1.0), 20.0 + values)
+    np.testing.assert_array_equal(
+        _temperatures(_with_profiles(world, field), x, 1.0), 20.0 + values
+    )
 
 
 def test_bad_profiles_are_refused_with_a_message(tmp_path):
@@ -148,7 +162,9 @@ def test_bad_profiles_are_refused_with_a_message(tmp_path):
 
 def test_a_gradient_makes_the_cold_end_swell_more():
     """The physics reads the field: along a 15-30 °C gradient the cold end swells most."""
-    world = _with_profiles(_world(shape=(8, 2, 2), temperature=15.0), profiles.gradient([15 / 8, 0, 0]))
+    world = _with_profiles(
+        _world(shape=(8, 2, 2), temperature=15.0), profiles.gradient([15 / 8, 0, 0])
+    )
     state = engine.init_state(world)
     state = runner.advance(world, state, 400.0, engine.Numerics(), observe_every=400.0)[0]
     volume = engine.observe(world, state)["gels"][0]["volume"].mean(axis=(1, 2))
@@ -181,9 +197,13 @@ def test_a_stimulus_state_advances_is_observed_and_checkpointed():
     state = runner.advance(world, state, 30.0, engine.Numerics(), observe_every=30.0)[0]
     expected = 2.0 * (1.0 - math.exp(-0.05 * 30.0))
     np.testing.assert_allclose(np.asarray(state.stimulus_state["dose"][0]), expected, rtol=1e-12)
-    np.testing.assert_allclose(engine.observe(world, state)["gels"][0]["dose"], expected, rtol=1e-12)
+    np.testing.assert_allclose(
+        engine.observe(world, state)["gels"][0]["dose"], expected, rtol=1e-12
+    )
     restored = runner.state_from_arrays(state, runner.state_to_arrays(state))
-    np.testing.assert_array_equal(restored.stimulus_state["dose"][0], state.stimulus_state["dose"][0])
+    np.testing.assert_array_equal(
+        restored.stimulus_state["dose"][0], state.stimulus_state["dose"][0]
+    )
 
 
 def test_two_stimuli_may_not_set_the_same_field():

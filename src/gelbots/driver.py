@@ -27,11 +27,11 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from gelbots import engine
-from gelbots.stimuli import schedule
 from gelbots.engine import Numerics, State
 from gelbots.errors import GelbotsInputError
 from gelbots.lattice import World
 from gelbots.protocol import INITIAL, Protocol, StepPlan
+from gelbots.stimuli import schedule
 
 DEFAULT_NUMERICS = Numerics()
 

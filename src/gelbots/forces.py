@@ -513,9 +513,9 @@ def element_response(kinematics, gel, p_u, environment, model: ElasticModel) -> 
     stiffness = strand_stiffness(i1, fields, p_u, model)
     zeta0 = reference_zeta(lam_bar, fields, p_u, model)
     phi = kin.polymer_fraction(fields.phi0, volume)
-    pressure = osmotic_pressure_chi(phi, chi_zero(environment), fields.chi1) + 0.5 * fields.c0 * zeta0 * (
-        phi / fields.phi0
-    )  # P_eff, docs/model.md eq. (4.2)
+    pressure = osmotic_pressure_chi(
+        phi, chi_zero(environment), fields.chi1
+    ) + 0.5 * fields.c0 * zeta0 * (phi / fields.phi0)  # P_eff, docs/model.md eq. (4.2)
     return ElementResponse(
         volume=volume,
         phi=phi,

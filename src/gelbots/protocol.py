@@ -24,8 +24,8 @@ from numbers import Real
 from types import MappingProxyType
 from typing import NamedTuple
 
-from gelbots.stimuli import schedule
 from gelbots.errors import GelbotsInputError
+from gelbots.stimuli import schedule
 
 INITIAL = -1  # cycle index of the initial (non-repeated) steps
 T_MIN, T_MAX = 0.0, 100.0  # allowed temperatures, °C (liquid water)
