@@ -68,7 +68,7 @@ def test_linear_gradient_gives_its_formula_at_the_current_element_centres():
 @pytest.mark.parametrize("t", [0.0, 3.0, 11.5])
 def test_moving_band_follows_x_minus_v_t(t):
     world = _world(shape=(12, 2, 2))
-    band = profiles.band(axis="x", start=1.0, speed=0.75, width=3.0, amplitude=12.0, edge=0.5)
+    band = profiles.band(axis="x", position=1.0, speed=0.75, width=3.0, amplitude=12.0, edge=0.5)
     heated = _with_profiles(world, band)
     x = _deformed(world, seed=1)
     cx = _centres(x)[0]
@@ -79,7 +79,7 @@ def test_moving_band_follows_x_minus_v_t(t):
 
 def test_sharp_band_back_and_forth_is_a_triangle_wave():
     world = _world(shape=(10, 1, 1))
-    band = profiles.band(axis="x", start=2.0, speed=1.0, width=1.0, amplitude=5.0, bounds=(2, 8))
+    band = profiles.band(axis="x", position=2.0, speed=1.0, width=1.0, amplitude=5.0, bounds=(2, 8))
     heated = _with_profiles(world, band)
     x = np.asarray(world.gels[0].reference_positions)
     # centre: 2 -> 8 over t in [0, 6], back to 2 at t = 12, then out again
@@ -223,7 +223,9 @@ def test_changing_a_stimulus_between_steps_does_not_recompile():
     state = engine.init_state(first)
     state = engine.run_chunk(first, state, 1.0)
     compiled = engine._run_chunk._cache_size()  # noqa: SLF001 - the compiled chunk's cache
-    second = _with_profiles(world, profiles.band(speed=-0.3, width=1.0, amplitude=9.0, start=2.0))
+    second = _with_profiles(
+        world, profiles.band(speed=-0.3, width=1.0, amplitude=9.0, position=2.0)
+    )
     state = engine.run_chunk(second, state, 2.0)
     state = engine.run_chunk(second.with_schedule(25.0), state, 3.0)
     assert engine._run_chunk._cache_size() == compiled  # noqa: SLF001

@@ -13,7 +13,7 @@ Formulas (c = element centre, t = time):
 
 * :func:`gradient`:  value = g . (c - origin)
 * :func:`band`:  a slab of ``width`` normal to ``axis`` whose centre moves as
-  s(t) = start + speed t (or back and forth between two bounds, a triangle wave):
+  s(t) = position + speed t (or back and forth between two bounds, a triangle wave):
   value = amplitude S(width/2 - |c_axis - s(t)|), S the edge profile below;
 * :func:`spot`:  a disc of ``radius`` in the x-y plane whose centre moves as p0 + v t:
   value = amplitude S(radius - |c_xy - p(t)|);
@@ -75,7 +75,7 @@ class LinearGradient(Profile):
 class MovingBand(Profile):
     """A band normal to ``axis`` moving along it; see :func:`band`."""
 
-    start: jax.Array
+    position: jax.Array
     speed: jax.Array
     width: jax.Array
     amplitude: jax.Array
@@ -87,7 +87,7 @@ class MovingBand(Profile):
 
     def centre(self, t):
         """Band centre s(t) along the axis, Delta0."""
-        travelled = self.start + self.speed * t
+        travelled = self.position + self.speed * t
         if not self.back_and_forth:
             return travelled
         span = self.upper - self.lower
@@ -197,19 +197,19 @@ def gradient(gradient, origin=(0.0, 0.0, 0.0)) -> LinearGradient:
 
 def band(
     axis: str = "x",
-    start: float = 0.0,
+    position: float = 0.0,
     speed: float = 0.0,
     width: float = 1.0,
     amplitude: float = 1.0,
     edge: float = 0.0,
     bounds: tuple[float, float] | None = None,
 ) -> MovingBand:
-    """A band of ``width`` normal to ``axis`` whose centre moves as start + speed t.
+    """A band of ``width`` normal to ``axis`` whose centre moves as position + speed t.
 
     Parameters
     ----------
     axis : {"x", "y", "z"}
-    start : float
+    position : float
         Centre at t = 0, Delta0.
     speed : float
         Delta0/tau0 (any sign).
@@ -229,7 +229,7 @@ def band(
     if bounds is not None and not upper > lower:
         raise GelbotsInputError(f"bounds = {tuple(bounds)!r} must be (lower, upper), upper > lower")
     return MovingBand(
-        start=_number("start", start),
+        position=_number("position", position),
         speed=_number("speed", speed),
         width=_number("width", width, lambda v: v > 0.0, "must be > 0 and finite"),
         amplitude=_number("amplitude", amplitude),
