@@ -391,6 +391,8 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
     if world.extra_energy is not None:
         extra = jax.grad(world.extra_energy)(tuple(positions))
         forces = [f - e for f, e in zip(forces, extra, strict=True)]
+    if world.external_forces is not None:
+        forces = [f + e for f, e in zip(forces, world.external_forces, strict=True)]
     drags, active, stable = [], [], []
     for gel, n in zip(world.gels, nodal, strict=True):
         data = kin.assemble_uniform(n["node_data"])
@@ -818,7 +820,8 @@ def environment(world: World, positions, t, stimulus_state) -> tuple:
 
 
 def total_free_energy(world: World, state: State):
-    """Free energy of the world, sum of U_m (docs/model.md §4.3) plus the ``extra_energy`` hook.
+    """Free energy of the world, sum of U_m (docs/model.md §4.3) plus the ``extra_energy`` hook
+    and the potential -F·x of the world's external (dead-load) forces.
 
     Parameters
     ----------
@@ -839,6 +842,10 @@ def total_free_energy(world: World, state: State):
     )
     if world.extra_energy is not None:
         total = total + world.extra_energy(tuple(state.positions))
+    if world.external_forces is not None:  # potential of the dead loads, -F . x
+        total = total - sum(
+            jnp.sum(f * x) for f, x in zip(world.external_forces, state.positions, strict=True)
+        )
     return total
 
 
@@ -893,6 +900,8 @@ def _observe(world: World, state: State):
         if world.extra_energy is not None:
             extra = jax.grad(world.extra_energy)(tuple(state.positions))
             forces = [f - e for f, e in zip(forces, extra, strict=True)]
+        if world.external_forces is not None:
+            forces = [f + e for f, e in zip(forces, world.external_forces, strict=True)]
         _, aux = world.node_velocity(
             tuple(state.positions),
             tuple(forces),

@@ -483,6 +483,42 @@ def face_nodes(gel: Gel, face: str) -> np.ndarray:
     return active & (index == target)
 
 
+def face_area_weights(gel: Gel, face: str) -> np.ndarray:
+    """Reference area of one face of the gel carried by each of its nodes (tributary areas).
+
+    Every active element with a side on the face (:func:`face_nodes`) gives a quarter of that
+    side's reference area (1 Δ0²) to each of the side's four corner nodes, so a uniform
+    traction t on the face is the nodal force ``t * weights`` and ``weights.sum()`` is the
+    face's reference area.
+
+    Parameters
+    ----------
+    gel : Gel
+        The gel.
+    face : {"x-", "x+", "y-", "y+", "z-", "z+"}
+        Which face (see :func:`face_nodes`).
+
+    Returns
+    -------
+    float array, shape (Nx+1, Ny+1, Nz+1)
+        Area per node, Δ0².
+    """
+    nodes = face_nodes(gel, face)
+    axis = "xyz".index(face[0])
+    plane = int(np.nonzero(np.any(nodes, axis=tuple(a for a in range(3) if a != axis)))[0][0])
+    layer = plane if face[1] == "-" else plane - 1
+    sides = np.take(np.asarray(gel.element_mask), layer, axis=axis).astype(float) / 4.0
+    weights_plane = np.zeros([n + 1 for n in sides.shape])
+    for da in (0, 1):
+        for db in (0, 1):
+            weights_plane[da : da + sides.shape[0], db : db + sides.shape[1]] += sides
+    weights = np.zeros(np.shape(gel.node_mask))
+    index = [slice(None)] * 3
+    index[axis] = plane
+    weights[tuple(index)] = weights_plane
+    return weights
+
+
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class World:
@@ -503,6 +539,9 @@ class World:
     fixed : tuple of bool arrays, shape (3, Nx+1, Ny+1, Nz+1) per gel
         Velocity components held at zero (clamped nodes: all three; a frictionless wall: the
         wall-normal component; docs/model.md §5).
+    external_forces : tuple of float arrays, shape (3, Nx+1, Ny+1, Nz+1) per gel, or None
+        Constant (dead-load) force on every node, (kT/v0) Δ0², added to the node forces
+        (applied tractions, :meth:`apply_traction`); None = no external force.
     region_names : tuple of str
         World regions: the union of the gels' region names (equal names are one region).
     strand_model, density_model, closure_model : str
@@ -524,6 +563,7 @@ class World:
     stimuli: dict[str, Stimulus]
     region_index: tuple[jax.Array, ...]
     fixed: tuple[jax.Array, ...]
+    external_forces: tuple[jax.Array, ...] | None = None
     region_names: tuple[str, ...] = _static(())
     strand_model: str = _static("shared-end-to-end")
     density_model: str = _static("saddle")
@@ -638,6 +678,34 @@ class World:
         components = np.zeros((3, *nodes.shape), dtype=bool)
         components["xyz".index(face[0])] = nodes
         return self.with_fixed(gel_index, components)
+
+    def apply_traction(self, gel_index: int, face: str, traction) -> World:
+        """A copy with a constant traction on one face of one gel (a dead load; §9.3).
+
+        The traction is distributed to the face's nodes by their tributary reference areas
+        (:func:`face_area_weights`) and added to :attr:`external_forces`.
+
+        Parameters
+        ----------
+        gel_index : int
+            Which gel.
+        face : {"x-", "x+", "y-", "y+", "z-", "z+"}
+            The face of the gel's bounding box.
+        traction : array_like, shape (3,)
+            Force per reference area, kT/v0 (its direction is fixed, it does not follow the
+            face as the gel deforms).
+        """
+        gel = self.gels[gel_index]
+        traction = np.asarray(traction, dtype=float)
+        if traction.shape != (3,) or not np.all(np.isfinite(traction)):
+            raise GelbotsInputError(f"traction = {traction.tolist()!r} must be 3 finite numbers")
+        added = traction[:, None, None, None] * face_area_weights(gel, face)[None]
+        current = self.external_forces or tuple(
+            np.zeros((3, *np.shape(g.node_mask))) for g in self.gels
+        )
+        forces = list(current)
+        forces[gel_index] = np.asarray(forces[gel_index]) + added
+        return replace(self, external_forces=tuple(forces))
 
     def with_hooks(self, node_velocity=None, project=None, extra_energy=None) -> World:
         """A copy with engine hooks set (None keeps the current one); see the class doc."""
