@@ -8,15 +8,17 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 from test_config import CUBE, cli, write
 
-from gelbots import config, scenario_run
+from gelbots import scenario_run
 from gelbots.io import latest_checkpoint, load_checkpoint, read_times
 from gelbots.runner import CHECKPOINT_DIR
+from gelbots.scenarios import registry
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -25,6 +27,8 @@ GELBOTS = Path(sys.executable).with_name("gelbots")
 QUICK = ["outputs.figures=true", "outputs.series_every=5"]
 BOT = ["scenario.end_size=[2, 2, 4]", "scenario.middle_size=[2, 2, 2]", "protocol.cycles=1"]
 SHORT = {
+    "clamped_slab.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
+    "pulled_bar.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
     "free_cube.toml": [
         "gels.0.size=[2, 2, 2]",
         "protocol.steps.0.until_rest.cap=5",
@@ -46,6 +50,8 @@ SHORT = {
     ],
 }
 HEADLINES = {
+    "clamped_slab.toml": "mean_stretch",
+    "pulled_bar.toml": "mean_stretch",
     "free_cube.toml": "lam_final",
     "patterned_gel.toml": "stretch_ratio_loops_plain",
     "gelbot_noloops.toml": "stride_mean",
@@ -75,14 +81,14 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     figure = "walk.png" if "gelbot" in name else "stretch.png"
     assert (out / figure).is_file()
     assert latest_checkpoint(out / CHECKPOINT_DIR) is not None
-    resolved = config.validate_data(
-        config.tomllib.loads((out / "config.resolved.toml").read_text()), "resolved"
+    resolved = registry.validate_data(
+        tomllib.loads((out / "config.resolved.toml").read_text()), "resolved"
     )
-    assert resolved == config.load_scenario(EXAMPLES / name, [*SHORT[name], *QUICK])
+    assert resolved == registry.load_scenario(EXAMPLES / name, [*SHORT[name], *QUICK])
 
 
 def test_free_cube_reaches_equilibrium(tmp_path):
-    cfg = config.load_scenario(
+    cfg = registry.load_scenario(
         EXAMPLES / "free_cube.toml", [*SHORT["free_cube.toml"][:2], "outputs.figures=false"]
     )
     summary = scenario_run.run_scenario(cfg, tmp_path / "run").summary
@@ -107,7 +113,7 @@ def test_implicit_integrator_reaches_the_explicit_equilibrium(tmp_path):
     implicit = ["numerics.integrator=implicit", "numerics.dt_max=1e5"]
     summaries = {}
     for name, overrides in (("explicit", []), ("implicit", implicit)):
-        cfg = config.load_scenario(EXAMPLES / "free_cube.toml", [*common, *overrides])
+        cfg = registry.load_scenario(EXAMPLES / "free_cube.toml", [*common, *overrides])
         assert cfg.numerics.integrator == name
         summaries[name] = scenario_run.run_scenario(cfg, tmp_path / name).summary
     explicit, implicit = summaries["explicit"], summaries["implicit"]
@@ -184,7 +190,7 @@ def long_scenario(tmp_path_factory):
     base = tmp_path_factory.mktemp("long")
     scenario = write(base, CUBE)
     out = base / "reference"
-    scenario_run.run_scenario(config.load_scenario(scenario, LONG), out)
+    scenario_run.run_scenario(registry.load_scenario(scenario, LONG), out)
     return scenario, _final_positions(out), read_times(out / "series.h5")[0]
 
 

@@ -14,9 +14,10 @@ import pytest
 from pydantic import ValidationError
 
 from gelbots import config
-from gelbots.cli import main
+from gelbots.cli import main, reference
 from gelbots.errors import GelbotsInputError
 from gelbots.implicit import ImplicitOptions
+from gelbots.scenarios import registry
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -255,27 +256,29 @@ def test_validate_ok_and_show_round_trip(tmp_path, capsys):
     assert code == 0
     shown = tomllib.loads(out)
     assert shown["numerics"]["dt"] == 0.25 and shown["numerics"]["dt_max"] == 4.0
-    assert config.validate_data(shown, "shown") == config.load_scenario(path, ["numerics.dt=0.25"])
+    assert registry.validate_data(shown, "shown") == registry.load_scenario(
+        path, ["numerics.dt=0.25"]
+    )
     code, out, _ = cli(["show", str(path), "--json"], capsys)
     assert json.loads(out)["outputs"]["series_every"] == 10.0
 
 
 def test_overrides_parse_toml_literals_and_bare_strings(tmp_path):
     path = write(tmp_path, CUBE + "[plates]\ngap = 3\n")
-    cfg = config.load_scenario(
+    cfg = registry.load_scenario(
         path,
         ["plates.law=coulomb", "gels.0.size=[3, 2, 2]", "outputs.figures=false", "plates.gap=4"],
     )
     assert cfg.plates.law == "coulomb" and cfg.gels[0].size == [3, 2, 2]
     assert cfg.outputs.figures is False and cfg.plates.top_z() == 4.0
-    new_table = config.load_scenario(path, ["repulsion.cutoff=0.25"])
+    new_table = registry.load_scenario(path, ["repulsion.cutoff=0.25"])
     assert new_table.repulsion.cutoff == 0.25
 
 
 def test_gelbot_defaults_are_resolved():
-    cfg = config.validate_data(tomllib.loads(BOT), "bot").resolved()
+    cfg = registry.validate_data(tomllib.loads(BOT), "bot").resolved()
     assert cfg.plates.gap == "rule" and cfg.region_names() == ["L", "M", "R"]
-    shown = config.config_dict(cfg)
+    shown = registry.config_dict(cfg)
     assert "materials" not in shown and shown["protocol"]["gait"] == "walking"
 
 
@@ -284,21 +287,21 @@ def test_numerics_table_sets_integrator_and_implicit_options(tmp_path):
         "[numerics]\nintegrator = 'auto'\ndt_max = 100\n"
         "[numerics.implicit]\nerror_tol = 1e-4\nkrylov_dim = 30\n"
     )
-    numerics = config.load_scenario(write(tmp_path, text)).numerics.to_numerics()
+    numerics = registry.load_scenario(write(tmp_path, text)).numerics.to_numerics()
     assert numerics.integrator == "auto" and numerics.dt_max == 100.0
     assert numerics.implicit == ImplicitOptions(error_tol=1e-4, krylov_dim=30)
-    default = config.load_scenario(write(tmp_path, CUBE)).numerics.to_numerics()
+    default = registry.load_scenario(write(tmp_path, CUBE)).numerics.to_numerics()
     assert default.integrator == "explicit" and default.implicit == ImplicitOptions()
 
 
 def test_infinite_error_tol_is_read_and_written_back(tmp_path):
     text = CUBE + "[numerics]\nintegrator = 'implicit'\n[numerics.implicit]\nerror_tol = inf\n"
-    cfg = config.load_scenario(write(tmp_path, text))
+    cfg = registry.load_scenario(write(tmp_path, text))
     assert cfg.numerics.to_numerics().implicit.error_tol == math.inf
-    again = tomllib.loads(config.to_toml(config.config_dict(cfg)))
+    again = tomllib.loads(config.to_toml(registry.config_dict(cfg)))
     assert again["numerics"]["implicit"]["error_tol"] == math.inf
     with pytest.raises(GelbotsInputError, match="numerics.implicit.error_tol"):
-        config.load_scenario(write(tmp_path, text.replace("= inf", "= nan")))
+        registry.load_scenario(write(tmp_path, text.replace("= inf", "= nan")))
 
 
 def test_implicit_table_is_allowed_with_the_explicit_integrator(tmp_path, capsys):
@@ -345,7 +348,7 @@ def test_implicit_table_rejects_what_the_engine_rejects(name, value):
 
 
 def test_models_are_frozen():
-    cfg = config.validate_data(tomllib.loads(CUBE), "cube")
+    cfg = registry.validate_data(tomllib.loads(CUBE), "cube")
     with pytest.raises(Exception):  # noqa: B017 - pydantic's frozen-instance error
         cfg.numerics.dt = 1.0
 
@@ -363,12 +366,12 @@ def test_examples_validate(example, capsys):
 
 def test_reference_doc_lists_every_field():
     committed = (ROOT / "docs" / "scenario-reference.md").read_text(encoding="utf-8")
-    assert committed == config.reference_markdown()
-    for _, name in config.REFERENCE_SECTIONS:
-        for field in getattr(config, name).model_fields:
+    assert committed == reference.reference_markdown()
+    for _, model in reference.reference_sections():
+        for field in model.model_fields:
             assert f"| `{field}` |" in committed
 
 
 def test_load_errors_are_gelbots_input_errors(tmp_path):
     with pytest.raises(GelbotsInputError, match="no such file"):
-        config.load_scenario(tmp_path / "nope.toml")
+        registry.load_scenario(tmp_path / "nope.toml")

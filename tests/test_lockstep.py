@@ -10,6 +10,7 @@ from test_config import CUBE
 
 from gelbots import batch, config, engine, lockstep
 from gelbots.scenario_run import run_scenario, scenario_program
+from gelbots.scenarios import registry
 
 # Forward Euler at a fixed dt = 2 (no halving allowed): c0 = 1e-3 and 3e-3 are stable,
 # c0 = 1e-2 fails at t = 4 (all with the same numerics and shape, so they share a batch);
@@ -35,7 +36,7 @@ def scenario(overrides):
     data = tomllib.loads(CUBE)
     for text in [*FIXED_DT, *overrides]:
         config.apply_override(data, text)
-    return config.validate_data(data, "test").resolved()
+    return registry.validate_data(data, "test").resolved()
 
 
 @pytest.fixture(scope="module")

@@ -33,7 +33,7 @@ def test_reachable_equilibrium_follows_the_branch():
     ("changes", "name"),
     [
         ({"size": 0}, "size"),
-        ({"t1_c": 150.0}, "T1"),
+        ({"t1_c": 150.0}, "t1_c"),
         ({"phi0": 1.5}, "phi0"),
         ({"t_end": -1.0}, "t_end"),
     ],

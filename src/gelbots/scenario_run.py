@@ -15,7 +15,7 @@ checkpoints on an absolute time grid, clean SIGINT/SIGTERM stops, bit-identical 
 Run directory (:func:`run_scenario`): ``meta.json`` (provenance and the resolved
 configuration, the source of truth for ``--resume``), ``config.resolved.toml``, ``run.log``,
 ``series.h5`` + ``series.xdmf``, ``checkpoints/``, ``summary.json`` (written last: its presence
-marks a complete run) and figures (``walk.png`` for a gel bot, ``stretch.png`` otherwise).
+marks a complete run) and the scenario kind's figures (:mod:`gelbots.scenarios.registry`).
 
 Units: time in τ0, lengths in Δ0, temperatures in °C.
 """
@@ -26,29 +26,19 @@ import logging
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-
-from gelbots import analysis, config, engine, runner
+from gelbots import config, engine, runner
 from gelbots.driver import step_schedule
 from gelbots.errors import GelbotsInputError
-from gelbots.io import create_run_dir, read_frame, read_times, write_json
+from gelbots.io import create_run_dir, write_json
 from gelbots.io.atomic import atomic_write_text
 from gelbots.io.run_dir import META_FILE
+from gelbots.scenarios import registry
 
 RESOLVED_FILE = "config.resolved.toml"
 SUMMARY_FILE = "summary.json"
 LOG_FILE = "run.log"
 LOGGER = "gelbots.run"
-
-#: Headline metric of each scenario kind (a key of summary.json).
-HEADLINE = {
-    "custom": "mean_stretch",
-    "free_swelling": "lam_final",
-    "pattern": "stretch_ratio_loops_plain",
-    "gelbot": "stride_mean",
-}
 
 
 @dataclass(frozen=True)
@@ -134,150 +124,6 @@ def protocol_phases(world, protocol, observe_every: float, settle_time: float) -
 
 
 # ---------------------------------------------------------------------------------------------
-# Summaries
-
-
-def _frames(series_path: Path) -> tuple[np.ndarray, list]:
-    times, _ = read_times(series_path)
-    return times, [read_frame(series_path, k).gels for k in range(len(times))]
-
-
-def _mean_stretch(volume, mask) -> float:
-    return float(np.mean(np.cbrt(np.asarray(volume)[np.asarray(mask)])))
-
-
-def _region_stretch(world, gel_frames) -> dict[str, float]:
-    """Mean V^(1/3) of every world region in one frame."""
-    out = {}
-    for name_index, name in enumerate(world.region_names):
-        values = [
-            np.cbrt(frame.element_fields["volume"][frame.mask & (np.asarray(index) == name_index)])
-            for frame, index in zip(gel_frames, world.region_index, strict=True)
-        ]
-        out[name] = float(np.mean(np.concatenate(values)))
-    return out
-
-
-def _stretch_curves(world, frames) -> dict[str, np.ndarray]:
-    curves = {name: [] for name in world.region_names}
-    for gel_frames in frames:
-        for name, value in _region_stretch(world, gel_frames).items():
-            curves[name].append(value)
-    return {name: np.asarray(v) for name, v in curves.items()}
-
-
-def _gelbot_summary(cfg, built, times, frames, steps) -> dict[str, Any]:
-    positions = np.nan_to_num(np.stack([f[0].positions for f in frames]))
-    metrics = analysis.walk_metrics(
-        times,
-        positions,
-        built.gelbot.layout,
-        steps,
-        seconds_per_tau0=cfg.outputs.seconds_per_tau0,
-        microns_per_unit=cfg.outputs.microns_per_unit,
-    )
-    return {"gelbot": built.gelbot.to_dict(), **metrics.to_dict()}
-
-
-def _free_swelling_summary(cfg, built, times, frames, steps) -> dict[str, Any]:
-    from gelbots.scenarios.free_swelling import reachable_equilibrium
-
-    gel = built.world.gels[0]
-    temperature = steps[-1][3][cfg.region_names()[0]]
-    first, last = frames[0][0], frames[-1][0]
-    lam_start = _mean_stretch(first.element_fields["volume"], first.mask)
-    lam_final = _mean_stretch(last.element_fields["volume"], last.mask)
-    target = reachable_equilibrium(gel.materials[0], temperature, lam_start)
-    return {
-        "temperature_final": temperature,
-        "lam_initial": lam_start,
-        "lam_final": lam_final,
-        "lam_equilibrium": target,
-        "relative_difference": lam_final / target - 1.0,
-    }
-
-
-def _pattern_summary(cfg, built, times, frames, steps) -> dict[str, Any]:
-    gel = built.world.gels[0]
-    final = _region_stretch(built.world, frames[-1])
-    loops = {name: m.has_loops for name, m in zip(gel.region_names, gel.materials, strict=True)}
-    mean_loops = np.mean([v for k, v in final.items() if loops[k]])
-    mean_plain = np.mean([v for k, v in final.items() if not loops[k]])
-    return {
-        "section_stretch": final,
-        "section_has_loops": loops,
-        "stretch_loops": float(mean_loops),
-        "stretch_plain": float(mean_plain),
-        "stretch_ratio_loops_plain": float(mean_loops / mean_plain),
-    }
-
-
-_SUMMARIES: dict[str, Callable] = {
-    "gelbot": _gelbot_summary,
-    "free_swelling": _free_swelling_summary,
-    "pattern": _pattern_summary,
-}
-
-
-def summarize(cfg, built, plan: ProtocolPhases, outcome: runner.RunOutcome) -> dict[str, Any]:
-    """The summary.json content: run statistics, per-region stretch, scenario metrics."""
-    times, frames = _frames(outcome.series_path)
-    steps = plan.step_intervals(outcome.records)
-    final = _region_stretch(built.world, frames[-1])
-    state = outcome.state
-    summary = {
-        "title": cfg.title,
-        "scenario": cfg.scenario.kind,
-        "status": "complete",
-        "t_final": float(state.t),
-        "accepted_steps": int(state.steps),
-        "rejected_steps": int(state.rejections),
-        "n_frames": len(times),
-        "region_stretch": final,
-        "mean_stretch": float(np.mean(list(final.values()))),
-        "steps": [
-            {"name": s[2], "cycle": s[4], "t_start": s[0], "t_end": s[1], "temperatures": s[3]}
-            for s in steps
-        ],
-        "resumed_from": outcome.resumed_from,
-    }
-    extra = _SUMMARIES.get(cfg.scenario.kind)
-    if extra is not None:
-        summary.update(extra(cfg, built, times, frames, steps))
-    summary["headline_metric"] = HEADLINE[cfg.scenario.kind]
-    summary["headline"] = summary[HEADLINE[cfg.scenario.kind]]
-    return summary
-
-
-def write_figures(cfg, built, plan: ProtocolPhases, outcome, summary) -> list[Path]:
-    """``walk.png`` (gel bot) or ``stretch.png`` (size of every region against time)."""
-    times, frames = _frames(outcome.series_path)
-    run_dir = outcome.run_dir
-    if cfg.scenario.kind == "gelbot":
-        from gelbots.plotting.walk import WalkRun, plot_walk
-
-        positions = np.nan_to_num(np.stack([f[0].positions for f in frames]))
-        x = analysis.bot_centroid(positions, built.gelbot.layout)[:, 0]
-        steps = tuple(plan.step_intervals(outcome.records))
-        return [plot_walk(run_dir / "walk.png", [WalkRun(cfg.title, times, x, steps)])]
-    from gelbots.plotting.timeseries import plot_stretch_history
-
-    references = {}
-    if "lam_equilibrium" in summary:
-        references["equilibrium"] = summary["lam_equilibrium"]
-    return [
-        plot_stretch_history(
-            run_dir / "stretch.png",
-            times,
-            _stretch_curves(built.world, frames),
-            references=references,
-            seconds_per_tau0=cfg.outputs.seconds_per_tau0,
-            title=cfg.title,
-        )
-    ]
-
-
-# ---------------------------------------------------------------------------------------------
 # Running
 
 
@@ -328,7 +174,7 @@ class ScenarioRun:
 def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
     """Program (:class:`gelbots.runner.ChunkRequest`) of a new or resumed run; returns a
     :class:`ScenarioRun`."""
-    built = config.to_world(cfg)
+    built = registry.build(cfg)
     plan = protocol_phases(
         built.world, built.protocol, cfg.outputs.series_every, cfg.numerics.settle_time
     )
@@ -339,7 +185,7 @@ def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
         outcome = yield from runner.directory_program(
             run_dir,
             cfg.scenario.kind,
-            config.config_dict(cfg),
+            registry.config_dict(cfg),
             plan.phases,
             built.state,
             built.numerics,
@@ -350,9 +196,10 @@ def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
             keep=cfg.outputs.keep_checkpoints,
             tau0_seconds=cfg.outputs.seconds_per_tau0,
         )
-        summary = summarize(cfg, built, plan, outcome)
+        data = registry.run_data(plan, outcome)
+        summary = registry.summarize(cfg, built, data, outcome)
         if cfg.outputs.figures:
-            write_figures(cfg, built, plan, outcome, summary)
+            registry.write_figures(cfg, built, data, summary)
         write_json(run_dir / SUMMARY_FILE, summary)
         logger.info("complete: %s = %r", summary["headline_metric"], summary["headline"])
         return ScenarioRun(run_dir, summary, outcome)
@@ -360,13 +207,13 @@ def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
         logger.error("%s", stopped)
         raise
     finally:
-        atomic_write_text(run_dir / RESOLVED_FILE, config.to_toml(config.config_dict(cfg)))
+        atomic_write_text(run_dir / RESOLVED_FILE, config.to_toml(registry.config_dict(cfg)))
         logger.removeHandler(handler)
         handler.close()
 
 
 def run_scenario(
-    cfg: config.ScenarioConfig,
+    cfg: registry.ScenarioConfig,
     run_dir: str | Path,
     overwrite: bool = False,
     sinks: Sequence[Callable] = (),
@@ -378,7 +225,7 @@ def run_scenario(
     Parameters
     ----------
     cfg : ScenarioConfig
-        Validated (:func:`gelbots.config.load_scenario`).
+        Validated (:func:`gelbots.scenarios.registry.load_scenario`).
     run_dir : path-like
         The run directory; an existing non-empty one is refused unless ``overwrite`` (and
         it is a previous run directory).
@@ -408,7 +255,7 @@ def run_scenario(
 
 
 def scenario_program(
-    cfg: config.ScenarioConfig,
+    cfg: registry.ScenarioConfig,
     run_dir: str | Path,
     overwrite: bool = False,
     sinks: Sequence[Callable] = (),
@@ -421,7 +268,7 @@ def scenario_program(
     return (yield from _execute_program(cfg, run_dir, False, sinks, stop, on_start))
 
 
-def load_run_config(run_dir: str | Path) -> config.ScenarioConfig:
+def load_run_config(run_dir: str | Path) -> registry.ScenarioConfig:
     """The resolved configuration of a run directory (from its ``meta.json``)."""
     import json
 
@@ -431,7 +278,7 @@ def load_run_config(run_dir: str | Path) -> config.ScenarioConfig:
     parameters = json.loads(meta.read_text(encoding="utf-8")).get("parameters")
     if not isinstance(parameters, dict):
         raise GelbotsInputError(f"{meta} holds no scenario configuration")
-    return config.validate_data(parameters, str(meta))
+    return registry.validate_data(parameters, str(meta))
 
 
 def resume_scenario(
@@ -462,7 +309,6 @@ def is_complete(run_dir: str | Path) -> bool:
 
 
 __all__ = [
-    "HEADLINE",
     "LOG_FILE",
     "RESOLVED_FILE",
     "SUMMARY_FILE",
@@ -474,6 +320,4 @@ __all__ = [
     "resume_scenario",
     "run_scenario",
     "scenario_program",
-    "summarize",
-    "write_figures",
 ]

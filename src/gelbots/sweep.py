@@ -46,6 +46,7 @@ from pydantic import Field, ValidationError, model_validator
 from gelbots import config
 from gelbots.errors import GelbotsInputError
 from gelbots.io.atomic import atomic_path
+from gelbots.scenarios import registry
 
 #: Most points in one task (one vmapped batch where they share a shape); 1 = no batching.
 DEFAULT_BATCH_SIZE = 16
@@ -54,7 +55,7 @@ RESULTS_PARQUET = "results.parquet"
 PLOT_FILE = "sweep.png"
 
 
-class SweepConfig(config._Model):
+class SweepConfig(config.StrictModel):
     """A sweep file: a base scenario, fixed overrides, and grid axes and/or explicit points."""
 
     base: str | dict[str, Any] = Field(
@@ -67,9 +68,9 @@ class SweepConfig(config._Model):
 
     @model_validator(mode="after")
     def _has_points(self) -> SweepConfig:
-        config._rule(bool(self.grid or self.points), "give [grid] axes or [[points]]")
+        config.rule(bool(self.grid or self.points), "give [grid] axes or [[points]]")
         for key, values in self.grid.items():
-            config._rule(bool(values), f"grid.{key}: give at least one value")
+            config.rule(bool(values), f"grid.{key}: give at least one value")
         return self
 
     def point_values(self) -> list[dict[str, Any]]:
@@ -108,7 +109,7 @@ class Sweep:
 
 
 def _override(key: str, value: Any) -> str:
-    return f"{key}={config._toml_value(value)}"
+    return f"{key}={config.toml_value(value)}"
 
 
 def _base_data(spec: SweepConfig, path: Path) -> tuple[dict, str]:
@@ -118,11 +119,11 @@ def _base_data(spec: SweepConfig, path: Path) -> tuple[dict, str]:
     return config.read_toml(base_path), str(base_path)
 
 
-def _scenario(base: dict, overrides: Sequence[str], source: str) -> config.ScenarioConfig:
+def _scenario(base: dict, overrides: Sequence[str], source: str) -> registry.ScenarioConfig:
     data = copy.deepcopy(base)
     for text in overrides:
         config.apply_override(data, text)
-    return config.validate_data(data, source).resolved()
+    return registry.validate_data(data, source).resolved()
 
 
 def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
@@ -160,9 +161,7 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
         except GelbotsInputError as error:
             raise GelbotsInputError(f"{path}: point {k} {values}: {error}") from None
         if metric is None:
-            from gelbots.scenario_run import HEADLINE
-
-            metric = HEADLINE[cfg.scenario.kind]
+            metric = registry.plugin(cfg.scenario.kind).headline
         points.append(Point(k, values, overrides, out / f"point_{k:03d}"))
     return Sweep(str(path), base, metric, tuple(spec.axes()), tuple(points), out)
 

@@ -8,6 +8,7 @@ import gelbots.cli.swelling  # noqa: F401
 import gelbots.cli.walk  # noqa: F401
 from gelbots.cli import (
     info,  # noqa: F401
+    reference,  # noqa: F401
     run,  # noqa: F401
     sweep,  # noqa: F401
 )

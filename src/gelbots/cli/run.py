@@ -33,10 +33,14 @@ def describe(cfg) -> str:
         steps = f"walking gait, {protocol.cycles} cycle(s)"
     else:
         steps = f"{len(protocol.steps)} step(s), cycle of {len(protocol.cycle)} x {protocol.repeat}"
-    gels = "generated bot" if cfg.scenario.kind == "gelbot" else f"{len(cfg.gels)} gel(s)"
+    gels = cfg.scenario.describe_gels(cfg)
     regions = ", ".join(cfg.region_names())
     plates = "plates" if cfg.plates is not None else "no plates"
-    return f"{cfg.title!r}: {cfg.scenario.kind}, {gels}, regions {regions}, {plates}, {steps}"
+    boundaries = f", {len(cfg.boundaries)} boundary condition(s)" if cfg.boundaries else ""
+    return (
+        f"{cfg.title!r}: {cfg.scenario.kind}, {gels}, regions {regions}, {plates}{boundaries}, "
+        f"{steps}"
+    )
 
 
 class ProgressSink:
@@ -138,7 +142,8 @@ def run(
     (open the .xdmf in ParaView), checkpoints/, summary.json and figures. SIGINT/SIGTERM stop
     the run cleanly after the current interval with a checkpoint; --resume continues it.
     """
-    from gelbots import config, scenario_run
+    from gelbots import scenario_run
+    from gelbots.scenarios import registry
 
     if resume is not None:
         if file is not None or set_:
@@ -152,7 +157,7 @@ def run(
     else:
         if file is None:
             raise GelbotsInputError("give a scenario file (gelbots run FILE.toml) or --resume DIR")
-        cfg = config.load_scenario(file, set_ or ())
+        cfg = registry.load_scenario(file, set_ or ())
         run_dir = out if out is not None else DEFAULT_OUT / file.stem
         result = execute(
             lambda sinks, stop, on_start: scenario_run.run_scenario(
@@ -170,9 +175,9 @@ def validate(
     set_: SetOption = None,
 ) -> None:
     """Check a scenario file: prints "ok: <summary>", or one error line and exits 2."""
-    from gelbots import config
+    from gelbots.scenarios import registry
 
-    cfg = config.load_scenario(file, set_ or ())
+    cfg = registry.load_scenario(file, set_ or ())
     typer.echo(f"ok: {describe(cfg)}")
 
 
@@ -184,6 +189,7 @@ def show(
 ) -> None:
     """Print the resolved configuration with every default filled in (TOML or --json)."""
     from gelbots import config
+    from gelbots.scenarios import registry
 
-    data = config.config_dict(config.load_scenario(file, set_ or ()))
+    data = registry.config_dict(registry.load_scenario(file, set_ or ()))
     typer.echo(json.dumps(data, indent=2) if json_ else config.to_toml(data), nl=False)

@@ -73,7 +73,7 @@ def swell_cube(
     ] = 20000.0,
     rest_speed: Annotated[
         float, typer.Option(help="Rest criterion: max node speed, Δ0/τ0.")
-    ] = free_swelling.FreeSwellingSpec.rest_speed,
+    ] = free_swelling.FreeSwellingSpec.model_fields["rest_speed"].default,
     out: OutOption = DEFAULT_OUT,
     overwrite: OverwriteOption = False,
     resume: ResumeOption = False,

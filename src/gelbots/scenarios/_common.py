@@ -10,17 +10,9 @@ from typing import Any
 
 from gelbots import runner
 from gelbots.engine import Numerics
-from gelbots.errors import GelbotsInputError
 from gelbots.io import write_json
 
 SUMMARY_FILE = "summary.json"
-
-
-def check_known(spec_type: type, parameters: Mapping[str, Any], scenario: str) -> None:
-    """GelbotsInputError if ``parameters`` names a field ``spec_type`` does not have."""
-    unknown = set(parameters) - {f.name for f in dataclasses.fields(spec_type)}
-    if unknown:
-        raise GelbotsInputError(f"unknown {scenario} parameter(s) {sorted(unknown)}")
 
 
 def run_spec(

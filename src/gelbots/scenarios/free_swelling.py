@@ -22,6 +22,10 @@ one reachable from the as-prepared state lam = 1.
 
 Run directory (:func:`run`): ``meta.json``, ``series.h5`` + ``series.xdmf``,
 ``checkpoints/``, ``stretch.png`` (size lam against time, lam(T1) dashed), ``summary.json``.
+The module is also the ``free_swelling`` kind of scenario files (:data:`PLUGIN`): one box gel
+of [[gels]] under the file's protocol, summarised by its final stretch ``lam_final`` (the
+headline) against the equilibrium it relaxes to at the last step's temperature.
+
 Units: lengths in Delta0, time in tau0 (and seconds, tau0 = ``tau0_seconds``), °C.
 """
 
@@ -32,22 +36,41 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from gelbots import engine, lattice, runner
+from gelbots.config import (
+    NonNegativeFloat,
+    PositiveFloat,
+    SpecModel,
+    StrictModel,
+    Temperature,
+    rule,
+)
 from gelbots.engine import Numerics, State
 from gelbots.equilibrium import free_swelling_roots
 from gelbots.errors import GelbotsInputError, SimulationError, require
 from gelbots.io import read_frame, read_times
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.timeseries import plot_stretch_history
-from gelbots.scenarios._common import check_known, run_spec, run_statistics, write_summary
+from gelbots.scenarios._common import run_spec, run_statistics, write_summary
+from gelbots.scenarios.base import (
+    Built,
+    RunData,
+    ScenarioPlugin,
+    ScenarioTable,
+    mean_stretch,
+    stretch_figure,
+)
+from gelbots.scenarios.custom import build_gels
+
+if TYPE_CHECKING:
+    from gelbots.scenarios.registry import ScenarioConfig
 
 SCENARIO = "swell-cube"
-#: Allowed temperatures, °C (liquid water; the chi(T) fit of docs/model.md §3 is for 10-40 °C).
-TEMPERATURE_RANGE = (0.0, 100.0)
 PLAIN_DEFAULTS = {"phi0": 0.1, "c0": 1e-3, "n": 4.0, "gamma_over_b": 1.0, "kappa": 1e4}
 LOOP_DEFAULTS = {"phi0": 0.2, "c0": 1e-3, "n": 4.0, "gamma_over_b": 1.0, "kappa": 1e3}
 #: The spec fields that override the default material (:func:`default_material`).
@@ -55,18 +78,6 @@ MATERIAL_FIELDS = tuple(PLAIN_DEFAULTS)
 #: Adaptive explicit stepping (dt grows to 4 tau0, docs/model.md §4.6).
 DEFAULT_NUMERICS = Numerics()
 STRETCH_FIGURE = "stretch.png"
-
-
-def check_temperature(name: str, value: float) -> float:
-    """``value`` if it lies in :data:`TEMPERATURE_RANGE` (°C), else GelbotsInputError."""
-    low, high = TEMPERATURE_RANGE
-    require(
-        isinstance(value, int | float) and low <= value <= high,
-        name,
-        value,
-        f"must be in [{low:g}, {high:g}] °C",
-    )
-    return float(value)
 
 
 def default_material(loops: float, **overrides: float | None) -> GelMaterial:
@@ -123,8 +134,30 @@ def reachable_equilibrium(material: GelMaterial, temperature_c: float, lam_start
     raise SimulationError(f"no stable free-swelling equilibrium at {temperature_c} °C")
 
 
-@dataclass(frozen=True)
-class FreeSwellingSpec:
+class MaterialOverrides(StrictModel):
+    """Overrides of the default material of :func:`default_material` (None: the default)."""
+
+    phi0: float | None = Field(None, gt=0, lt=1, description="As-prepared polymer fraction.")
+    c0: PositiveFloat | None = Field(None, description="Strand density c0 v0.")
+    n: PositiveFloat | None = Field(None, description="Kuhn segments per strand.")
+    gamma_over_b: PositiveFloat | None = Field(None, description="Bell sensitivity gamma0/b.")
+    kappa: PositiveFloat | None = Field(None, description="Closure ratio k_f0/(k_r0 b^3).")
+
+    def material_with(self, loops: float) -> GelMaterial:
+        """:func:`default_material` for ``loops`` with these overrides."""
+        return default_material(loops, **{k: getattr(self, k) for k in MATERIAL_FIELDS})
+
+
+def valid_material(overrides: MaterialOverrides, loops: float) -> None:
+    """Inside a model validator: fail unless the overrides give a valid material for
+    ``loops`` (the material's own rule, e.g. a combination the fields cannot check)."""
+    try:
+        overrides.material_with(loops)
+    except GelbotsInputError as error:
+        rule(False, str(error))
+
+
+class FreeSwellingSpec(MaterialOverrides, SpecModel):
     """Parameters of the free-swelling cube (validated; errors name the field).
 
     Parameters
@@ -132,7 +165,7 @@ class FreeSwellingSpec:
     size : int
         Elements per edge (>= 1); ``size``³ elements.
     t0_c, t1_c : float
-        Temperature before and after the jump, °C, in :data:`TEMPERATURE_RANGE`.
+        Temperature before and after the jump, °C, in [0, 100].
     loops : float
         Kuhn segments per loop (0: no loops); selects the default material.
     phi0, c0, n, gamma_over_b, kappa : float or None
@@ -153,46 +186,30 @@ class FreeSwellingSpec:
         Seconds per tau0 (docs/model.md §1).
     """
 
-    size: int = 8
-    t0_c: float = 30.0
-    t1_c: float = 15.0
-    loops: float = 4.0
-    phi0: float | None = None
-    c0: float | None = None
-    n: float | None = None
-    gamma_over_b: float | None = None
-    kappa: float | None = None
-    t_end: float = 20000.0
-    rest_speed: float = 1e-8
-    observe_every: float = 10.0
-    frame_every: float = 10.0
-    checkpoint_every: float = 500.0
-    tau0_seconds: float = runner.TAU0_SECONDS
+    size: int = Field(8, ge=1, strict=True)
+    t0_c: Temperature = 30.0
+    t1_c: Temperature = 15.0
+    loops: NonNegativeFloat = 4.0
+    t_end: PositiveFloat = 20000.0
+    rest_speed: PositiveFloat = 1e-8
+    observe_every: PositiveFloat = 10.0
+    frame_every: PositiveFloat = 10.0
+    checkpoint_every: PositiveFloat = 500.0
+    tau0_seconds: PositiveFloat = runner.TAU0_SECONDS
 
-    def __post_init__(self) -> None:
-        require(
-            isinstance(self.size, int) and not isinstance(self.size, bool) and self.size >= 1,
-            "size",
-            self.size,
-            "must be an integer >= 1 (elements per edge)",
-        )
-        check_temperature("T0", self.t0_c)
-        check_temperature("T1", self.t1_c)
-        require(0.0 < self.t_end < math.inf, "t_end", self.t_end, "must be > 0 (tau0)")
-        require(0.0 < self.rest_speed < math.inf, "rest_speed", self.rest_speed, "must be > 0")
-        for name in ("observe_every", "frame_every", "checkpoint_every", "tau0_seconds"):
-            value = getattr(self, name)
-            require(0.0 < value < math.inf, name, value, "must be > 0")
-        _ = self.material  # validates the material parameters
+    @model_validator(mode="after")
+    def _valid_material(self) -> FreeSwellingSpec:
+        valid_material(self, self.loops)
+        return self
 
     @property
     def material(self) -> GelMaterial:
         """The gel material (:func:`default_material` with this spec's overrides)."""
-        return default_material(self.loops, **{k: getattr(self, k) for k in MATERIAL_FIELDS})
+        return self.material_with(self.loops)
 
     def parameters(self) -> dict[str, Any]:
         """JSON-serialisable parameters (``FreeSwellingSpec(**spec.parameters())`` rebuilds it)."""
-        return dataclasses.asdict(self)
+        return self.model_dump()
 
 
 @dataclass(frozen=True)
@@ -373,5 +390,56 @@ def run(
 
 def spec_from_mapping(parameters: Mapping[str, Any]) -> FreeSwellingSpec:
     """Rebuild a spec from :meth:`FreeSwellingSpec.parameters` (e.g. from meta.json)."""
-    check_known(FreeSwellingSpec, parameters, "swell-cube")
     return FreeSwellingSpec(**parameters)
+
+
+# ---------------------------------------------------------------------------------------------
+# The free_swelling kind of scenario files
+
+
+class FreeSwellingScenario(ScenarioTable):
+    """One box gel, no plates; summary: final stretch vs the free-swelling equilibrium."""
+
+    kind: Literal["free_swelling"] = "free_swelling"
+
+    def check(self, config: ScenarioConfig) -> None:
+        """The [[gels]] checks, and: exactly one box gel, no plates, no boundary conditions."""
+        super().check(config)
+        rule(
+            len(config.gels) == 1 and config.gels[0].kind == "box",
+            "scenario.kind = 'free_swelling' needs exactly one gel of kind 'box'",
+        )
+        rule(config.plates is None, "scenario.kind = 'free_swelling' takes no [plates]")
+        rule(
+            not config.boundaries,
+            "scenario.kind = 'free_swelling' takes no [[boundaries]] (the gel swells freely)",
+        )
+
+
+def file_metrics(config: ScenarioConfig, built: Built, data: RunData) -> dict[str, Any]:
+    """Final stretch of the gel against the equilibrium it relaxes to at the last step's
+    temperature (:func:`reachable_equilibrium` from the start stretch)."""
+    gel = built.world.gels[0]
+    temperature = data.steps[-1][3][config.region_names()[0]]
+    first, last = data.frames[0][0], data.frames[-1][0]
+    lam_start = mean_stretch(first.element_fields["volume"], first.mask)
+    lam_final = mean_stretch(last.element_fields["volume"], last.mask)
+    target = reachable_equilibrium(gel.materials[0], temperature, lam_start)
+    return {
+        "temperature_final": temperature,
+        "lam_initial": lam_start,
+        "lam_final": lam_final,
+        "lam_equilibrium": target,
+        "relative_difference": lam_final / target - 1.0,
+    }
+
+
+PLUGIN = ScenarioPlugin(
+    table=FreeSwellingScenario,
+    headline="lam_final",
+    build=build_gels,
+    summarize=file_metrics,
+    figures=lambda config, built, data, summary: stretch_figure(
+        config, built, data, {"equilibrium": summary["lam_equilibrium"]}
+    ),
+)

@@ -20,28 +20,50 @@ Units: lengths in Δ0 (1 Δ0 = 40 µm in the report), time in τ0, temperatures 
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import jax
 import numpy as np
+from pydantic import Field, model_validator
 
 from gelbots import analysis, engine, lattice
-from gelbots.contact import FRICTION_LAWS, Plates, make_plate_hooks
+from gelbots.config import (
+    FrictionLaw,
+    GaitTemperatures,
+    NonNegativeFloat,
+    PlatesConfig,
+    PositiveFloat,
+    Size3,
+    SpecModel,
+    StrandModel,
+    StrictModel,
+    WalkingProtocol,
+    rule,
+)
+from gelbots.contact import Plates, make_plate_hooks
 from gelbots.driver import StepRecord, drive_protocol, step_schedule
 from gelbots.equilibrium import free_swelling_stretch
-from gelbots.errors import GelbotsInputError
-from gelbots.physics.material import STRAND_MODELS, GelMaterial
+from gelbots.physics.material import GelMaterial
 from gelbots.protocol import Protocol, walking_gait
+from gelbots.scenarios.base import (
+    Built,
+    RunData,
+    ScenarioPlugin,
+    ScenarioTable,
+    WorldParts,
+)
 
 if TYPE_CHECKING:
     from gelbots.plotting.walk import SideSnapshot
+    from gelbots.scenarios.registry import ScenarioConfig
 
 BLOCKS = ("L", "M", "R")
+#: Name of the generated gel (``[[boundaries]] gel = "gelbot"``).
+GEL_NAME = "gelbot"
 #: τ0 in seconds (docs/model.md §1: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s gives τ0 ≈ 11 s).
 SECONDS_PER_TAU0 = 11.0
 MICRONS_PER_UNIT = analysis.MICRONS_PER_UNIT
@@ -50,60 +72,76 @@ SPEED_TOL = 3e-5
 STEP_CAP = 20000.0
 
 
-def _size(value, name: str) -> tuple[int, int, int]:
-    try:
-        size = tuple(int(v) for v in value)
-        exact = all(int(v) == v for v in value)
-    except (TypeError, ValueError):
-        raise GelbotsInputError(f"{name} = {value!r} must be 3 positive integers") from None
-    if len(size) != 3 or min(size) < 1 or not exact:
-        raise GelbotsInputError(f"{name} = {value!r} must be 3 positive integers (x, y, z)")
-    return size
+class GelBotBody(StrictModel):
+    """The bot's blocks and gel, shared by the file's [scenario] table and the design."""
+
+    end_size: Size3 = Field([4, 4, 8], description="Elements (x, y, z) of blocks L and R.")
+    middle_size: Size3 = Field([12, 4, 4], description="Elements (x, y, z) of block M.")
+    phi0: float = Field(0.2, gt=0, lt=1, description="As-prepared polymer fraction.")
+    c0: PositiveFloat = Field(1e-3, description="Strand density c0 v0.")
+    n: float = Field(4.0, gt=1, allow_inf_nan=False, description="Kuhn segments, > 1.")
+    loop_length: NonNegativeFloat = Field(4.0, description="Kuhn segments l per loop; 0 = none.")
+    loop_blocks: list[Literal[BLOCKS]] = Field(["M"], description="Blocks with loops.")
+    gamma_over_b: PositiveFloat = Field(1.0, description="Bell sensitivity gamma0/b.")
+    kappa: PositiveFloat = Field(1e3, description="Closure ratio k_f0/(k_r0 b^3).")
+    gap_fraction: float = Field(
+        0.5, gt=0, lt=1, description='f of the gap rule (plates.gap = "rule"), in (0, 1).'
+    )
+
+    @model_validator(mode="after")
+    def _middle_fits(self) -> GelBotBody:
+        rule(
+            self.middle_size[1] <= self.end_size[1] and self.middle_size[2] <= self.end_size[2],
+            f"middle_size = {self.middle_size} must not be wider (y) or taller (z) than "
+            f"end_size = {self.end_size}",
+        )
+        rule(
+            len(set(self.loop_blocks)) == len(self.loop_blocks),
+            f"loop_blocks = {self.loop_blocks} names a block twice",
+        )
+        return self
 
 
-def _check(ok: bool, name: str, value, rule: str) -> None:
-    if not ok:
-        raise GelbotsInputError(f"{name} = {value!r} {rule}")
-
-
-def _finite(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-@dataclass(frozen=True)
-class GelBotDesign:
+class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
     """Every open parameter of the walking bot (validated; errors name the field).
+
+    The blocks and gel are the fields of the file's ``[scenario] kind = "gelbot"`` table
+    (:class:`GelBotBody`), ``cold`` and ``hot`` those of its walking gait
+    (:class:`gelbots.config.GaitTemperatures`), and the plate fields come from [plates]
+    (:meth:`GelBotScenario.design`); the same models validate them here. Sequences may be
+    given as tuples.
 
     Defaults (see docs/walking.md): a swellable gel, so that loops unfold (docs/model.md §6.8,
     §12.7); the loop parameters make M collapse fully on heating to T_hot.
 
     Parameters
     ----------
-    end_size, middle_size : tuple of 3 int
-        Elements (x, y, z) of L and R, and of M (docs/model.md §8.1: 4x4x8 and 12x4x4). M must not
-        be taller or wider (y) than the end blocks.
+    end_size, middle_size : sequence of 3 int
+        Elements (x, y, z) of L and R, and of M (docs/model.md §8.1: 4x4x8 and 12x4x4). M must
+        not be taller or wider (y) than the end blocks.
     phi0, c0 : float
         As-prepared polymer fraction and strand density c0 v0 of all blocks.
     n : float
         Kuhn segments of the load-bearing (folded) strand (report Fig. 4: 4).
     loop_length : float
         Kuhn segments l of a loop in the loop blocks (report Fig. 8: 4); 0 = no loops.
-    loop_blocks : tuple of str
+    loop_blocks : sequence of str
         Blocks whose strands carry loops (subset of L, M, R); () = no loops.
     gamma_over_b, kappa : float
         Bell sensitivity gamma0/b and closure ratio k_f0/(k_r0 b^3) of the loops (report eq. 6).
     strand_model : {"shared-end-to-end", "report-literal"}
         Unfolded-strand model (docs/model.md §6.8).
     cold, hot : float
-        Swelling and collapse temperatures, °C (report: 15 and 30).
+        Swelling and collapse temperatures, °C (report: 15 and 30), cold < hot.
     plate_gap : float or None
         Distance H between the plates, Δ0; None = the gap rule with ``gap_fraction``.
     gap_fraction : float
         f of the gap rule, in (0, 1): where H lies between the hot and the cold L/R height.
     friction : float
         Plate friction: ξ_f (τ0/Δ0) for the "drag" law, μ for "coulomb". Default 1e5: with
-        the 1e3 of docs/model.md §11 the plate loads of this soft gel (c0 v0 = 1e-3) are too small to
-        anchor a block against the solvent drag of the block it pushes (docs/walking.md).
+        the 1e3 of docs/model.md §11 the plate loads of this soft gel (c0 v0 = 1e-3) are too
+        small to anchor a block against the solvent drag of the block it pushes
+        (docs/walking.md).
     friction_law : {"drag", "coulomb"}
         Load-proportional drag (docs/model.md §5) or regularised Coulomb friction.
     coulomb_v_eps : float
@@ -112,86 +150,13 @@ class GelBotDesign:
         Which plates exist. Without a top plate the bot rests on the bottom plate.
     """
 
-    end_size: tuple[int, int, int] = (4, 4, 8)
-    middle_size: tuple[int, int, int] = (12, 4, 4)
-    phi0: float = 0.2
-    c0: float = 1e-3
-    n: float = 4.0
-    loop_length: float = 4.0
-    loop_blocks: tuple[str, ...] = ("M",)
-    gamma_over_b: float = 1.0
-    kappa: float = 1e3
-    strand_model: str = "shared-end-to-end"
-    cold: float = 15.0
-    hot: float = 30.0
-    plate_gap: float | None = None
-    gap_fraction: float = 0.5
-    friction: float = 1e5
-    friction_law: str = "drag"
-    coulomb_v_eps: float = 1e-4
+    strand_model: StrandModel = "shared-end-to-end"
+    plate_gap: PositiveFloat | None = None
+    friction: NonNegativeFloat = 1e5
+    friction_law: FrictionLaw = "drag"
+    coulomb_v_eps: PositiveFloat = 1e-4
     bottom_plate: bool = True
     top_plate: bool = True
-
-    def __post_init__(self) -> None:
-        end = _size(self.end_size, "end_size")
-        middle = _size(self.middle_size, "middle_size")
-        object.__setattr__(self, "end_size", end)
-        object.__setattr__(self, "middle_size", middle)
-        _check(middle[1] <= end[1], "middle_size", middle, f"must not be wider in y than {end}")
-        _check(middle[2] <= end[2], "middle_size", middle, f"must not be taller in z than {end}")
-        _check(_finite(self.phi0) and 0 < self.phi0 < 1, "phi0", self.phi0, "must be in (0, 1)")
-        _check(_finite(self.c0) and self.c0 > 0, "c0", self.c0, "must be > 0")
-        _check(_finite(self.n) and self.n > 1, "n", self.n, "must be a finite number > 1")
-        _check(
-            _finite(self.loop_length) and self.loop_length >= 0,
-            "loop_length",
-            self.loop_length,
-            "must be >= 0 (Kuhn segments; 0 = no loops)",
-        )
-        blocks = tuple(self.loop_blocks)
-        object.__setattr__(self, "loop_blocks", blocks)
-        unknown = [b for b in blocks if b not in BLOCKS]
-        _check(not unknown, "loop_blocks", blocks, f"must name blocks among {', '.join(BLOCKS)}")
-        _check(len(set(blocks)) == len(blocks), "loop_blocks", blocks, "names a block twice")
-        for name in ("gamma_over_b", "kappa", "coulomb_v_eps"):
-            value = getattr(self, name)
-            _check(_finite(value) and value > 0, name, value, "must be > 0")
-        _check(
-            self.strand_model in STRAND_MODELS,
-            "strand_model",
-            self.strand_model,
-            f"is not one of {', '.join(STRAND_MODELS)}",
-        )
-        for name in ("cold", "hot"):
-            value = getattr(self, name)
-            _check(_finite(value) and 0 <= value <= 100, name, value, "must be in [0, 100] °C")
-        _check(self.cold < self.hot, "cold", self.cold, f"must be < hot = {self.hot!r}")
-        _check(
-            self.plate_gap is None or (_finite(self.plate_gap) and self.plate_gap > 0),
-            "plate_gap",
-            self.plate_gap,
-            "must be > 0 (Δ0) or None (gap rule)",
-        )
-        _check(
-            _finite(self.gap_fraction) and 0 < self.gap_fraction < 1,
-            "gap_fraction",
-            self.gap_fraction,
-            "must be in (0, 1)",
-        )
-        _check(
-            _finite(self.friction) and self.friction >= 0,
-            "friction",
-            self.friction,
-            "must be >= 0 (0 = frictionless)",
-        )
-        _check(
-            self.friction_law in FRICTION_LAWS,
-            "friction_law",
-            self.friction_law,
-            f"is not one of {', '.join(FRICTION_LAWS)}",
-        )
-        for name in ("bottom_plate", "top_plate"):
-            _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be bool")
 
     @property
     def has_loops(self) -> bool:
@@ -211,21 +176,9 @@ class GelBotDesign:
             strand_model=self.strand_model,
         )
 
-    def with_(self, **changes) -> GelBotDesign:
-        """A copy with some parameters changed (validated again)."""
-        known = {f.name for f in fields(self)}
-        unknown = sorted(set(changes) - known)
-        if unknown:
-            raise GelbotsInputError(f"unknown design parameter(s) {', '.join(unknown)}")
-        values = {f.name: getattr(self, f.name) for f in fields(self)} | changes
-        return GelBotDesign(**values)
-
     def to_dict(self) -> dict:
         """JSON-friendly dict of every parameter."""
-        out = {f.name: getattr(self, f.name) for f in fields(self)}
-        for name in ("end_size", "middle_size", "loop_blocks"):
-            out[name] = list(out[name])
-        return out
+        return self.model_dump(mode="json")
 
 
 @dataclass(frozen=True)
@@ -281,15 +234,16 @@ class GelBotInfo:
 
 def bot_gel(design: GelBotDesign) -> lattice.Gel:
     """The L, M, R blocks on one grid (M at mid-height and centred in y), Δ0 = 1."""
-    ex, ey, ez = design.end_size
-    mx, my, mz = design.middle_size
+    end, middle = tuple(design.end_size), tuple(design.middle_size)
+    ex, ey, ez = end
+    mx, my, mz = middle
     dy, dz = (ey - my) // 2, (ez - mz) // 2
     parts = [
-        lattice.Block(design.end_size, (0, 0, 0), design.material("L"), "L"),
-        lattice.Block(design.middle_size, (ex, dy, dz), design.material("M"), "M"),
-        lattice.Block(design.end_size, (ex + mx, 0, 0), design.material("R"), "R"),
+        lattice.Block(end, (0, 0, 0), design.material("L"), "L"),
+        lattice.Block(middle, (ex, dy, dz), design.material("M"), "M"),
+        lattice.Block(end, (ex + mx, 0, 0), design.material("R"), "R"),
     ]
-    return lattice.blocks(parts, name="gelbot")
+    return lattice.blocks(parts, name=GEL_NAME)
 
 
 def gap_rule(design: GelBotDesign, stretch_hot: float, stretch_cold: float) -> float:
@@ -411,6 +365,127 @@ def default_protocol(
         speed_tol=speed_tol,
     )
     return gait.mirrored() if reverse else gait
+
+
+# ---------------------------------------------------------------------------------------------
+# The gelbot kind of scenario files
+
+
+class GelBotScenario(GelBotBody, ScenarioTable):
+    """The three-block walking bot of ``scenarios.gelbot`` (docs/model.md §8); summary: strides.
+
+    The bot is generated (leave [[gels]] and [materials] out): blocks L, M, R with the
+    material below (loops only in ``loop_blocks``), between a bottom plate at z = 0 and the top
+    plate of [plates] (``gap = "rule"`` by default), under the walking gait of [protocol]
+    (its cold and hot temperatures set the gap rule). [[boundaries]] name the gel "gelbot".
+    """
+
+    kind: Literal["gelbot"] = "gelbot"
+    generated_tables: ClassVar[frozenset[str]] = frozenset({"materials", "gels"})
+
+    def check(self, config: ScenarioConfig) -> None:
+        """No [[gels]] or [materials], a walking gait, the saddle/Gaussian chain models, and
+        plates with the bottom at z = 0 and one friction."""
+        rule(not config.gels, "gels: leave [[gels]] out with scenario.kind = 'gelbot'")
+        rule(
+            "materials" not in config.model_fields_set,
+            "materials: leave [materials] out with scenario.kind = 'gelbot' (set phi0, c0, n, "
+            "loop_length, ... in [scenario])",
+        )
+        rule(
+            isinstance(config.resolved_protocol(), WalkingProtocol),
+            "protocol: scenario.kind = 'gelbot' needs gait = 'walking'",
+        )
+        rule(
+            config.model.density == "saddle" and config.model.closure == "gaussian",
+            "model: scenario.kind = 'gelbot' uses density = 'saddle', closure = 'gaussian'",
+        )
+        plates = config.plates
+        if plates is not None:
+            rule(plates.bottom == 0.0, "plates.bottom: must be 0 for the gelbot")
+            rule(plates.top_friction is None, "plates.top_friction: not used by the gelbot")
+
+    def region_names(self, config: ScenarioConfig) -> list[str]:
+        """The blocks L, M, R."""
+        return list(BLOCKS)
+
+    def gel_names(self, config: ScenarioConfig) -> list[str]:
+        """The one generated gel, "gelbot"."""
+        return [GEL_NAME]
+
+    def default_protocol(self) -> WalkingProtocol:
+        """The walking gait with its defaults."""
+        return WalkingProtocol()
+
+    def resolved_changes(self, config: ScenarioConfig) -> dict[str, Any]:
+        """Plates with the gap rule when the file has none."""
+        return {"plates": PlatesConfig(gap="rule")} if config.plates is None else {}
+
+    def describe_gels(self, config: ScenarioConfig) -> str:
+        """The bot is generated."""
+        return "generated bot"
+
+    def design(
+        self, gait: GaitTemperatures, plates: PlatesConfig, strand_model: str
+    ) -> GelBotDesign:
+        """The :class:`GelBotDesign` of this table, the gait's temperatures and the plates
+        (all validated already, so the design is assembled without validating again)."""
+        top = plates.top_z()
+        return GelBotDesign.model_construct(
+            **self.model_dump(exclude={"kind"}),
+            strand_model=strand_model,
+            cold=gait.cold,
+            hot=gait.hot,
+            plate_gap=None if plates.gap == "rule" else top,
+            friction=plates.friction,
+            friction_law=plates.law,
+            coulomb_v_eps=plates.v_eps,
+            bottom_plate=True,
+            top_plate=plates.gap is not None or plates.top is not None,
+        )
+
+
+def build_file_bot(config: ScenarioConfig, protocol: Protocol) -> WorldParts:
+    """World, start positions, plates and :class:`GelBotInfo` of a gelbot scenario file."""
+    design = config.scenario.design(config.resolved_protocol(), config.plates, config.model.strand)
+    world, plates, info = build_gelbot(design)
+    return WorldParts(world, [info.initial_positions], plates, info)
+
+
+def _bot_positions(data: RunData) -> np.ndarray:
+    return np.nan_to_num(np.stack([f[0].positions for f in data.frames]))
+
+
+def file_metrics(config: ScenarioConfig, built: Built, data: RunData) -> dict[str, Any]:
+    """The bot's derived data and walk metrics (:func:`gelbots.analysis.walk_metrics`),
+    headline ``stride_mean``."""
+    metrics = analysis.walk_metrics(
+        data.times,
+        _bot_positions(data),
+        built.info.layout,
+        data.steps,
+        seconds_per_tau0=config.outputs.seconds_per_tau0,
+        microns_per_unit=config.outputs.microns_per_unit,
+    )
+    return {"gelbot": built.info.to_dict(), **metrics.to_dict()}
+
+
+def file_figures(config: ScenarioConfig, built: Built, data: RunData, summary) -> list:
+    """``walk.png``: the bot centroid against time with the gait steps."""
+    from gelbots.plotting.walk import WalkRun, plot_walk
+
+    x = analysis.bot_centroid(_bot_positions(data), built.info.layout)[:, 0]
+    run = WalkRun(config.title, data.times, x, tuple(data.steps))
+    return [plot_walk(data.run_dir / "walk.png", [run])]
+
+
+PLUGIN = ScenarioPlugin(
+    table=GelBotScenario,
+    headline="stride_mean",
+    build=build_file_bot,
+    summarize=file_metrics,
+    figures=file_figures,
+)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -637,10 +712,14 @@ def default_numerics() -> engine.Numerics:
 
 __all__ = [
     "BLOCKS",
+    "GEL_NAME",
     "MICRONS_PER_UNIT",
     "SECONDS_PER_TAU0",
+    "PLUGIN",
+    "GelBotBody",
     "GelBotDesign",
     "GelBotInfo",
+    "GelBotScenario",
     "WalkResult",
     "bot_gel",
     "build_gelbot",

@@ -16,33 +16,45 @@ Run directory (:func:`run`): ``meta.json``, ``series.h5`` + ``series.xdmf``, ``c
 ``sections.png`` (section stretch along x against time), ``summary.json`` (per-section length,
 volume and p_U at the end of both phases, and their changes). Units: lengths in Delta0,
 volumes in Delta0^3, time in tau0 (and seconds), °C.
+
+The module is also the ``pattern`` kind of scenario files (:data:`PLUGIN`): one gel of kind
+'pattern' of [[gels]] under the file's protocol, summarised by the final stretch of every
+section and the headline ``stretch_ratio_loops_plain``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from gelbots import engine, lattice, runner
+from gelbots.config import PositiveFloat, Size3, SpecModel, Temperature, rule
 from gelbots.engine import Numerics, State
-from gelbots.errors import require
 from gelbots.io import read_frame, read_times
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.shapes3d import Gel3DPanel, gel_3d_figure
 from gelbots.plotting.timeseries import plot_stretch_history, save_stacked
-from gelbots.scenarios._common import check_known, run_spec, run_statistics, write_summary
+from gelbots.scenarios._common import run_spec, run_statistics, write_summary
+from gelbots.scenarios.base import (
+    Built,
+    RunData,
+    ScenarioPlugin,
+    ScenarioTable,
+    region_stretch,
+    stretch_figure,
+)
+from gelbots.scenarios.custom import build_gels
 from gelbots.scenarios.free_swelling import (
     DEFAULT_NUMERICS,
-    MATERIAL_FIELDS,
-    check_temperature,
-    default_material,
+    MaterialOverrides,
     reachable_equilibrium,
+    valid_material,
 )
 
 SCENARIO = "pattern"
@@ -50,17 +62,19 @@ SHAPES_FIGURE = "pattern_3d.png"
 SECTIONS_FIGURE = "sections.png"
 KINDS = ("no loops", "loops")
 
+if TYPE_CHECKING:
+    from gelbots.scenarios.registry import ScenarioConfig
 
-@dataclass(frozen=True)
-class PatternSpec:
+
+class PatternSpec(MaterialOverrides, SpecModel):
     """Parameters of the patterned gel (validated; errors name the field).
 
     Parameters
     ----------
     sections : int
         Number of sections along x (report Fig. 1: 8), >= 1.
-    section_size : tuple of 3 int
-        Elements of one section along x, y, z.
+    section_size : sequence of 3 int
+        Elements of one section along x, y, z (each >= 1).
     t0_c, t1_c : float
         Temperature of the equilibration and after cooling, °C.
     loops : float
@@ -81,60 +95,29 @@ class PatternSpec:
         Seconds per tau0.
     """
 
-    sections: int = 8
-    section_size: tuple[int, int, int] = (3, 3, 3)
-    t0_c: float = 30.0
-    t1_c: float = 15.0
-    loops: float = 4.0
-    loops_first: bool = False
-    phi0: float | None = None
-    c0: float | None = None
-    n: float | None = None
-    gamma_over_b: float | None = None
-    kappa: float | None = None
-    t_equilibrate: float = 5000.0
-    t_end: float = 20000.0
-    rest_speed: float = 1e-6
-    observe_every: float = 25.0
-    frame_every: float = 100.0
-    checkpoint_every: float = 1000.0
-    tau0_seconds: float = runner.TAU0_SECONDS
+    sections: int = Field(8, ge=1, strict=True)
+    section_size: Size3 = [3, 3, 3]
+    t0_c: Temperature = 30.0
+    t1_c: Temperature = 15.0
+    loops: PositiveFloat = 4.0
+    loops_first: bool = Field(False, strict=True)
+    t_equilibrate: PositiveFloat = 5000.0
+    t_end: PositiveFloat = 20000.0
+    rest_speed: PositiveFloat = 1e-6
+    observe_every: PositiveFloat = 25.0
+    frame_every: PositiveFloat = 100.0
+    checkpoint_every: PositiveFloat = 1000.0
+    tau0_seconds: PositiveFloat = runner.TAU0_SECONDS
 
-    def __post_init__(self) -> None:
-        require(
-            isinstance(self.sections, int) and self.sections >= 1,
-            "sections",
-            self.sections,
-            "must be an integer >= 1",
-        )
-        size = tuple(self.section_size)
-        require(
-            len(size) == 3 and all(isinstance(s, int) and s >= 1 for s in size),
-            "section_size",
-            self.section_size,
-            "must be 3 integers >= 1 (x, y, z)",
-        )
-        object.__setattr__(self, "section_size", size)
-        check_temperature("T0", self.t0_c)
-        check_temperature("T1", self.t1_c)
-        require(0.0 < self.loops < math.inf, "loops", self.loops, "must be > 0 (Kuhn segments)")
-        for name in (
-            "t_equilibrate",
-            "t_end",
-            "rest_speed",
-            "observe_every",
-            "frame_every",
-            "checkpoint_every",
-            "tau0_seconds",
-        ):
-            value = getattr(self, name)
-            require(0.0 < value < math.inf, name, value, "must be > 0")
-        _ = self.materials  # validates the material parameters
+    @model_validator(mode="after")
+    def _valid_material(self) -> PatternSpec:
+        valid_material(self, self.loops)
+        return self
 
     @property
     def materials(self) -> tuple[GelMaterial, GelMaterial]:
         """(loop material, the same gel without loops)."""
-        loop = default_material(self.loops, **{k: getattr(self, k) for k in MATERIAL_FIELDS})
+        loop = self.material_with(self.loops)
         return loop, loop.with_(l=0.0)
 
     def section_has_loops(self, k: int) -> bool:
@@ -143,16 +126,12 @@ class PatternSpec:
 
     def parameters(self) -> dict[str, Any]:
         """JSON-serialisable parameters (:func:`spec_from_mapping` rebuilds the spec)."""
-        return dataclasses.asdict(self)
+        return self.model_dump()
 
 
 def spec_from_mapping(parameters: Mapping[str, Any]) -> PatternSpec:
     """Rebuild a spec from :meth:`PatternSpec.parameters` (e.g. from meta.json)."""
-    check_known(PatternSpec, parameters, "pattern")
-    values = dict(parameters)
-    if "section_size" in values:
-        values["section_size"] = tuple(values["section_size"])
-    return PatternSpec(**values)
+    return PatternSpec(**parameters)
 
 
 @dataclass(frozen=True)
@@ -445,3 +424,47 @@ def run(
     )
     summary = summarize(setup, outcome)
     return write_summary(outcome, summary, shapes=SHAPES_FIGURE, sections=SECTIONS_FIGURE)
+
+
+# ---------------------------------------------------------------------------------------------
+# The pattern kind of scenario files
+
+
+class PatternScenario(ScenarioTable):
+    """One pattern gel; summary: stretch of every section, loop vs plain sections."""
+
+    kind: Literal["pattern"] = "pattern"
+
+    def check(self, config: ScenarioConfig) -> None:
+        """The [[gels]] checks, and: exactly one gel of kind 'pattern'."""
+        super().check(config)
+        rule(
+            len(config.gels) == 1 and config.gels[0].kind == "pattern",
+            "scenario.kind = 'pattern' needs exactly one gel of kind 'pattern'",
+        )
+
+
+def file_metrics(config: ScenarioConfig, built: Built, data: RunData) -> dict[str, Any]:
+    """Final stretch of every section, and the mean of the loop sections over that of the
+    plain ones (the headline ``stretch_ratio_loops_plain``)."""
+    gel = built.world.gels[0]
+    final = region_stretch(built.world, data.frames[-1])
+    loops = {name: m.has_loops for name, m in zip(gel.region_names, gel.materials, strict=True)}
+    mean_loops = np.mean([v for k, v in final.items() if loops[k]])
+    mean_plain = np.mean([v for k, v in final.items() if not loops[k]])
+    return {
+        "section_stretch": final,
+        "section_has_loops": loops,
+        "stretch_loops": float(mean_loops),
+        "stretch_plain": float(mean_plain),
+        "stretch_ratio_loops_plain": float(mean_loops / mean_plain),
+    }
+
+
+PLUGIN = ScenarioPlugin(
+    table=PatternScenario,
+    headline="stretch_ratio_loops_plain",
+    build=build_gels,
+    summarize=file_metrics,
+    figures=lambda config, built, data, summary: stretch_figure(config, built, data),
+)

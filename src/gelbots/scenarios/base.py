@@ -1,0 +1,327 @@
+"""What every scenario kind shares: the base of its ``[scenario]`` table, the plug-in record
+the registry keeps, the built library objects, boundary conditions, and series readers.
+
+A scenario kind is one module of :mod:`gelbots.scenarios` that defines
+
+* a ``[scenario]`` table model, a subclass of :class:`ScenarioTable` with a ``kind`` literal
+  (its validation hooks check the whole file for this kind);
+* ``PLUGIN``, a :class:`ScenarioPlugin`: the table, the headline metric, and the build,
+  summary and figure functions;
+
+and is listed in :data:`gelbots.scenarios.registry.PLUGINS`. Units: lengths in Δ0, time in
+τ0, temperatures in °C, forces in (kT/v0) Δ0².
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from gelbots.config import (
+    ClampBoundary,
+    OutputsConfig,
+    StepsProtocol,
+    StrictModel,
+    WalkingProtocol,
+    WallBoundary,
+    rule,
+)
+from gelbots.io import read_frame, read_times
+
+if TYPE_CHECKING:
+    from gelbots.scenarios.registry import ScenarioConfig
+
+
+class ScenarioTable(StrictModel):
+    """Base of the ``[scenario]`` table of every kind; the hooks default to a scenario whose
+    gels are the file's ``[[gels]]``.
+
+    The hooks take the whole validated file (``registry.ScenarioConfig``) and are called by
+    its validator; a hook fails validation with :func:`gelbots.config.rule`.
+    """
+
+    #: Tables of the file the kind generates itself (left out of the resolved configuration).
+    generated_tables: ClassVar[frozenset[str]] = frozenset()
+
+    def check(self, config: ScenarioConfig) -> None:
+        """Cross-checks of the file for this kind: gels, materials, protocol and plates."""
+        rule(bool(config.gels), "gels: give at least one [[gels]] entry")
+        rule(config.protocol is not None, "protocol: give a [protocol] table")
+        rule(len(config.materials) > 0, "materials: give at least one material")
+        for i, gel in enumerate(config.gels):
+            for name in gel.material_names():
+                rule(
+                    name in config.materials,
+                    f"gels.{i}: unknown material {name!r}; materials are "
+                    + ", ".join(repr(m) for m in config.materials),
+                )
+        names = [g.name for g in config.gels]
+        rule(len(set(names)) == len(names), f"gels: names must be unique, got {names}")
+        self._check_plates(config)
+
+    def _check_plates(self, config: ScenarioConfig) -> None:
+        plates = config.plates
+        if plates is None:
+            return
+        rule(plates.gap != "rule", "plates.gap: 'rule' needs scenario.kind = 'gelbot'")
+        top = plates.top_z()
+        for i, gel in enumerate(config.gels):
+            low = gel.origin[2]
+            high = low + gel.height() * gel.initial_stretch
+            rule(
+                low >= plates.bottom and (top is None or high <= top),
+                f"gels.{i}: gel {gel.name!r} spans z = {low:g} .. {high:g} but the plates leave "
+                f"{plates.bottom:g} .. {top if top is not None else math.inf:g}; the plate gap "
+                "must exceed the gel height",
+            )
+
+    def region_names(self, config: ScenarioConfig) -> list[str]:
+        """World regions (gel regions in order; equal names are one region)."""
+        return list(dict.fromkeys(r for g in config.gels for r in g.region_names()))
+
+    def gel_names(self, config: ScenarioConfig) -> list[str]:
+        """Names of the world's gels, in world order."""
+        return [g.name for g in config.gels]
+
+    def default_protocol(self) -> StepsProtocol | WalkingProtocol | None:
+        """The protocol of a file without [protocol] (None: the file must give one)."""
+        return None
+
+    def resolved_changes(self, config: ScenarioConfig) -> dict[str, Any]:
+        """Top-level tables to fill in when resolving the file's defaults (besides protocol)."""
+        return {}
+
+    def describe_gels(self, config: ScenarioConfig) -> str:
+        """A few words on the gels, for ``gelbots validate``."""
+        return f"{len(config.gels)} gel(s)"
+
+
+@dataclass(frozen=True)
+class WorldParts:
+    """What a kind's builder makes from a file (before boundary conditions are applied).
+
+    Attributes
+    ----------
+    world : gelbots.lattice.World
+        Gels, hooks (plates, repulsion) and regions; its schedule holds the first step.
+    positions : list of ndarray, shape (3, Nx+1, Ny+1, Nz+1) each
+        Start node positions per gel, Δ0.
+    plates : gelbots.contact.Plates or None
+    info : object
+        Kind-specific derived data (e.g. ``scenarios.gelbot.GelBotInfo``), or None.
+    """
+
+    world: Any
+    positions: list
+    plates: Any
+    info: Any = None
+
+
+@dataclass(frozen=True)
+class Built:
+    """The library objects of a validated scenario (``registry.build``).
+
+    Attributes
+    ----------
+    world : gelbots.lattice.World
+        Gels, hooks, regions and boundary conditions.
+    state : gelbots.engine.State
+        Initial state.
+    protocol : gelbots.protocol.Protocol
+    numerics : gelbots.engine.Numerics
+    outputs : OutputsConfig
+    plates : gelbots.contact.Plates or None
+    info : object
+        Kind-specific derived data (:attr:`WorldParts.info`).
+    """
+
+    world: Any
+    state: Any
+    protocol: Any
+    numerics: Any
+    outputs: OutputsConfig
+    plates: Any
+    info: Any = None
+
+
+@dataclass(frozen=True)
+class RunData:
+    """A finished run as the summary and figure hooks read it.
+
+    Attributes
+    ----------
+    times : ndarray, shape (F,)
+        Series frame times, τ0.
+    frames : list of list of GelFrame
+        Per frame, the frame of every gel (:func:`gelbots.io.read_frame`).
+    steps : list of tuple
+        Protocol steps as run, ``(t_start, t_end, name, temperatures, cycle)``.
+    run_dir : pathlib.Path
+    """
+
+    times: np.ndarray
+    frames: list
+    steps: list
+    run_dir: Path
+
+
+@dataclass(frozen=True)
+class ScenarioPlugin:
+    """One scenario kind, as the registry keeps it.
+
+    Attributes
+    ----------
+    table : type of ScenarioTable
+        The ``[scenario]`` table model (its ``kind`` literal names the kind).
+    headline : str
+        The summary.json key that ``gelbots run`` prints and sweeps use by default.
+    build : callable
+        ``build(config, protocol) -> WorldParts``: gels, start positions, plates.
+    summarize : callable
+        ``summarize(config, built, data) -> dict``: the kind's metrics (merged into the
+        summary, which must then hold ``headline``).
+    figures : callable
+        ``figures(config, built, data, summary) -> list of Path``: figures written into
+        ``data.run_dir``.
+    """
+
+    table: type[ScenarioTable]
+    headline: str
+    build: Callable[..., WorldParts]
+    summarize: Callable[..., dict]
+    figures: Callable[..., list]
+
+    @property
+    def kind(self) -> str:
+        """The kind's name (the default of the table's ``kind`` field)."""
+        return self.table.model_fields["kind"].default
+
+
+# ---------------------------------------------------------------------------------------------
+# Boundary conditions
+
+
+def check_boundaries(config: ScenarioConfig) -> None:
+    """Validation of ``[[boundaries]]``: known gels, and no load on a clamped face."""
+    names = config.scenario.gel_names(config)
+    clamped, loaded = set(), {}
+    for i, entry in enumerate(config.boundaries):
+        if entry.gel is None:
+            rule(
+                len(names) == 1,
+                f"boundaries.{i}.gel: give the gel (one of {', '.join(map(repr, names))})",
+            )
+        else:
+            rule(
+                entry.gel in names,
+                f"boundaries.{i}.gel: unknown gel {entry.gel!r}; gels are "
+                + ", ".join(map(repr, names)),
+            )
+        gel = entry.gel or names[0]
+        for face in entry.faces:
+            if isinstance(entry, ClampBoundary):
+                clamped.add((gel, face))
+            elif not isinstance(entry, WallBoundary):
+                loaded[(gel, face)] = i
+    for (gel, face), i in loaded.items():
+        rule(
+            (gel, face) not in clamped,
+            f"boundaries.{i}: face {face} of gel {gel!r} is clamped; a load there does nothing",
+        )
+
+
+def apply_boundaries(world, boundaries: Sequence[Any]):
+    """The world with the file's boundary conditions (clamps, walls, tractions, forces).
+
+    Parameters
+    ----------
+    world : gelbots.lattice.World
+    boundaries : sequence of config.BoundaryConfig
+        Validated entries (:func:`check_boundaries`).
+
+    Returns
+    -------
+    gelbots.lattice.World
+    """
+    from gelbots.lattice import face_area_weights
+
+    index = {gel.name: g for g, gel in enumerate(world.gels)}
+    for entry in boundaries:
+        g = index[entry.gel] if entry.gel is not None else 0
+        for face in entry.faces:
+            if isinstance(entry, ClampBoundary):
+                world = world.clamp(g, face)
+            elif isinstance(entry, WallBoundary):
+                world = world.frictionless_wall(g, face)
+            else:
+                area = float(face_area_weights(world.gels[g], face).sum())
+                world = world.apply_traction(g, face, entry.traction_on(area))
+    return world
+
+
+# ---------------------------------------------------------------------------------------------
+# Series readers and the stretch figure
+
+
+def read_series(series_path: Path) -> tuple[np.ndarray, list]:
+    """Frame times (τ0) and, per frame, the frame of every gel of a series file."""
+    times, _ = read_times(series_path)
+    return times, [read_frame(series_path, k).gels for k in range(len(times))]
+
+
+def mean_stretch(volume, mask) -> float:
+    """Mean V^(1/3) over the active elements of one gel frame."""
+    return float(np.mean(np.cbrt(np.asarray(volume)[np.asarray(mask)])))
+
+
+def region_stretch(world, gel_frames) -> dict[str, float]:
+    """Mean V^(1/3) of every world region in one frame."""
+    out = {}
+    for name_index, name in enumerate(world.region_names):
+        values = [
+            np.cbrt(frame.element_fields["volume"][frame.mask & (np.asarray(index) == name_index)])
+            for frame, index in zip(gel_frames, world.region_index, strict=True)
+        ]
+        out[name] = float(np.mean(np.concatenate(values)))
+    return out
+
+
+def stretch_figure(config: ScenarioConfig, built: Built, data: RunData, references=None):
+    """``stretch.png``: mean V^(1/3) of every region against time (``references``: dashed
+    levels by label)."""
+    from gelbots.plotting.timeseries import plot_stretch_history
+
+    curves = {name: [] for name in built.world.region_names}
+    for gel_frames in data.frames:
+        for name, value in region_stretch(built.world, gel_frames).items():
+            curves[name].append(value)
+    return [
+        plot_stretch_history(
+            data.run_dir / "stretch.png",
+            data.times,
+            {name: np.asarray(v) for name, v in curves.items()},
+            references=references or {},
+            seconds_per_tau0=config.outputs.seconds_per_tau0,
+            title=config.title,
+        )
+    ]
+
+
+__all__ = [
+    "Built",
+    "RunData",
+    "ScenarioPlugin",
+    "ScenarioTable",
+    "WorldParts",
+    "apply_boundaries",
+    "check_boundaries",
+    "mean_stretch",
+    "read_series",
+    "region_stretch",
+    "stretch_figure",
+]

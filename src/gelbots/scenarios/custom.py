@@ -1,0 +1,130 @@
+"""The ``custom`` scenario kind: everything from the file's [[gels]], [plates], [repulsion],
+[[boundaries]] and [protocol]; its builder is also that of the other kinds with [[gels]]
+(:mod:`.free_swelling`, :mod:`.pattern`).
+
+Summary: the common run statistics and per-region stretch; headline ``mean_stretch`` (mean
+V^(1/3) over the regions at the end). Figure: ``stretch.png``. Units: lengths in Δ0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from gelbots.config import BlocksGel, BoxGel
+from gelbots.scenarios.base import ScenarioPlugin, ScenarioTable, WorldParts, stretch_figure
+
+if TYPE_CHECKING:
+    from gelbots.scenarios.registry import ScenarioConfig
+
+
+class CustomScenario(ScenarioTable):
+    """Everything from [[gels]], [plates] and [protocol]; summary: per-gel stretch."""
+
+    kind: Literal["custom"] = "custom"
+
+
+def _column(vector) -> np.ndarray:
+    return np.asarray(vector, dtype=float)[:, None, None, None]
+
+
+def build_gel(gel, materials: dict):
+    """The library ``Gel`` of one [[gels]] entry.
+
+    Parameters
+    ----------
+    gel : config.BoxGel, config.BlocksGel or config.PatternGel
+    materials : dict of str to GelMaterial
+        The file's materials under its model choices.
+
+    Returns
+    -------
+    gelbots.lattice.Gel
+        Reference positions start at the entry's origin, Δ0.
+    """
+    from gelbots import lattice
+
+    if isinstance(gel, BoxGel):
+        return lattice.box(
+            gel.size, materials[gel.material], gel.origin, gel.name, gel.region or gel.name
+        )
+    if isinstance(gel, BlocksGel):
+        parts = [
+            lattice.Block(tuple(b.size), tuple(b.offset), materials[b.material], b.name)
+            for b in gel.blocks
+        ]
+        return lattice.blocks(parts, name=gel.name, origin=gel.origin)
+    bar = lattice.patterned_sections(
+        materials[gel.loop_material],
+        materials[gel.plain_material],
+        gel.sections,
+        gel.section_size,
+        gel.loops_first,
+        gel.name,
+    )
+    return replace(bar, reference_positions=bar.reference_positions + _column(gel.origin))
+
+
+def build_gels(config: ScenarioConfig, protocol) -> WorldParts:
+    """World, start positions and plates of a scenario with [[gels]].
+
+    Parameters
+    ----------
+    config : ScenarioConfig
+        Validated, defaults resolved.
+    protocol : gelbots.protocol.Protocol
+        The file's protocol; the world's schedule holds its first step.
+
+    Returns
+    -------
+    WorldParts
+        Start positions: each gel's reference positions stretched by its
+        ``initial_stretch`` about its origin.
+    """
+    from gelbots import contact, lattice
+    from gelbots.driver import step_schedule
+
+    materials = {k: v.to_material(config.model) for k, v in config.materials.items()}
+    gels = [build_gel(g, materials) for g in config.gels]
+    positions = [
+        _column(spec.origin)
+        + spec.initial_stretch * (np.asarray(gel.reference_positions) - _column(spec.origin))
+        for gel, spec in zip(gels, config.gels, strict=True)
+    ]
+    world = lattice.make_world(gels, step_schedule(next(protocol.step_plans()), 0.0))
+    plates = None
+    if config.plates is not None:
+        plates = contact.Plates(
+            bottom_z=config.plates.bottom,
+            top_z=config.plates.top_z(),
+            friction=config.plates.friction,
+            law=config.plates.law,
+            v_eps=config.plates.v_eps,
+            tolerance=config.plates.tolerance,
+            top_friction=config.plates.top_friction,
+        )
+        velocity, project = contact.make_plate_hooks(plates)
+        world = world.with_hooks(node_velocity=velocity, project=project)
+    if len(gels) > 1 and config.repulsion.enabled:
+        surfaces = [contact.boundary_surface(g.element_mask) for g in gels]
+        params = contact.RepulsionParams(config.repulsion.cutoff, config.repulsion.strength)
+        world = world.with_hooks(extra_energy=contact.make_repulsion_energy(surfaces, params))
+    return WorldParts(world, positions, plates)
+
+
+def no_metrics(config, built, data) -> dict:
+    """A kind without metrics of its own (the common summary only)."""
+    return {}
+
+
+PLUGIN = ScenarioPlugin(
+    table=CustomScenario,
+    headline="mean_stretch",
+    build=build_gels,
+    summarize=no_metrics,
+    figures=lambda config, built, data, summary: stretch_figure(config, built, data),
+)
+
+__all__ = ["PLUGIN", "CustomScenario", "build_gel", "build_gels", "no_metrics"]

@@ -1,0 +1,254 @@
+"""The scenario kinds, the whole scenario file (:class:`ScenarioConfig`), loading, building,
+summaries and figures by kind.
+
+Every scenario kind is a module of :mod:`gelbots.scenarios` with a ``PLUGIN``
+(:class:`~gelbots.scenarios.base.ScenarioPlugin`); :data:`PLUGINS` lists them. Adding a kind =
+one module (its ``[scenario]`` table, a subclass of
+:class:`~gelbots.scenarios.base.ScenarioTable`, and its builder, metrics, headline and figures)
+and one entry here; nothing else names a kind.
+
+Loading (:func:`load_scenario`) turns every problem (missing file, TOML syntax, bad override,
+failed validation) into one :class:`~gelbots.errors.GelbotsInputError` line naming the file,
+the key path and the rule; :func:`build` makes the library objects; :func:`summarize` and
+:func:`write_figures` give a finished run's summary.json content and figures. Units: lengths
+in Δ0, times in τ0, temperatures in °C.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import Field, ValidationError, model_validator
+
+from gelbots import config
+from gelbots.config import (
+    BoundaryConfig,
+    GelConfig,
+    MaterialConfig,
+    ModelChoices,
+    Name,
+    NumericsConfig,
+    OutputsConfig,
+    PlatesConfig,
+    ProtocolConfig,
+    RepulsionConfig,
+    StepsProtocol,
+    StrictModel,
+    WalkingProtocol,
+    rule,
+)
+from gelbots.errors import GelbotsInputError
+from gelbots.scenarios import custom, free_swelling, gelbot, pattern
+from gelbots.scenarios.base import (
+    Built,
+    RunData,
+    ScenarioPlugin,
+    apply_boundaries,
+    check_boundaries,
+    read_series,
+    region_stretch,
+)
+
+#: Every scenario kind by name; the first is the default of ``[scenario] kind``.
+PLUGINS: dict[str, ScenarioPlugin] = {
+    p.kind: p for p in (custom.PLUGIN, free_swelling.PLUGIN, pattern.PLUGIN, gelbot.PLUGIN)
+}
+
+ScenarioKind = config.tagged_union(
+    {kind: p.table for kind, p in PLUGINS.items()}, "kind", next(iter(PLUGINS))
+)
+
+
+class ScenarioConfig(StrictModel):
+    """A whole simulation: materials, gels, boundaries, plates, protocol, numerics, outputs."""
+
+    title: str = Field("gelbots run", description="Label of the run.")
+    scenario: ScenarioKind = Field(
+        custom.CustomScenario(), description="Scenario kind and its settings."
+    )
+    model: ModelChoices = Field(ModelChoices(), description="Shared chain-model choices.")
+    materials: dict[Name, MaterialConfig] = Field(
+        {"default": MaterialConfig()}, description="Named materials."
+    )
+    gels: list[GelConfig] = Field([], description="The gels (not with scenario gelbot).")
+    boundaries: list[BoundaryConfig] = Field(
+        [], description="Clamps, walls, tractions and forces on gel faces."
+    )
+    plates: PlatesConfig | None = Field(None, description="Plates; unset = none.")
+    repulsion: RepulsionConfig = Field(RepulsionConfig(), description="Gel-gel repulsion.")
+    protocol: ProtocolConfig | None = Field(
+        None, description="Temperature protocol (required; gelbot default: walking gait)."
+    )
+    numerics: NumericsConfig = Field(NumericsConfig(), description="Time stepping.")
+    outputs: OutputsConfig = Field(OutputsConfig(), description="Run outputs.")
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> ScenarioConfig:
+        self.scenario.check(self)
+        self._check_regions()
+        check_boundaries(self)
+        return self
+
+    def _check_regions(self) -> None:
+        regions = self.region_names()
+        for path, region in self.resolved_protocol().region_references():
+            rule(
+                region in regions,
+                f"{path}: unknown region {region!r}; regions are "
+                + ", ".join(repr(r) for r in regions),
+            )
+
+    def region_names(self) -> list[str]:
+        """World regions, in world order."""
+        return self.scenario.region_names(self)
+
+    def resolved_protocol(self) -> StepsProtocol | WalkingProtocol:
+        """The protocol, or the kind's default (the gelbot's walking gait)."""
+        return self.protocol if self.protocol is not None else self.scenario.default_protocol()
+
+    def resolved(self) -> ScenarioConfig:
+        """A copy with every default filled in (the protocol and the kind's tables)."""
+        changes = {"protocol": self.resolved_protocol(), **self.scenario.resolved_changes(self)}
+        return self.model_copy(update=changes)
+
+
+def plugin(kind: str) -> ScenarioPlugin:
+    """The plug-in of a scenario kind (a validated file's ``scenario.kind``)."""
+    return PLUGINS[kind]
+
+
+def validate_data(data: dict, source: str) -> ScenarioConfig:
+    """Validate raw scenario data; errors become one GelbotsInputError line naming ``source``."""
+    try:
+        return ScenarioConfig.model_validate(data)
+    except ValidationError as error:
+        raise GelbotsInputError(f"{source}: {config.validation_message(error)}") from None
+
+
+def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> ScenarioConfig:
+    """Read, override and validate a scenario file.
+
+    Parameters
+    ----------
+    path : path-like
+        The TOML file.
+    overrides : sequence of str
+        ``key.path=value`` items (CLI ``--set``), applied in order.
+
+    Returns
+    -------
+    ScenarioConfig
+        Validated, with defaults resolved (:meth:`ScenarioConfig.resolved`).
+
+    Raises
+    ------
+    GelbotsInputError
+        One line: ``<file>: <key.path>: <rule> (got <input>)``.
+    """
+    data = config.read_toml(path)
+    for text in overrides:
+        try:
+            config.apply_override(data, text)
+        except GelbotsInputError as error:
+            raise GelbotsInputError(f"{path}: {error}") from None
+    return validate_data(data, str(path)).resolved()
+
+
+def config_dict(cfg: ScenarioConfig) -> dict:
+    """JSON/TOML-ready dict of a configuration (unset optional keys, and the tables the kind
+    generates, left out)."""
+    return cfg.model_dump(mode="json", exclude_none=True, exclude=cfg.scenario.generated_tables)
+
+
+def build(cfg: ScenarioConfig) -> Built:
+    """Build the world, initial state, protocol and numerics of a validated scenario.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+        From :func:`load_scenario` (defaults resolved).
+
+    Returns
+    -------
+    Built
+        The kind's world with the file's [[boundaries]] applied.
+
+    Raises
+    ------
+    GelbotsInputError
+        On a problem only the library builders detect (overlapping blocks, mixed models).
+    StepFailure
+        If the initial configuration is invalid.
+    """
+    from gelbots import engine
+
+    protocol = cfg.resolved_protocol().to_protocol(cfg.region_names())
+    parts = plugin(cfg.scenario.kind).build(cfg, protocol)
+    world = apply_boundaries(parts.world, cfg.boundaries)
+    numerics = cfg.numerics.to_numerics()
+    state = engine.init_state(world, numerics, positions=parts.positions)
+    return Built(world, state, protocol, numerics, cfg.outputs, parts.plates, parts.info)
+
+
+def run_data(plan, outcome) -> RunData:
+    """What the summary and figure hooks read of a finished run.
+
+    Parameters
+    ----------
+    plan : gelbots.scenario_run.ProtocolPhases
+        The run's phases (for the steps as run).
+    outcome : gelbots.runner.RunOutcome
+    """
+    times, frames = read_series(outcome.series_path)
+    return RunData(times, frames, plan.step_intervals(outcome.records), outcome.run_dir)
+
+
+def summarize(cfg: ScenarioConfig, built: Built, data: RunData, outcome) -> dict[str, Any]:
+    """The summary.json content: run statistics, per-region stretch, the kind's metrics and
+    its headline (``headline_metric``, ``headline``)."""
+    final = region_stretch(built.world, data.frames[-1])
+    state = outcome.state
+    kind = plugin(cfg.scenario.kind)
+    summary = {
+        "title": cfg.title,
+        "scenario": cfg.scenario.kind,
+        "status": "complete",
+        "t_final": float(state.t),
+        "accepted_steps": int(state.steps),
+        "rejected_steps": int(state.rejections),
+        "n_frames": len(data.times),
+        "region_stretch": final,
+        "mean_stretch": float(np.mean(list(final.values()))),
+        "steps": [
+            {"name": s[2], "cycle": s[4], "t_start": s[0], "t_end": s[1], "temperatures": s[3]}
+            for s in data.steps
+        ],
+        "resumed_from": outcome.resumed_from,
+    }
+    summary.update(kind.summarize(cfg, built, data))
+    summary["headline_metric"] = kind.headline
+    summary["headline"] = summary[kind.headline]
+    return summary
+
+
+def write_figures(cfg: ScenarioConfig, built: Built, data: RunData, summary: dict) -> list[Path]:
+    """The kind's figures (``walk.png`` for a gel bot, ``stretch.png`` otherwise)."""
+    return plugin(cfg.scenario.kind).figures(cfg, built, data, summary)
+
+
+__all__ = [
+    "PLUGINS",
+    "ScenarioConfig",
+    "ScenarioKind",
+    "build",
+    "config_dict",
+    "load_scenario",
+    "plugin",
+    "run_data",
+    "summarize",
+    "validate_data",
+    "write_figures",
+]
