@@ -42,6 +42,8 @@ SHORT = {
     ],
     "gelbot_noloops.toml": [*BOT, "protocol.step_time=4"],
     "gelbot_loops.toml": [*BOT, "protocol.step_time=4"],
+    "gradient_gel.toml": ["gels.0.size=[3, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
+    "warm_band_bot.toml": ["protocol.steps.0.duration=5", "protocol.steps.1.duration=5"],
     "two_gels_contact.toml": [
         "gels.0.size=[1, 1, 1]",
         "gels.1.size=[1, 1, 1]",
@@ -57,6 +59,8 @@ HEADLINES = {
     "gelbot_noloops.toml": "stride_mean",
     "gelbot_loops.toml": "stride_mean",
     "two_gels_contact.toml": "mean_stretch",
+    "gradient_gel.toml": "mean_stretch",
+    "warm_band_bot.toml": "mean_stretch",
 }
 
 

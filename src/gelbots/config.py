@@ -369,6 +369,88 @@ BoundaryConfig = tagged_union(
 
 
 # ---------------------------------------------------------------------------------------------
+# Temperature fields over the gels (gelbots.stimuli.profiles)
+
+Vector2 = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)]
+Axis = Literal["x", "y", "z"]
+
+
+class _TimedField(StrictModel):
+    start: FiniteFloat = Field(0.0, description="Switched on at this time, τ0.")
+    ramp: NonNegativeFloat = Field(0.0, description="Linear ramp to full strength, τ0.")
+    stop: float = Field(math.inf, description="Switched off at this time, τ0 (inf: never).")
+
+    @model_validator(mode="after")
+    def _stop_after_start(self) -> _TimedField:
+        rule(
+            not math.isnan(self.stop) and self.stop > self.start,
+            f"stop = {self.stop} must be later than start = {self.start}",
+        )
+        return self
+
+
+class GradientField(_TimedField):
+    """Added temperature g . (c - origin) at the element centres c (lab frame)."""
+
+    kind: Literal["gradient"] = "gradient"
+    gradient: Vector3 = Field(description="Temperature gradient (x, y, z), °C per Δ0.")
+    origin: Vector3 = Field([0.0, 0.0, 0.0], description="Where the added temperature is 0, Δ0.")
+
+
+class BandField(_TimedField):
+    """Added temperature inside a band normal to ``axis`` moving at ``speed``."""
+
+    kind: Literal["band"] = "band"
+    axis: Axis = Field("x", description="Axis along which the band moves.")
+    position: FiniteFloat = Field(0.0, description="Band centre at t = 0, Δ0.")
+    speed: FiniteFloat = Field(0.0, description="Band speed, Δ0/τ0 (any sign).")
+    width: PositiveFloat = Field(description="Full width of the band, Δ0.")
+    amplitude: FiniteFloat = Field(description="Added temperature inside the band, °C.")
+    edge: NonNegativeFloat = Field(0.0, description="10-90 % width of the edges, Δ0 (0: sharp).")
+    bounds: list[FiniteFloat] | None = Field(
+        None,
+        min_length=2,
+        max_length=2,
+        description="[lower, upper]: the centre travels back and forth between them, Δ0.",
+    )
+
+    @model_validator(mode="after")
+    def _ordered_bounds(self) -> BandField:
+        if self.bounds is not None:
+            rule(self.bounds[1] > self.bounds[0], f"bounds = {self.bounds} must be [lower, upper]")
+        return self
+
+
+class SpotField(_TimedField):
+    """Added temperature inside a disc in the x-y plane moving at ``velocity``."""
+
+    kind: Literal["spot"] = "spot"
+    centre: Vector2 = Field(description="Disc centre (x, y) at t = 0, Δ0.")
+    velocity: Vector2 = Field([0.0, 0.0], description="Disc velocity (x, y), Δ0/τ0.")
+    radius: PositiveFloat = Field(description="Disc radius, Δ0.")
+    amplitude: FiniteFloat = Field(description="Added temperature inside the disc, °C.")
+    edge: NonNegativeFloat = Field(0.0, description="10-90 % width of the edge, Δ0 (0: sharp).")
+
+
+class ArrayField(_TimedField):
+    """Added temperature per element from a file on the element grid."""
+
+    kind: Literal["array"] = "array"
+    file: str = Field(
+        min_length=1,
+        description="A .npy file (one gel) or .h5 file (a dataset per gel name) of shape "
+        "(Nx, Ny, Nz), °C; relative to the scenario file.",
+    )
+
+
+TemperatureFieldConfig = tagged_union(
+    {"gradient": GradientField, "band": BandField, "spot": SpotField, "array": ArrayField},
+    "kind",
+    None,
+)
+
+
+# ---------------------------------------------------------------------------------------------
 # Plates and repulsion
 
 

@@ -23,8 +23,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from gelbots.config import (
+    BandField,
     ClampBoundary,
+    GradientField,
     OutputsConfig,
+    SpotField,
     StepsProtocol,
     StrictModel,
     WalkingProtocol,
@@ -264,6 +267,68 @@ def apply_boundaries(world, boundaries: Sequence[Any]):
     return world
 
 
+def anchor_field_files(data: dict, base: Path) -> dict:
+    """Raw scenario data with the relative ``file`` of every ``[[temperature_fields]]`` entry
+    made absolute against ``base`` (the scenario file's folder), so that a run directory's
+    resolved configuration finds them from anywhere."""
+    fields = data.get("temperature_fields")
+    if isinstance(fields, list):
+        for entry in fields:
+            if isinstance(entry, dict) and isinstance(entry.get("file"), str):
+                entry["file"] = str((base / entry["file"]).resolve())
+    return data
+
+
+def apply_temperature_fields(world, fields: Sequence[Any]):
+    """The world with the file's temperature fields added to its temperature stimulus.
+
+    Parameters
+    ----------
+    world : gelbots.lattice.World
+    fields : sequence of config.TemperatureFieldConfig
+        Validated entries.
+
+    Returns
+    -------
+    gelbots.lattice.World
+
+    Raises
+    ------
+    GelbotsInputError
+        If an array file cannot be read or does not match the gels' element shapes.
+    """
+    from gelbots.stimuli import profiles
+
+    if not fields:
+        return world
+    built = []
+    for entry in fields:
+        if isinstance(entry, GradientField):
+            profile = profiles.gradient(entry.gradient, entry.origin)
+        elif isinstance(entry, BandField):
+            profile = profiles.band(
+                entry.axis,
+                entry.position,
+                entry.speed,
+                entry.width,
+                entry.amplitude,
+                entry.edge,
+                None if entry.bounds is None else tuple(entry.bounds),
+            )
+        elif isinstance(entry, SpotField):
+            profile = profiles.spot(
+                entry.centre, entry.velocity, entry.radius, entry.amplitude, entry.edge
+            )
+        else:
+            arrays = profiles.load_element_arrays(entry.file, [g.name for g in world.gels])
+            profile = profiles.element_array(arrays, [g.shape for g in world.gels])
+        built.append(profiles.timed(profile, entry.start, entry.ramp, entry.stop))
+    temperature = world.temperature
+    return world.with_stimulus(
+        "temperature", temperature.with_profiles((*temperature.profiles, *built))
+    )
+
+
 # ---------------------------------------------------------------------------------------------
 # Series readers and the stretch figure
 
@@ -312,7 +377,50 @@ def stretch_figure(config: ScenarioConfig, built: Built, data: RunData, referenc
     ]
 
 
+def field_figure(config: ScenarioConfig, built: Built, data: RunData, frames: int = 5):
+    """``fields.png``: element temperature and stretch against position along the first
+    band's axis (else x), at ``frames`` times spread over the run; [] without temperature
+    fields."""
+    from gelbots.plotting.fields import FieldProfile, plot_field_profiles
+
+    if not config.temperature_fields or not data.frames:
+        return []
+    axis = next((f.axis for f in config.temperature_fields if isinstance(f, BandField)), "x")
+    index = "xyz".index(axis)
+    chosen = np.unique(np.linspace(0, len(data.frames) - 1, frames).round().astype(int))
+    profiles = []
+    for k in chosen:
+        position, temperature, stretch = [], [], []
+        for frame in data.frames[k]:
+            x = frame.positions[index]
+            centre = (
+                sum(
+                    x[a : x.shape[0] - 1 + a, b : x.shape[1] - 1 + b, c : x.shape[2] - 1 + c]
+                    for a in (0, 1)
+                    for b in (0, 1)
+                    for c in (0, 1)
+                )
+                / 8.0
+            )
+            position.append(centre[frame.mask])
+            temperature.append(frame.element_fields["temperature"][frame.mask])
+            stretch.append(np.cbrt(frame.element_fields["volume"][frame.mask]))
+        profiles.append(
+            FieldProfile(
+                float(data.times[k]),
+                np.concatenate(position),
+                np.concatenate(temperature),
+                np.concatenate(stretch),
+            )
+        )
+    path = data.run_dir / "fields.png"
+    return [plot_field_profiles(path, profiles, axis=axis, title=config.title)]
+
+
 __all__ = [
+    "anchor_field_files",
+    "apply_temperature_fields",
+    "field_figure",
     "Built",
     "RunData",
     "ScenarioPlugin",

@@ -14,7 +14,13 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from gelbots.config import BlocksGel, BoxGel
-from gelbots.scenarios.base import ScenarioPlugin, ScenarioTable, WorldParts, stretch_figure
+from gelbots.scenarios.base import (
+    ScenarioPlugin,
+    ScenarioTable,
+    WorldParts,
+    field_figure,
+    stretch_figure,
+)
 
 if TYPE_CHECKING:
     from gelbots.scenarios.registry import ScenarioConfig
@@ -124,7 +130,10 @@ PLUGIN = ScenarioPlugin(
     headline="mean_stretch",
     build=build_gels,
     summarize=no_metrics,
-    figures=lambda config, built, data, summary: stretch_figure(config, built, data),
+    figures=lambda config, built, data, summary: [
+        *stretch_figure(config, built, data),
+        *field_figure(config, built, data),
+    ],
 )
 
 __all__ = ["PLUGIN", "CustomScenario", "build_gel", "build_gels", "no_metrics"]

@@ -37,6 +37,7 @@ from gelbots.config import (
     RepulsionConfig,
     StepsProtocol,
     StrictModel,
+    TemperatureFieldConfig,
     WalkingProtocol,
     rule,
 )
@@ -46,7 +47,9 @@ from gelbots.scenarios.base import (
     Built,
     RunData,
     ScenarioPlugin,
+    anchor_field_files,
     apply_boundaries,
+    apply_temperature_fields,
     check_boundaries,
     read_series,
     region_stretch,
@@ -76,6 +79,9 @@ class ScenarioConfig(StrictModel):
     gels: list[GelConfig] = Field([], description="The gels (not with scenario gelbot).")
     boundaries: list[BoundaryConfig] = Field(
         [], description="Clamps, walls, tractions and forces on gel faces."
+    )
+    temperature_fields: list[TemperatureFieldConfig] = Field(
+        [], description="Spatial temperature fields added to the region temperatures."
     )
     plates: PlatesConfig | None = Field(None, description="Plates; unset = none.")
     repulsion: RepulsionConfig = Field(RepulsionConfig(), description="Gel-gel repulsion.")
@@ -148,7 +154,7 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> ScenarioCo
     GelbotsInputError
         One line: ``<file>: <key.path>: <rule> (got <input>)``.
     """
-    data = config.read_toml(path)
+    data = anchor_field_files(config.read_toml(path), Path(path).parent)
     for text in overrides:
         try:
             config.apply_override(data, text)
@@ -187,7 +193,9 @@ def build(cfg: ScenarioConfig) -> Built:
 
     protocol = cfg.resolved_protocol().to_protocol(cfg.region_names())
     parts = plugin(cfg.scenario.kind).build(cfg, protocol)
-    world = apply_boundaries(parts.world, cfg.boundaries)
+    world = apply_temperature_fields(
+        apply_boundaries(parts.world, cfg.boundaries), cfg.temperature_fields
+    )
     numerics = cfg.numerics.to_numerics()
     state = engine.init_state(world, numerics, positions=parts.positions)
     return Built(world, state, protocol, numerics, cfg.outputs, parts.plates, parts.info)
