@@ -9,7 +9,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from test_config import cli, write
+from test_config import assert_one_error_line, cli, write
 
 from gelbots import lattice, scenario_run
 from gelbots.equilibrium import uniaxial_stress_state
@@ -221,10 +221,5 @@ def test_bad_boundaries_are_one_line_exit_2(tmp_path, capsys, command, case, tex
     if command == "run":
         argv += ["--out", str(tmp_path / "run"), "--quiet"]
     code, out, err = cli(argv, capsys)
-    assert code == 2, (case, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"error: {path}"), err
-    for word in words:
-        assert word in lines[0], (word, lines[0])
-    assert "Traceback" not in err and out == ""
+    assert_one_error_line(code, out, err, f"error: {path}", words)
     assert not (tmp_path / "run").exists()

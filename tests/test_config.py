@@ -61,6 +61,17 @@ def cli(argv, capsys) -> tuple[int, str, str]:
     return code, captured.out, captured.err
 
 
+def assert_one_error_line(code: int, out: str, err: str, prefix: str, words) -> None:
+    """Bad input: exit 2, nothing on stdout, one stderr line starting with ``prefix`` that
+    holds every word, no traceback."""
+    assert code == 2, (out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(prefix), err
+    for word in words:
+        assert word in lines[0], (word, lines[0])
+    assert "Traceback" not in err and out == ""
+
+
 def write(tmp_path: Path, text: str, name: str = "scenario.toml") -> Path:
     path = tmp_path / name
     path.write_text(text, encoding="utf-8")
@@ -213,14 +224,7 @@ def test_bad_scenario_is_one_line_exit_2(tmp_path, capsys, case, text, overrides
     path = tmp_path / "missing.toml" if text is None else write(tmp_path, text)
     argv = ["validate", str(path)] + [a for o in overrides for a in ("--set", o)]
     code, out, err = cli(argv, capsys)
-    assert code == 2, (case, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    line = lines[0]
-    assert line.startswith(f"error: {path}"), line
-    for word in words:
-        assert word in line, (word, line)
-    assert "Traceback" not in err and out == ""
+    assert_one_error_line(code, out, err, f"error: {path}", words)
 
 
 @pytest.mark.parametrize("case, text, words", BAD_INTEGRATOR, ids=[b[0] for b in BAD_INTEGRATOR])

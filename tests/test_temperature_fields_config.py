@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_config import CUBE, cli, write
+from test_config import CUBE, assert_one_error_line, cli, write
 
 from gelbots import engine
 from gelbots.scenarios import registry
@@ -80,12 +80,7 @@ def test_bad_fields_are_one_line_exit_2(tmp_path, capsys, command, case, text, w
     if command == "run":
         argv += ["--out", str(tmp_path / "run"), "--quiet"]
     code, out, err = cli(argv, capsys)
-    assert code == 2, (case, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"error: {path}"), err
-    for word in words:
-        assert word in lines[0], (word, lines[0])
-    assert "Traceback" not in err and out == ""
+    assert_one_error_line(code, out, err, f"error: {path}", words)
 
 
 @pytest.mark.parametrize(
@@ -100,9 +95,4 @@ def test_bad_array_files_are_one_line_exit_2(tmp_path, capsys, case, prepare, wo
     prepare(tmp_path)
     path = write(tmp_path, _field('kind = "array"\nfile = "f.npy"\n'))
     code, out, err = cli(["run", str(path), "--out", str(tmp_path / "run"), "--quiet"], capsys)
-    assert code == 2, (case, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), err
-    for word in words:
-        assert word in lines[0], (word, lines[0])
-    assert "Traceback" not in err
+    assert_one_error_line(code, out, err, "error: ", words)
