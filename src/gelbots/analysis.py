@@ -30,8 +30,8 @@ from typing import NamedTuple
 import numpy as np
 
 from gelbots.errors import GelbotsInputError
+from gelbots.units import MICRONS_PER_UNIT
 
-MICRONS_PER_UNIT = 40.0  # report: the undeformed element edge Δ0 is 40 µm
 _TIME_TOLERANCE = 1e-9  # relative tolerance when matching step times to frame times
 
 

@@ -21,7 +21,6 @@ import numpy as np
 
 import gelbots.plotting  # noqa: F401  (Agg backend)
 from gelbots.analysis import (
-    MICRONS_PER_UNIT,
     GelLayout,
     as_step_intervals,
     bot_centroid,
@@ -30,6 +29,7 @@ from gelbots.analysis import (
     step_frames,
 )
 from gelbots.io.atomic import atomic_path
+from gelbots.units import MICRONS_PER_UNIT
 
 from matplotlib.axes import Axes  # isort: skip
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # isort: skip
