@@ -10,8 +10,8 @@ Two kinds of member (``--mode``), each run batched and one by one:
   elements, no loops) between two plates (one fixed gap, friction 1e5), one cycle of the
   walking gait with fixed 60 τ0 steps (8 steps, 480 τ0; an observation per step and a phase
   change between steps); members differ in T_cold ∈ [14, 16] °C and T_hot ∈ [29, 31] °C:
-  :func:`gelbots.lockstep.drive_together` of :func:`gelbots.runner.phases_program` against
-  :func:`gelbots.runner.run_phases` per member.
+  :func:`gelbots.run.lockstep.drive_together` of :func:`gelbots.run.loop.phases_program`
+  against :func:`gelbots.run.loop.run_phases` per member.
 
 The first call of every batch compiles; then the best of ``--repeats`` calls is timed. The
 one-by-one runs use the members of the same batch (cubes: at most ``--sequential-max`` of
@@ -35,10 +35,11 @@ import jax
 import numpy as np
 from _common import machine_info, select_device
 
-from gelbots import batch, engine, lattice, lockstep, runner
+from gelbots import batch, engine, lattice
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import walking_gait
-from gelbots.scenario_run import protocol_phases
+from gelbots.run import lockstep
+from gelbots.run.loop import advance_to, phases_program, protocol_phases, run_phases
 from gelbots.scenarios.gelbot import GelBotDesign, build_gelbot, default_numerics
 
 CUBE_NUMERICS = engine.Numerics(dt=0.5, dt_max=8.0, chunk_steps=256)
@@ -84,7 +85,7 @@ class Cubes:
     def one_by_one(self, members) -> None:
         for world in members:
             start = engine.init_state(world, CUBE_NUMERICS)
-            jax.block_until_ready(engine.simulate(world, start, self.t_end, CUBE_NUMERICS))
+            jax.block_until_ready(advance_to(world, start, self.t_end, CUBE_NUMERICS))
 
 
 class Bots:
@@ -113,7 +114,7 @@ class Bots:
         return runs
 
     def batched(self, members) -> None:
-        programs = [runner.phases_program(p, s, self.numerics) for p, s in members]
+        programs = [phases_program(p, s, self.numerics) for p, s in members]
         outcomes = lockstep.drive_together(programs)
         failed = [o.error for o in outcomes if o.error is not None]
         if failed:
@@ -122,7 +123,7 @@ class Bots:
 
     def one_by_one(self, members) -> None:
         for phases, state in members:
-            jax.block_until_ready(runner.run_phases(phases, state, self.numerics)[0])
+            jax.block_until_ready(run_phases(phases, state, self.numerics)[0])
 
 
 def measure(kind, batches, repeats: int, sequential_max: int) -> list[dict]:

@@ -57,9 +57,8 @@ import numpy as np
 
 import gelbots  # noqa: F401  (float64)
 from gelbots import analysis, engine
-from gelbots.driver import drive_protocol
 from gelbots.implicit import PRECONDITIONERS, ImplicitOptions
-from gelbots.protocol import Protocol
+from gelbots.run.loop import advance_to, enter_world, protocol_phases, run_phases
 from gelbots.scenarios.gelbot import (
     GelBotDesign,
     build_gelbot,
@@ -159,7 +158,7 @@ def compile_time(world, numerics: engine.Numerics, positions) -> float:
     def evaluate() -> float:
         started = time.perf_counter()
         state = engine.init_state(world, numerics, positions=positions)
-        state = engine.simulate(world, state, 1.0, numerics)
+        state = advance_to(world, state, 1.0, numerics)
         engine.observe(world, state)
         return time.perf_counter() - started
 
@@ -192,36 +191,38 @@ def one_run(design: GelBotDesign, numerics: engine.Numerics) -> dict:
         state = engine.init_state(world, numerics, positions=positions)
         protocol = default_protocol(design, cycles=1)
         n_initial = len(protocol.initial)
-        initial = Protocol(protocol.regions, protocol.initial)
-        start = drive_protocol(world, state, initial, numerics)
-        frames = [(float(start.state.t), np.asarray(start.state.positions[0]))]
+        phases = protocol_phases(world, protocol, None).phases
+        state, initial = run_phases(phases[:n_initial], state, numerics)
+        start = enter_world(phases[n_initial].world, state, numerics)
+        frames = [(float(start.t), np.asarray(start.positions[0]))]
 
         def keep_frame(record, step_state) -> None:
             frames.append((record.t_end, np.asarray(step_state.positions[0])))
 
+        progress = {
+            "phase": n_initial,
+            "phase_start": float(start.t),
+            "finished": [r.to_dict() for r in initial],
+        }
         started = time.perf_counter()
-        run = drive_protocol(
-            start.world,
-            start.state,
-            protocol,
-            numerics,
-            start_step=n_initial,
-            on_step_end=keep_frame,
+        final, records = run_phases(
+            phases, start, numerics, progress=progress, on_step_end=keep_frame
         )
         cycle = time.perf_counter() - started
+        records = records[n_initial:]
     except engine.StepFailure as failure:
         return result | {"failure": str(failure), "failed_at_t": float(failure.state.t)}
     times = np.array([t for t, _ in frames])
     centroid_x = analysis.bot_centroid(np.stack([x for _, x in frames]), info.layout)[:, 0]
-    stride = analysis.stride_per_cycle(times, centroid_x, [r.interval() for r in run.records])
-    steps = int(run.state.steps) - int(start.state.steps)
+    stride = analysis.stride_per_cycle(times, centroid_x, [r.interval() for r in records])
+    steps = int(final.steps) - int(start.steps)
     return result | {
         "cycle_s": cycle,
-        "cycle_tau0": run.records[-1].t_end - run.records[0].t_start,
+        "cycle_tau0": records[-1].t_end - records[0].t_start,
         "steps_per_cycle": steps,
-        "rejections_per_cycle": int(run.state.rejections) - int(start.state.rejections),
+        "rejections_per_cycle": int(final.rejections) - int(start.rejections),
         "ms_per_step": 1e3 * cycle / max(steps, 1),
-        "capped_steps": sum(r.at_rest is False for r in run.records),
+        "capped_steps": sum(r.reached_cap for r in records),
         "stride": float(stride[0]),
     }
 

@@ -8,6 +8,7 @@ import pytest
 from gelbots import batch, engine, implicit, lattice
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.material import GelMaterial
+from gelbots.run.loop import advance_to
 
 NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 NUMERICS = engine.Numerics(dt=0.5, dt_max=8.0, chunk_steps=64)
@@ -32,7 +33,7 @@ def test_batch_equals_individual_runs(members):
     assert not result.failed.any()
     stretches = []
     for i, world in enumerate(worlds):
-        alone = engine.simulate(world, engine.init_state(world, NUMERICS), 60.0, NUMERICS)
+        alone = advance_to(world, engine.init_state(world, NUMERICS), 60.0, NUMERICS)
         together = result.state(i)
         assert int(together.steps) == int(alone.steps)
         assert float(together.t) == 60.0
@@ -65,7 +66,7 @@ def test_implicit_batch_equals_individual_implicit_runs(members):
     result = batch.simulate_batch(template, worlds[:2], 300.0, numerics)
     newton_tol = implicit.ImplicitOptions().newton_tol
     for i, world in enumerate(worlds[:2]):
-        alone = engine.simulate(world, engine.init_state(world, numerics), 300.0, numerics)
+        alone = advance_to(world, engine.init_state(world, numerics), 300.0, numerics)
         assert int(result.state(i).steps) == int(alone.steps)
         # The float32 multigrid V-cycle rounds differently under vmap, so the Newton solves
         # stop at slightly different points, well inside the solver tolerance.

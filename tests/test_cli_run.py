@@ -3,26 +3,23 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
-import sys
-import time
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import run_gelbots, start_gelbots, wait_for_checkpoint
 from test_config import CUBE, cli, write
 
 from gelbots import scenario_run
 from gelbots.io import latest_checkpoint, load_checkpoint, read_times
-from gelbots.runner import CHECKPOINT_DIR
+from gelbots.run.directory import CHECKPOINT_DIR
 from gelbots.scenarios import registry
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
-GELBOTS = Path(sys.executable).with_name("gelbots")
 
 QUICK = ["outputs.figures=true", "outputs.series_every=5"]
 BOT = ["scenario.end_size=[2, 2, 4]", "scenario.middle_size=[2, 2, 2]", "protocol.cycles=1"]
@@ -147,39 +144,15 @@ LONG = [
 ]
 
 
-def _env(cache: Path) -> dict:
-    return os.environ | {
-        "JAX_COMPILATION_CACHE_DIR": str(cache),
-        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-        "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
-    }
-
-
 def _start(scenario: Path, out: Path, cache: Path) -> subprocess.Popen:
-    argv = [str(GELBOTS), "run", str(scenario), "--out", str(out), "--quiet"]
+    argv = ["run", str(scenario), "--out", str(out), "--quiet"]
     for item in LONG:
         argv += ["--set", item]
-    return subprocess.Popen(
-        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(cache)
-    )
-
-
-def _wait_for_checkpoint(process: subprocess.Popen, out: Path, timeout: float = 90.0) -> None:
-    deadline = time.monotonic() + timeout
-    while latest_checkpoint(out / CHECKPOINT_DIR) is None:
-        assert process.poll() is None, process.communicate()
-        assert time.monotonic() < deadline, "no checkpoint appeared"
-        time.sleep(0.05)
+    return start_gelbots(argv, cache)
 
 
 def _resume(out: Path, cache: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [str(GELBOTS), "run", "--resume", str(out), "--quiet"],
-        capture_output=True,
-        text=True,
-        timeout=180,
-        env=_env(cache),
-    )
+    return run_gelbots(["run", "--resume", str(out), "--quiet"], cache)
 
 
 def _final_positions(out: Path) -> np.ndarray:
@@ -203,7 +176,7 @@ def test_interrupted_run_resumes_exactly(long_scenario, tmp_path, sig):
     scenario, reference, reference_times = long_scenario
     out, cache = tmp_path / "run", tmp_path.parent / "jax-cache"
     process = _start(scenario, out, cache)
-    _wait_for_checkpoint(process, out)
+    wait_for_checkpoint(process, out / CHECKPOINT_DIR)
     process.send_signal(sig)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode != 0

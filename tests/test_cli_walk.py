@@ -1,15 +1,20 @@
-"""``gelbots walk``: run directory with summary, figures, animation, series; one-line errors."""
+"""``gelbots walk``: output directory with summary, figures, animation, one run directory per
+run (series, checkpoints); SIGTERM/SIGKILL and exact ``--resume``; one-line errors."""
 
 import json
+import signal
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from cli_helpers import invoke_cli
+from cli_helpers import invoke_cli, run_gelbots, start_gelbots, wait_for_checkpoint
 from PIL import Image
 
 from gelbots.cli.walk import parse_blocks, parse_size
 from gelbots.errors import GelbotsInputError
+from gelbots.io import latest_checkpoint, load_checkpoint, read_times
+from gelbots.run.directory import CHECKPOINT_DIR
 
 TINY = [
     "--cycles",
@@ -50,6 +55,7 @@ def test_walk_writes_the_run_directory(monkeypatch, capsys, tmp_path):
         assert entry["stride_mean_um"] == pytest.approx(40.0 * entry["stride_mean"])
         assert entry["time_per_cycle_s"][0] == pytest.approx(11.0 * entry["time_per_cycle_tau0"][0])
         assert [s["name"] for s in entry["protocol_steps"]][:2] == ["equilibrate", "cool L"]
+        assert all(s["reached_cap"] == (s["at_rest"] is False) for s in entry["protocol_steps"])
         assert {"steps", "stride_per_cycle", "cycle_time_tau0"} <= set(entry["metrics"])
         assert entry["bot"]["plate_gap"] > 0
     loops, plain = summary["runs"]["loops"], summary["runs"]["noloops"]
@@ -59,21 +65,32 @@ def test_walk_writes_the_run_directory(monkeypatch, capsys, tmp_path):
     assert loops["bot"]["design"]["loop_blocks"] == ["M"]
     assert plain["bot"]["design"]["loop_blocks"] == []
     for name in ("noloops", "loops"):
-        assert (out / f"{name}.xdmf").is_file()
-        with h5py.File(out / f"{name}.h5", "r") as h5:
+        run_dir = out / name
+        assert (run_dir / "series.xdmf").is_file() and (run_dir / "run.log").is_file()
+        with h5py.File(run_dir / "series.h5", "r") as h5:
             times = h5["time"][:]
             assert times.size > 8 and np.all(np.diff(times) > 0)
             last = h5[f"frames/{times.size - 1:06d}"]
-            assert {"phi", "p_U", "T", "region"} <= set(last["cell"])
+            assert {"phi", "p_u", "temperature", "region"} <= set(last["cell"])
+            assert {"plate_load", "on_bottom", "on_top", "velocity"} <= set(last["node"])
             assert last["geometry"].shape == (h5["topology/node_gel_id"].shape[0], 3)
-            p_u = last["cell/p_U"][:]
+            p_u = last["cell/p_u"][:]
             assert (p_u.max() > 0) == (name == "loops")
+        _, metadata = load_checkpoint(latest_checkpoint(run_dir / CHECKPOINT_DIR))
+        assert metadata["reason"] == "complete"
+        assert json.loads((run_dir / "summary.json").read_text()) == summary["runs"][name]
     meta = json.loads((out / "meta.json").read_text())
     assert meta["command"] == "gelbots walk"
+    assert meta["cycles"] == 1 and meta["step_cap"] == 400.0
     assert "stride" in stdout and "wall" in stdout
     # a second run into the same directory is refused without --overwrite
     code, _, stderr = run(monkeypatch, capsys, *TINY, "--out", str(out))
     assert code == 2 and "--overwrite" in stderr and len(stderr.strip().splitlines()) == 1
+    # --resume of a complete walk runs nothing again and writes the same summary
+    code, _, stderr = run(monkeypatch, capsys, "--resume", "--out", str(out), "--no-compile-cache")
+    assert code == 0, stderr
+    again = json.loads((out / "summary.json").read_text())
+    assert again["runs"] == summary["runs"]
 
 
 @pytest.mark.parametrize(
@@ -91,6 +108,8 @@ def test_walk_writes_the_run_directory(monkeypatch, capsys, tmp_path):
         (["--plate-gap", "0"], "--plate-gap"),
         (["--loop-length", "0"], "--loop-length"),
         (["--animation", "avi"], "--animation"),
+        (["--checkpoint-every", "0"], "--checkpoint-every"),
+        (["--resume"], "--resume"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(monkeypatch, capsys, tmp_path, args, fragment):
@@ -106,3 +125,57 @@ def test_parsers():
     assert parse_blocks("--loop-blocks", "l, m,R") == ("L", "M", "R")
     with pytest.raises(GelbotsInputError, match="twice"):
         parse_blocks("--loop-blocks", "M,M")
+
+
+# ---------------------------------------------------------------------------------------------
+# Interrupt and resume
+
+#: One small run of two cycles, with a checkpoint every 50 τ0.
+LONG = [*TINY, "--cycles", "2", "--runs", "noloops", "--checkpoint-every", "50", "--quiet"]
+LONG[LONG.index("--no-compile-cache")] = "--compile-cache"  # the tests' own cache (env)
+
+
+def _final(out: Path) -> tuple[dict, np.ndarray, np.ndarray]:
+    """(summary entry, final positions, series times) of the noloops run in ``out``."""
+    run_dir = out / "noloops"
+    arrays, metadata = load_checkpoint(latest_checkpoint(run_dir / CHECKPOINT_DIR))
+    assert metadata["reason"] == "complete"
+    entry = json.loads((out / "summary.json").read_text())["runs"]["noloops"]
+    return entry, arrays["positions"]["gel0"], read_times(run_dir / "series.h5")[0]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The small walk, uninterrupted: (summary entry, final positions, series times)."""
+    base = tmp_path_factory.mktemp("walk-reference")
+    done = run_gelbots(["walk", *LONG, "--out", str(base / "out")], base.parent / "jax-cache")
+    assert done.returncode == 0, done.stderr
+    return _final(base / "out")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_interrupted_walk_resumes_exactly(reference, tmp_path, sig):
+    entry, positions, times = reference
+    out, cache = tmp_path / "out", tmp_path.parent / "jax-cache"
+    process = start_gelbots(["walk", *LONG, "--out", str(out)], cache)
+    wait_for_checkpoint(process, out / "noloops" / CHECKPOINT_DIR)
+    process.send_signal(sig)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode != 0
+    if sig == signal.SIGTERM:
+        assert process.returncode == 128 + signal.SIGTERM, stderr
+        assert "stopped: interrupted by SIGTERM" in stderr and "--resume" in stderr
+        _, metadata = load_checkpoint(latest_checkpoint(out / "noloops" / CHECKPOINT_DIR))
+        assert metadata["reason"] == "interrupted"
+    assert not (out / "summary.json").exists()
+    resumed = run_gelbots(["walk", "--resume", "--out", str(out), "--quiet"], cache)
+    assert resumed.returncode == 0, resumed.stderr
+    again, final, resumed_times = _final(out)
+    np.testing.assert_array_equal(final, positions)
+    assert again["stride_per_cycle"] == entry["stride_per_cycle"]
+    assert again["protocol_steps"] == entry["protocol_steps"]
+    assert again["metrics"] == entry["metrics"]
+    if sig == signal.SIGTERM:
+        np.testing.assert_array_equal(resumed_times, times)
+    else:  # frames buffered but not flushed when the process was killed are lost
+        assert set(resumed_times) <= set(times) and resumed_times[-1] == times[-1]

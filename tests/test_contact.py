@@ -19,6 +19,7 @@ from gelbots.contact import (
     signed_distance,
 )
 from gelbots.errors import GelbotsInputError
+from gelbots.run.loop import advance_to
 
 # ------------------------------------------------------------------------------ helpers
 
@@ -399,7 +400,7 @@ def test_plate_hooks_in_the_engine_anchor_a_squeezed_gel():
     world = lattice.make_world(
         gel, temperature=15.0, node_velocity=velocity_hook, project=projection_hook
     )
-    state = engine.simulate(world, engine.init_state(world), 100.0)
+    state = advance_to(world, engine.init_state(world), 100.0)
     x = np.asarray(state.positions[0])
     aux = engine.observe(world, state)["aux"]
     assert x[2].min() == 0.0 and x[2].max() == pytest.approx(2.2, abs=1e-12)

@@ -13,6 +13,7 @@ from gelbots.equilibrium import free_swelling_roots
 from gelbots.errors import GelbotsInputError, SimulationError
 from gelbots.physics import stress
 from gelbots.physics.material import GelMaterial
+from gelbots.run.loop import advance_to, advance_to_rest
 from gelbots.stimuli import schedule
 
 NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
@@ -46,16 +47,16 @@ def _mass(observables, world):
 def test_free_cubes_relax_to_flory_rehner_root_with_decreasing_energy(cubes):
     records = []
     state = engine.init_state(cubes, NUMERICS)
-    state = engine.simulate(
+    state = advance_to(
         cubes,
         state,
         150.0,
         NUMERICS,
-        sinks=lambda t, s, obs: records.append(obs),
+        sinks=[lambda t, s, obs: records.append(obs)],
         observe_every=5.0,
         observe_initial=True,
     )
-    state, at_rest = engine.run_until_rest(cubes, state, 1e-10, 3000.0, NUMERICS)
+    state, at_rest = advance_to_rest(cubes, state, 1e-10, 3000.0, NUMERICS)
     assert at_rest
     final = engine.observe(cubes, state)
     root = _root(NEO, 15.0)
@@ -79,7 +80,7 @@ def test_free_cubes_relax_to_flory_rehner_root_with_decreasing_energy(cubes):
 def test_fjc_and_loop_cubes_relax_to_equilibrium(material, expected):
     world = lattice.make_world(lattice.box((2, 2, 2), material), temperature=15.0)
     state = engine.init_state(world, NUMERICS)
-    state, at_rest = engine.run_until_rest(world, state, 1e-10, 3000.0, NUMERICS)
+    state, at_rest = advance_to_rest(world, state, 1e-10, 3000.0, NUMERICS)
     assert at_rest
     lam = np.cbrt(engine.observe(world, state)["gels"][0]["volume"])
     root = _root(material, 15.0)
@@ -98,7 +99,7 @@ def test_uniaxially_constrained_swelling(cubes):
         for face in ("x-", "x+", "y-", "y+"):
             world = world.frictionless_wall(g, face)
     state = engine.init_state(world, NUMERICS)
-    state, at_rest = engine.run_until_rest(world, state, 1e-10, 5000.0, NUMERICS)
+    state, at_rest = advance_to_rest(world, state, 1e-10, 5000.0, NUMERICS)
     assert at_rest
     for gel, x in zip(world.gels, state.positions, strict=True):
         x = np.asarray(x)
@@ -113,9 +114,9 @@ def test_uniaxially_constrained_swelling(cubes):
 def test_split_run_is_bit_identical(cubes):
     numerics = dataclasses.replace(NUMERICS, grow_after=3, growth=1.5, chunk_steps=7)
     start = engine.init_state(cubes, numerics)
-    whole = engine.simulate(cubes, start, 40.0, numerics, observe_every=10.0)
-    half = engine.simulate(cubes, start, 20.0, numerics, observe_every=10.0)
-    rest = engine.simulate(cubes, half, 40.0, numerics, observe_every=10.0)
+    whole = advance_to(cubes, start, 40.0, numerics, observe_every=10.0)
+    half = advance_to(cubes, start, 20.0, numerics, observe_every=10.0)
+    rest = advance_to(cubes, half, 40.0, numerics, observe_every=10.0)
     assert int(whole.steps) > 20
     for a, b in zip(jax.tree_util.tree_leaves(whole), jax.tree_util.tree_leaves(rest), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -132,7 +133,7 @@ def test_inverting_step_raises_with_element_and_last_good_state(bar):
     x[0, 2] = 1.3  # squeeze element (1, 0, 0) to phi = 1/3: it pushes its neighbours away
     state = engine.init_state(bar, numerics, positions=[x])
     with pytest.raises(SimulationError) as info:
-        engine.simulate(bar, state, 100.0, numerics)
+        advance_to(bar, state, 100.0, numerics)
     error = info.value
     assert isinstance(error, engine.StepFailure)
     assert "gel 'gel'" in str(error) and "inverted element" in str(error)
@@ -144,7 +145,7 @@ def test_inverting_step_raises_with_element_and_last_good_state(bar):
     np.testing.assert_allclose(
         error.position, np.asarray(good.positions[0])[:, 0:2, 0:2, 0:2].mean(axis=(1, 2, 3))
     )
-    again = engine.simulate(bar, state, float(good.t), numerics)
+    again = advance_to(bar, state, float(good.t), numerics)
     np.testing.assert_array_equal(np.asarray(again.positions[0]), np.asarray(good.positions[0]))
 
 
@@ -152,12 +153,12 @@ def test_adaptive_dt_halves_on_instability_and_recovers(bar):
     """dt = 64 is far beyond the forward Euler limit (docs/model.md §4.6: unstable at 8)."""
     unstable = engine.Numerics(dt=64.0, dt_max=64.0, safety=None, grow_after=5)
     state = engine.init_state(bar, unstable)
-    state = engine.simulate(bar, state, 400.0, unstable)
+    state = advance_to(bar, state, 400.0, unstable)
     assert int(state.rejections) >= 3
     assert float(state.dt) <= 8.0
     assert np.all(engine.observe(bar, state)["gels"][0]["volume"] > 0)
     bounded = dataclasses.replace(unstable, dt=1.0, dt_max=2.0)
-    state, at_rest = engine.run_until_rest(bar, state, 1e-10, 3000.0, bounded)
+    state, at_rest = advance_to_rest(bar, state, 1e-10, 3000.0, bounded)
     assert at_rest
     assert float(state.dt) == 2.0  # grown back up to dt_max
     lam = np.cbrt(engine.observe(bar, state)["gels"][0]["volume"])
@@ -182,7 +183,7 @@ def test_schedule_step_change_and_regions_inside_the_run():
     world = lattice.make_world(gel, temperature=protocol)
     seen = []
     state = engine.init_state(world, NUMERICS)
-    engine.simulate(
+    advance_to(
         world,
         state,
         8.0,
@@ -205,13 +206,13 @@ def test_kinetic_unfolding_lags_and_reaches_the_steady_equilibrium():
     state = engine.init_state(world, numerics)
     p_start = float(state.p_u[0][0, 0, 0])
     assert p_start == pytest.approx(0.0086, abs=5e-4)  # steady value at lam_bar = 1 (§6.7)
-    early = engine.simulate(world, state, 5.0, numerics)
+    early = advance_to(world, state, 5.0, numerics)
     p_early = float(early.p_u[0][0, 0, 0])
     lam_early = float(engine.observe(world, early)["gels"][0]["lam_bar"][0, 0, 0])
     # |dp/dt| <= (k_r + k_f) < k_r0 (e^(gamma beta) + kappa b^3 P_c) ~ 1e-2: at most 0.05 in 5 tau0
     assert p_start < p_early < p_start + 0.05
     assert stress.steady_unfolded_fraction(lam_early, LOOPS) > p_early + 0.3
-    final, at_rest = engine.run_until_rest(world, early, 1e-10, 20000.0, numerics)
+    final, at_rest = advance_to_rest(world, early, 1e-10, 20000.0, numerics)
     assert at_rest
     assert float(final.p_u[0][0, 0, 0]) == pytest.approx(1.0, abs=1e-9)
     lam = np.cbrt(engine.observe(world, final)["gels"][0]["volume"])
@@ -250,7 +251,7 @@ def test_hooks_extra_energy_projection_and_velocity():
         extra_energy=tether,
     )
     state = engine.init_state(world, NUMERICS)
-    state, at_rest = engine.run_until_rest(world, state, 1e-11, 20000.0, NUMERICS)
+    state, at_rest = advance_to_rest(world, state, 1e-11, 20000.0, NUMERICS)
     assert at_rest
     x = np.asarray(state.positions[0])
     np.testing.assert_allclose(x[:, 0, 0, 0], target, atol=1e-6)
@@ -271,4 +272,4 @@ def test_numerics_and_inputs_are_validated(bar):
         engine.init_state(bar, positions=[np.zeros((3, 2, 2, 2))])
     state = engine.init_state(bar)
     with pytest.raises(GelbotsInputError, match="observe_every"):
-        engine.simulate(bar, state, 1.0, observe_every=0.0)
+        advance_to(bar, state, 1.0, observe_every=0.0)

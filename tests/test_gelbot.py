@@ -26,20 +26,29 @@ PLAIN = GelMaterial(phi0=0.2, c0=1e-3, n=4)
 ESTIMATE = 6 * (free_swelling_stretch(PLAIN, 15.0) - free_swelling_stretch(PLAIN, 30.0))
 
 
-def walk(design, cycles=2, reverse=False):
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """A fresh run directory for every call of :func:`run_gelbot`."""
+    return lambda: tmp_path_factory.mktemp("walk")
+
+
+def walk(runs, design, cycles=2, reverse=False):
     return run_gelbot(
-        design, default_protocol(design, cycles=cycles, reverse=reverse), observe_every=200.0
+        design,
+        runs(),
+        default_protocol(design, cycles=cycles, reverse=reverse),
+        observe_every=200.0,
     )
 
 
 @pytest.fixture(scope="module")
-def forward():
-    return walk(SMALL)
+def forward(runs):
+    return walk(runs, SMALL)
 
 
 @pytest.fixture(scope="module")
-def backward():
-    return walk(SMALL, reverse=True)
+def backward(runs):
+    return walk(runs, SMALL, reverse=True)
 
 
 def test_the_bot_walks_forward_every_cycle(forward):
@@ -57,11 +66,11 @@ def test_the_mirrored_gait_walks_backwards_by_the_same_stride(forward, backward)
     np.testing.assert_allclose(backward.strides, -forward.strides, rtol=0.1)
 
 
-def test_without_friction_or_plates_the_bot_barely_moves(forward):
+def test_without_friction_or_plates_the_bot_barely_moves(runs, forward):
     # nothing anchors the bot; what is left is the small net drift of a shape cycle through
     # the solvent (phi-dependent drag), far below the anchored stride
     for design in (SMALL.with_(friction=0.0), SMALL.with_(bottom_plate=False, top_plate=False)):
-        strides = walk(design, cycles=1).strides
+        strides = walk(runs, design, cycles=1).strides
         assert abs(strides[0]) < 0.2 * forward.strides[0]
 
 
@@ -87,7 +96,7 @@ def test_no_node_leaves_the_gap(forward):
 
 
 def test_the_protocol_clock_and_temperatures(forward):
-    plans = list(default_protocol(SMALL, cycles=2).step_plans())
+    plans = list(default_protocol(SMALL, cycles=2).steps())
     records = forward.records
     assert [r.name for r in records] == [p.name for p in plans]
     assert records[0].t_start == 0.0
@@ -176,19 +185,19 @@ def test_bad_designs_name_the_field(changes, field):
 
 def test_default_protocol_is_the_until_rest_gait():
     protocol = default_protocol(SMALL, cycles=3)
-    assert [p.temperatures for p in protocol.step_plans()] == [
-        p.temperatures for p in walking_gait(15.0, 30.0, cycles=3).step_plans()
+    assert [p.temperatures for p in protocol.steps()] == [
+        p.temperatures for p in walking_gait(15.0, 30.0, cycles=3).steps()
     ]
-    assert all(step.until_rest for _, _, step in protocol.steps())
+    assert all(placed.until_rest for placed in protocol.steps())
 
 
-def test_implicit_integrator_walks_the_same_stride_without_rejection_cycles(forward):
+def test_implicit_integrator_walks_the_same_stride_without_rejection_cycles(runs, forward):
     """Default implicit options (multigrid, newton_tol 1e-6). The pressed nodes keep their
     height exactly; before, the Newton error walked them out of the contact band and nearly
     every step was rejected (7329 steps, 7331 rejections in one cycle)."""
     numerics = engine.Numerics(
         dt=0.5, dt_max=1e4, chunk_steps=1, integrator="implicit", implicit=ImplicitOptions()
     )
-    run = run_gelbot(SMALL, default_protocol(SMALL, cycles=1), numerics, observe_every=None)
+    run = run_gelbot(SMALL, runs(), default_protocol(SMALL, cycles=1), numerics, observe_every=None)
     assert run.strides[0] == pytest.approx(forward.strides[0], rel=0.02)
     assert int(run.state.rejections) < 0.5 * int(run.state.steps)

@@ -10,6 +10,7 @@ from gelbots.contact import Plates, make_plate_hooks
 from gelbots.equilibrium import free_swelling_stretch
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.material import GelMaterial
+from gelbots.run.loop import advance_to, advance_to_rest
 
 NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 LAMBDA_30C = free_swelling_stretch(NEO, 30.0)
@@ -46,7 +47,7 @@ def test_free_cube_equilibrium_equals_the_root_and_the_explicit_one(cube):
         ("implicit", _implicit()),
     ):
         state = engine.init_state(world, numerics, positions=hot)
-        state, at_rest = engine.run_until_rest(world, state, 1e-11, 1e6, numerics)
+        state, at_rest = advance_to_rest(world, state, 1e-11, 1e6, numerics)
         assert at_rest, name
         stretches[name] = np.cbrt(engine.observe(world, state)["gels"][0]["volume"])
         if name == "implicit":
@@ -75,12 +76,12 @@ def test_trajectory_agrees_with_the_explicit_integrator(cube):
     def trajectory(numerics):
         records = []
         state = engine.init_state(world, numerics, positions=hot)
-        engine.simulate(
+        advance_to(
             world,
             state,
             times[-1],
             numerics,
-            sinks=lambda t, s, obs: records.append(obs["gels"][0]["mean_stretch"]),
+            sinks=[lambda t, s, obs: records.append(obs["gels"][0]["mean_stretch"])],
             observe_every=1.0,
         )
         return np.array(records)[[int(t) - 1 for t in times]]
@@ -111,7 +112,7 @@ def test_repeated_newton_failure_raises_step_failure_with_the_last_good_state(cu
     numerics = _implicit(dt=1e3, dt_min=50.0, max_iterations=1, newton_tol=0.0)
     state = engine.init_state(world, numerics, positions=hot)
     with pytest.raises(engine.StepFailure, match="did not converge") as failure:
-        engine.simulate(world, state, 1e4, numerics)
+        advance_to(world, state, 1e4, numerics)
     good = failure.value.state
     assert float(good.t) == 0.0
     np.testing.assert_array_equal(np.asarray(good.positions[0]), hot[0])
@@ -134,7 +135,7 @@ def test_auto_runs_the_integrator_the_rule_picks(cube):
     for name in ("auto", "implicit", "explicit"):
         numerics = engine.Numerics(dt=0.5, dt_max=1e3, chunk_steps=8, integrator=name)
         state = engine.init_state(world, numerics, positions=hot)
-        results[name] = engine.simulate(world, state, 500.0, numerics)
+        results[name] = advance_to(world, state, 500.0, numerics)
     assert int(results["auto"].steps) == int(results["implicit"].steps)
     assert int(results["auto"].steps) != int(results["explicit"].steps)
     np.testing.assert_array_equal(
@@ -151,7 +152,7 @@ def test_block_between_plates_stays_between_them_and_presses_on_them():
     hot = [np.asarray(gel.reference_positions) * LAMBDA_30C]
     numerics = _implicit(error_tol=1e-3, dt_max=50.0)
     state = engine.init_state(world, numerics, positions=hot)
-    state = engine.simulate(world, state, 400.0, numerics)
+    state = advance_to(world, state, 400.0, numerics)
     z = np.asarray(state.positions[0])[2]
     assert z.min() >= -1e-12 and z.max() <= gap + 1e-12
     contact = engine.observe(world, state)["aux"]

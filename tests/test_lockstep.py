@@ -1,4 +1,4 @@
-"""Scenario runs advanced together (gelbots.lockstep) equal separate runs; failures stay per run."""
+"""Scenario runs advanced together (gelbots.run.lockstep) equal separate runs; failures stay per run."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from test_config import CUBE
 
-from gelbots import batch, config, engine, lockstep
+from gelbots import batch, config, engine
+from gelbots.run import lockstep
 from gelbots.scenario_run import run_scenario, scenario_program
 from gelbots.scenarios import registry
 

@@ -14,6 +14,7 @@ from gelbots import kinematics as kin
 from gelbots.equilibrium import free_swelling_stretch
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.material import GelMaterial
+from gelbots.run.loop import advance_to_rest
 
 NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
 FJC = GelMaterial(phi0=0.1, c0=1e-3, n=4.0)
@@ -174,7 +175,7 @@ def test_implicit_swelling_reaches_the_root_with_either_preconditioner(precondit
     )
     positions = [np.asarray(world.gels[0].reference_positions) * hot]
     state = engine.init_state(world, numerics, positions=positions)
-    state, at_rest = engine.run_until_rest(world, state, 1e-10, 1e7, numerics)
+    state, at_rest = advance_to_rest(world, state, 1e-10, 1e7, numerics)
     assert at_rest
     stretch = np.cbrt(engine.observe(world, state)["gels"][0]["volume"])
     np.testing.assert_allclose(stretch, cold, rtol=1e-6)

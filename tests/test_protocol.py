@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 import gelbots  # noqa: F401  (float64)
-from gelbots.driver import step_schedule
 from gelbots.errors import GelbotsInputError
 from gelbots.protocol import (
     INITIAL,
     Protocol,
     ProtocolStep,
+    step_schedule,
     temperature_schedule,
     walking_gait,
 )
@@ -22,7 +22,7 @@ GAIT_CYCLE = [(15, 15, 30), (15, 15, 15), (30, 15, 15), (30, 30, 15), (15, 30, 1
 
 
 def targets(protocol):
-    return [plan.temperatures for plan in protocol.step_plans()]
+    return [placed.temperatures for placed in protocol.steps()]
 
 
 def region_temperatures_at(t, schedule):
@@ -34,7 +34,7 @@ def test_gait_follows_the_report_table_and_repeats():
     assert gait.regions == ("L", "M", "R")
     assert targets(gait) == GAIT_START + 3 * GAIT_CYCLE
     assert GAIT_CYCLE[-1] == GAIT_START[-1]  # the state after step 6 equals that after step 1
-    names = [step.name for _, _, step in gait.steps()]
+    names = [placed.name for placed in gait.steps()]
     assert names[:8] == [
         "equilibrate",
         "cool L",
@@ -45,7 +45,7 @@ def test_gait_follows_the_report_table_and_repeats():
         "cool L",
         "heat R",
     ]
-    labels = [(cycle, index) for cycle, index, _ in gait.steps()]
+    labels = [(placed.cycle, placed.index) for placed in gait.steps()]
     assert labels == [(INITIAL, 0), (INITIAL, 1)] + [(c, i) for c in range(3) for i in range(6)]
 
 
@@ -62,9 +62,9 @@ def test_gait_steps_name_only_the_switched_block():
     ]
 
 
-def test_step_plans_carry_start_temperatures_and_durations():
+def test_scheduled_steps_carry_start_temperatures_and_durations():
     gait = walking_gait(cycles=1, step_time=50.0, equilibrate_time=200.0, ramp=2.0)
-    plans = list(gait.step_plans())
+    plans = list(gait.steps())
     assert plans[0].max_duration == 200.0 and plans[0].ramp == 0.0
     assert all(p.max_duration == 50.0 and p.ramp == 2.0 for p in plans[1:])
     for previous, plan in zip(plans, plans[1:], strict=False):
@@ -82,7 +82,7 @@ def test_mirrored_gait_swaps_left_and_right():
     gait = walking_gait(cycles=2)
     mirror = gait.mirrored()
     assert targets(mirror) == [(r, m, left) for left, m, r in targets(gait)]
-    assert [s.name for _, _, s in mirror.steps()][:4] == [
+    assert [s.name for s in mirror.steps()][:4] == [
         "equilibrate",
         "cool R",
         "cool M",
@@ -90,7 +90,7 @@ def test_mirrored_gait_swaps_left_and_right():
     ]
     twice = mirror.mirrored()
     assert targets(twice) == targets(gait)
-    assert [s.name for _, _, s in twice.steps()] == [s.name for _, _, s in gait.steps()]
+    assert [s.name for s in twice.steps()] == [s.name for s in gait.steps()]
 
 
 def test_mirrored_rejects_bad_swaps():
@@ -106,7 +106,7 @@ def test_table_times_and_temperatures_inside_each_step():
     table = temperature_schedule(gait)
     rows = GAIT_START + 2 * GAIT_CYCLE
     np.testing.assert_allclose(np.asarray(table.times), 10.0 * np.arange(len(rows)))
-    assert sum(p.max_duration for p in gait.step_plans()) == 10.0 * len(rows)
+    assert sum(p.max_duration for p in gait.steps()) == 10.0 * len(rows)
     assert table.region_names == ("L", "M", "R")
     for k, row in enumerate(rows):
         for t in (10.0 * k, 10.0 * k + 3.0, 10.0 * k + 9.99):
@@ -131,11 +131,11 @@ def test_ramps_are_linear_and_jit_vmap_agree():
     assert float(jnp.abs(jnp.diff(batched, axis=0)).max()) < 15.0 * (91.0 / 399) / 4.0 + 1e-9
 
 
-def test_until_rest_steps_give_plans_and_one_step_tables():
+def test_until_rest_steps_give_scheduled_steps_and_one_step_tables():
     gait = walking_gait(cycles=1, step_time=80.0, until_rest=True, speed_tol=1e-5, ramp=2.0)
     with pytest.raises(GelbotsInputError, match=r"initial step 0 \('equilibrate'\).*until rest"):
         temperature_schedule(gait)
-    plans = list(gait.step_plans())
+    plans = list(gait.steps())
     assert all(p.until_rest and p.speed_tol == 1e-5 and p.max_duration == 80.0 for p in plans)
     traces = []
 
@@ -186,7 +186,7 @@ def test_one_schedule_needs_one_ramp_time():
 
 def test_cycle_only_protocol():
     protocol = Protocol(regions=("x",), cycle=[ProtocolStep("on", {"x": 10}, duration=1)], cycles=3)
-    assert [(c, i) for c, i, _ in protocol.steps()] == [(0, 0), (1, 0), (2, 0)]
+    assert [(s.cycle, s.index) for s in protocol.steps()] == [(0, 0), (1, 0), (2, 0)]
 
 
 @pytest.mark.parametrize(
@@ -255,3 +255,12 @@ def test_gait_rejects_inverted_temperatures_and_bad_times():
         walking_gait(hot=150.0)
     with pytest.raises(GelbotsInputError, match="ramp = 20.0"):
         walking_gait(step_time=10.0, ramp=20.0)
+
+
+def test_step_schedule_has_fixed_shapes():
+    protocol = walking_gait(cycles=2, step_time=10.0, ramp=2.0)
+    shapes = {
+        (np.shape(s.times), np.shape(s.values), np.shape(s.ramp))
+        for s in (step_schedule(placed, 10.0 * k) for k, placed in enumerate(protocol.steps()))
+    }
+    assert shapes == {((2,), (2, 3), ())}

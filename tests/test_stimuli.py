@@ -12,9 +12,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gelbots import engine, lattice, runner
+from gelbots import engine, lattice
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.material import GelMaterial
+from gelbots.run.loop import advance_to
+from gelbots.run.sinks import state_from_arrays, state_to_arrays
 from gelbots.stimuli import profiles
 from gelbots.stimuli.base import Stimulus
 
@@ -166,7 +168,7 @@ def test_a_gradient_makes_the_cold_end_swell_more():
         _world(shape=(8, 2, 2), temperature=15.0), profiles.gradient([15 / 8, 0, 0])
     )
     state = engine.init_state(world)
-    state = runner.advance(world, state, 400.0, engine.Numerics(), observe_every=400.0)[0]
+    state = advance_to(world, state, 400.0, engine.Numerics(), observe_every=400.0)
     volume = engine.observe(world, state)["gels"][0]["volume"].mean(axis=(1, 2))
     assert np.all(np.diff(volume) < 0)
     assert volume[0] > 1.5 * volume[-1]
@@ -194,13 +196,13 @@ def test_a_stimulus_state_advances_is_observed_and_checkpointed():
     world = _world(shape=(2, 2, 2)).with_stimulus("dose", Dose(jnp.asarray(2.0), jnp.asarray(0.05)))
     state = engine.init_state(world)
     np.testing.assert_array_equal(np.asarray(state.stimulus_state["dose"][0]), 0.0)
-    state = runner.advance(world, state, 30.0, engine.Numerics(), observe_every=30.0)[0]
+    state = advance_to(world, state, 30.0, engine.Numerics(), observe_every=30.0)
     expected = 2.0 * (1.0 - math.exp(-0.05 * 30.0))
     np.testing.assert_allclose(np.asarray(state.stimulus_state["dose"][0]), expected, rtol=1e-12)
     np.testing.assert_allclose(
         engine.observe(world, state)["gels"][0]["dose"], expected, rtol=1e-12
     )
-    restored = runner.state_from_arrays(state, runner.state_to_arrays(state))
+    restored = state_from_arrays(state, state_to_arrays(state))
     np.testing.assert_array_equal(
         restored.stimulus_state["dose"][0], state.stimulus_state["dose"][0]
     )

@@ -10,6 +10,7 @@ from gelbots.equilibrium import free_swelling_roots
 from gelbots.physics.chains import unfolded_fraction_steady
 from gelbots.physics.langevin import zeta
 from gelbots.physics.material import GelMaterial
+from gelbots.run.loop import advance_to_rest
 
 LOOPS = GelMaterial(phi0=0.3, c0=5e-4, n=4.0, l=4.0, gamma_over_b=1.0, kappa=1e4)
 
@@ -96,7 +97,7 @@ def test_looped_cube_in_the_unfolding_transition_reaches_the_root():
     world = lattice.make_world(lattice.box((2, 2, 2), LOOPS), temperature=32.0)
     numerics = engine.Numerics(dt=0.5, dt_max=8.0, chunk_steps=512)
     state = engine.init_state(world, numerics)
-    state, at_rest = engine.run_until_rest(world, state, 1e-10, 3000.0, numerics)
+    state, at_rest = advance_to_rest(world, state, 1e-10, 3000.0, numerics)
     assert at_rest
     gel = engine.observe(world, state)["gels"][0]
     assert 0.01 < gel["p_u"].min() and gel["p_u"].max() < 0.1  # partly unfolded

@@ -18,7 +18,7 @@ target time (or fail) are held while the others go on, so the results equal the 
 runs to round-off. A failed member does not stop the batch; it is reported in
 ``BatchResult.failed``. :func:`simulate_batch` runs members from t = 0 to one ``t_end``;
 :func:`run_chunks` advances members by one compiled chunk each, every member to its own target
-(what :mod:`gelbots.lockstep` uses to batch whole scenario runs, protocols included).
+(what :mod:`gelbots.run.lockstep` uses to batch whole scenario runs, protocols included).
 
 Time in tau0, lengths in Delta0, temperatures in °C.
 """
@@ -240,7 +240,7 @@ def _batch_chunk(worlds, config, options, states, t_end, max_steps):
 
 
 #: :func:`gelbots.engine.observe` of every member in one call (device arrays, leading axis B).
-_observe_batch = jax.jit(jax.vmap(engine._observe))
+_observe_batch = jax.jit(jax.vmap(engine.device_observables))
 
 
 def _solver_options(numerics: engine.Numerics):

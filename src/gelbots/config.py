@@ -52,6 +52,7 @@ from gelbots.contact import FRICTION_LAWS
 from gelbots.errors import GelbotsInputError
 from gelbots.lattice import FACES
 from gelbots.physics.material import STRAND_MODELS
+from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
 # ---------------------------------------------------------------------------------------------
 # Field types
@@ -794,9 +795,9 @@ class OutputsConfig(StrictModel):
     keep_checkpoints: int = Field(2, ge=1, description="Newest checkpoints kept.")
     figures: bool = Field(True, description="Write figures at the end of the run.")
     seconds_per_tau0: PositiveFloat = Field(
-        11.0, description="Time unit τ0 in seconds (docs/model.md §1)."
+        TAU0_SECONDS, description="Time unit τ0 in seconds (docs/model.md §1)."
     )
-    microns_per_unit: PositiveFloat = Field(40.0, description="Length unit Δ0 in µm.")
+    microns_per_unit: PositiveFloat = Field(MICRONS_PER_UNIT, description="Length unit Δ0 in µm.")
 
 
 # ---------------------------------------------------------------------------------------------

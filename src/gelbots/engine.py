@@ -1,4 +1,4 @@
-"""Relaxational gLSM dynamics: state, explicit step with adaptive dt, run loops (docs/model.md §4.5-4.8).
+"""Relaxational gLSM dynamics: state, explicit step with adaptive dt, observables (docs/model.md §4.5-4.8).
 
 Every node moves with the velocity (docs/model.md eq. 4.3)
 
@@ -18,7 +18,8 @@ of docs/model.md §4.8:
    phi >= 0.99 or a present strand population at x >= 1 - 1e-9, or a node velocity is not
    finite, the trial is rejected and dt halved; otherwise it is accepted, and dt grows by
    ``growth`` (up to ``dt_max``) after ``grow_after`` accepted steps in a row. Below ``dt_min``
-   the run stops and :func:`simulate` raises :class:`StepFailure` with the last good state.
+   the chunk stops and the run program (:mod:`gelbots.run.loop`) raises :class:`StepFailure`
+   with the last good state (:func:`step_failure`).
 
 With ``safety`` set, every step is also capped at ``safety`` times the stability estimate of
 docs/model.md §4.6, dt_stable = min_a Vbar_a / (Lambda_a k_a),
@@ -31,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 
@@ -598,7 +599,7 @@ def init_state(
     )
     evaluated = _run_chunk(world, _step_config(numerics), blank, t0 + 1.0, 1)
     if int(evaluated.status) != 0:
-        raise _failure(world, evaluated, "the initial configuration is invalid")
+        raise step_failure(world, evaluated, "the initial configuration is invalid")
     return replace(
         evaluated,
         t=t0,
@@ -766,7 +767,7 @@ def run_chunk(world: World, state: State, t_end: float, numerics: Numerics = Num
     -------
     State
     """
-    numerics = _resolve_integrator(numerics, state, float(t_end) - float(state.t))
+    numerics = resolve_integrator(numerics, state, float(t_end) - float(state.t))
     if numerics.integrator == "implicit":
         from gelbots import implicit  # imported here: implicit builds on this module
 
@@ -775,9 +776,10 @@ def run_chunk(world: World, state: State, t_end: float, numerics: Numerics = Num
     return _run_chunk(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
 
 
-def _resolve_integrator(numerics: Numerics, state: State, scale: float) -> Numerics:
-    """``integrator = "auto"`` replaced by the choice of
-    :func:`gelbots.implicit.choose_integrator` for a requested time scale (tau0)."""
+def resolve_integrator(numerics: Numerics, state: State, scale: float) -> Numerics:
+    """``numerics`` with ``integrator = "auto"`` replaced by the choice of
+    :func:`gelbots.implicit.choose_integrator` for a requested time scale ``scale`` (tau0,
+    e.g. the next observation interval); other integrators are returned unchanged."""
     if numerics.integrator != "auto":
         return numerics
     from gelbots import implicit
@@ -872,7 +874,9 @@ def _gel_observables(gel, x, v, p, fields):
 
 
 @jax.jit
-def _observe(world: World, state: State):
+def device_observables(world: World, state: State) -> dict:
+    """:func:`observe` as device arrays, jitted (and vmappable over stacked worlds and
+    states, :mod:`gelbots.batch`); same keys and units."""
     fields = environment(world, state.positions, state.t, state.stimulus_state)
     gels = tuple(
         _gel_observables(gel, x, v, p, env)
@@ -933,7 +937,7 @@ def observe(world: World, state: State) -> dict:
         °C, given in inactive elements too); ``aux``: the
         ``node_velocity`` hook's aux dict at this state ({} without a hook).
     """
-    return jax.device_get(_observe(world, state))
+    return jax.device_get(device_observables(world, state))
 
 
 @jax.jit
@@ -947,10 +951,27 @@ def max_node_speed(state: State) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-# Run loops
+# Failures
 
 
-def _failure(world: World, state: State, context: str) -> StepFailure:
+def step_failure(world: World, state: State, context: str) -> StepFailure:
+    """The :class:`StepFailure` of a failed state (``state.status == 1``).
+
+    Parameters
+    ----------
+    world : World
+    state : State
+        A state whose last step attempt failed (its ``fail_gel``, ``fail_element`` and
+        ``fail_reason`` tell where and why).
+    context : str
+        What failed, the start of the message (e.g. "time step fell below dt_min = 1e-06").
+
+    Returns
+    -------
+    StepFailure
+        Naming the gel, the element (index and centre position, Delta0) and the reason; its
+        ``.state`` is ``state`` with the failure status cleared (the last good state).
+    """
     g = int(state.fail_gel)
     gel = world.gels[g]
     code = int(state.fail_reason)
@@ -969,135 +990,6 @@ def _failure(world: World, state: State, context: str) -> StepFailure:
     return StepFailure(message, good, gel.name, element, position, reason)
 
 
-def _drive(world, state, t_end, numerics, sinks, observe_every, stop):
-    t_end = float(t_end)
-    if not math.isfinite(t_end):
-        raise GelbotsInputError(f"t_end = {t_end!r} must be finite")
-    if observe_every is not None and not (0.0 < observe_every < math.inf):
-        raise GelbotsInputError(f"observe_every = {observe_every!r} must be > 0")
-    sinks = _as_sinks(sinks)
-    t_start = float(state.t)
-    numerics = _resolve_integrator(numerics, state, observe_every or t_end - t_start)
-    k = 1
-    while float(state.t) < t_end and not stop(state):
-        target = t_end
-        if observe_every is not None:
-            target = min(t_end, t_start + k * observe_every)
-        while float(state.t) < target:
-            state = run_chunk(world, state, target, numerics)
-            if int(state.status) != 0:
-                raise _failure(
-                    world,
-                    state,
-                    f"time step fell below dt_min = {numerics.dt_min:g}",
-                )
-            if stop(state):
-                break
-        k += 1
-        _emit(world, state, sinks)
-    return state
-
-
-def _as_sinks(sinks) -> tuple[Callable, ...]:
-    if sinks is None:
-        return ()
-    if callable(sinks):
-        return (sinks,)
-    return tuple(sinks)
-
-
-def _emit(world, state, sinks) -> None:
-    if sinks:
-        observables = observe(world, state)
-        for sink in sinks:
-            sink(float(state.t), state, observables)
-
-
-def simulate(
-    world: World,
-    state: State,
-    t_end: float,
-    numerics: Numerics = Numerics(),
-    sinks=(),
-    observe_every: float | None = None,
-    observe_initial: bool = False,
-) -> State:
-    """Advance ``state`` to ``t_end``, handing observables to ``sinks`` between chunks.
-
-    Observation times are t0 + k ``observe_every`` (and ``t_end``); steps land on them
-    exactly. Splitting a run at an observation time into two calls gives bit-identical
-    results to one call.
-
-    Parameters
-    ----------
-    world : World
-    state : State
-    t_end : float
-        Final time in tau0.
-    numerics : Numerics
-    sinks : callable or sequence of callables
-        ``sink(t, state, observables)`` with ``observables`` from :func:`observe`.
-    observe_every : float, optional
-        Observation interval in tau0 (default: only at ``t_end``).
-    observe_initial : bool
-        Also call the sinks with the initial state.
-
-    Returns
-    -------
-    State
-        At ``t_end``.
-
-    Raises
-    ------
-    StepFailure
-        If dt fell below ``numerics.dt_min``; the exception carries the last good state.
-    """
-    if observe_initial:
-        _emit(world, state, _as_sinks(sinks))
-    return _drive(world, state, t_end, numerics, sinks, observe_every, lambda s: False)
-
-
-def run_until_rest(
-    world: World,
-    state: State,
-    speed_tol: float,
-    t_cap: float,
-    numerics: Numerics = Numerics(),
-    sinks=(),
-    observe_every: float | None = None,
-) -> tuple[State, bool]:
-    """Advance until the largest node speed is below ``speed_tol`` or ``t_cap`` is reached.
-
-    The speed is checked after every compiled chunk (``numerics.chunk_steps`` attempts) and at
-    every observation time.
-
-    Parameters
-    ----------
-    world : World
-    state : State
-    speed_tol : float
-        Rest criterion on max |v| in Delta0/tau0 (docs/model.md §4.6 suggests 1e-6).
-    t_cap : float
-        Latest time in tau0.
-    numerics, sinks, observe_every
-        As for :func:`simulate`.
-
-    Returns
-    -------
-    state : State
-    at_rest : bool
-        Whether max |v| < speed_tol at the returned state.
-    """
-    if not speed_tol > 0:
-        raise GelbotsInputError(f"speed_tol = {speed_tol!r} must be > 0")
-
-    def at_rest(s):
-        return max_node_speed(s) < speed_tol
-
-    state = _drive(world, state, t_cap, numerics, sinks, observe_every, at_rest)
-    return state, at_rest(state)
-
-
 def stable_time_step(state: State) -> float:
     """Stability estimate of docs/model.md §4.6 at the state's positions, tau0 (no safety factor)."""
     return float(state.dt_stable)
@@ -1111,17 +1003,18 @@ __all__ = [
     "Numerics",
     "State",
     "StepFailure",
+    "device_observables",
     "evaluate",
     "init_state",
     "environment",
     "initial_stimulus_state",
     "max_node_speed",
     "observe",
+    "resolve_integrator",
     "run_chunk",
-    "run_until_rest",
-    "simulate",
     "stable_time_step",
     "step",
+    "step_failure",
     "total_free_energy",
     "traced_numerics",
 ]

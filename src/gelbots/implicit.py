@@ -25,7 +25,7 @@ solved by Newton's method, matrix-free:
 * a backtracking line search halves the Newton step until |G|_2 decreases (Armijo, 1e-4);
 * the solve has converged when max |G| <= ``newton_tol`` (Delta0). A step whose solve did
   not converge is never accepted: it is cut by ``failure_shrink`` and retried; below
-  ``dt_min`` the run stops and :func:`gelbots.engine.simulate` raises
+  ``dt_min`` the run stops and the run program (:mod:`gelbots.run.loop`) raises
   :class:`~gelbots.engine.StepFailure` with the last good state.
 
 Step size: the local error of the step is estimated as (dt/2) max_a |v_a(t_n+1) - v_a(t_n)|
@@ -565,8 +565,8 @@ def run_chunk(
 ) -> engine.State:
     """Up to ``numerics.chunk_steps`` backward-Euler attempts toward ``t_end``, compiled.
 
-    Called by :func:`gelbots.engine.run_chunk` (and so by ``simulate`` and
-    ``run_until_rest``) when ``numerics.integrator`` is "implicit".
+    Called by :func:`gelbots.engine.run_chunk` (and so by every run program of
+    :mod:`gelbots.run.loop`) when ``numerics.integrator`` is "implicit".
 
     Parameters
     ----------

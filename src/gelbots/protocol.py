@@ -6,11 +6,13 @@ fixed time or until the gel comes to rest, optionally with a linear ramp from th
 temperatures. Two ways to run one:
 
 * all steps of fixed duration (and one ramp time): :func:`temperature_schedule` gives the whole
-  protocol as one :class:`gelbots.stimuli.schedule.TemperatureSchedule` (a JAX pytree, T_region(t) by
-  :meth:`~gelbots.stimuli.schedule.TemperatureSchedule.region_temperatures` inside jitted code);
-* with until-rest steps: :func:`gelbots.driver.drive_protocol` walks
-  :meth:`Protocol.step_plans`, runs each :class:`StepPlan` with its own one-step schedule
-  (:func:`gelbots.driver.step_schedule`) and stops it at rest (after the ramp) or at its cap.
+  protocol as one :class:`gelbots.stimuli.schedule.TemperatureSchedule` (a JAX pytree,
+  T_region(t) by :meth:`~gelbots.stimuli.schedule.TemperatureSchedule.region_temperatures`
+  inside jitted code);
+* step by step (any steps, until-rest ones included): :meth:`Protocol.steps` gives every
+  :class:`ScheduledStep` with its temperatures resolved, :func:`step_schedule` its one-step
+  schedule; :func:`gelbots.run.loop.protocol_phases` turns them into the phases of the run
+  program, which stops an until-rest step at rest (after its ramp) or at its cap.
 
 Units: temperatures in °C, times in τ0, speeds in Δ0/τ0.
 """
@@ -19,10 +21,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from numbers import Real
 from types import MappingProxyType
-from typing import NamedTuple
 
 from gelbots.errors import GelbotsInputError
 from gelbots.stimuli import schedule
@@ -103,49 +104,60 @@ class ProtocolStep:
             raise GelbotsInputError(f"step {self.name!r}: {key} = {value!r} {rule}")
 
 
-class ScheduledStep(NamedTuple):
-    """A step in the flattened schedule: cycle index (INITIAL = −1 for the initial steps),
-    index within its list, and the step."""
-
-    cycle: int
-    index: int
-    step: ProtocolStep
-
-
 @dataclass(frozen=True)
-class StepPlan:
-    """A step with its temperatures resolved, for a driver that runs one step at a time.
+class ScheduledStep:
+    """A protocol step at its place in the flattened schedule, temperatures resolved.
 
     Attributes
     ----------
-    cycle, index : int
-        Cycle index (INITIAL = −1 for the initial steps) and index within its list.
-    name : str
-        The step's name.
+    cycle : int
+        Cycle index: INITIAL (−1) for the initial steps, then 0, 1, ...
+    index : int
+        Index of the step within its list (initial steps or the cycle).
+    step : ProtocolStep
+        The step as given (name, duration or cap, rest tolerance, ramp).
     regions : tuple of str
         Region names, the order of the temperature tuples.
     start_temperatures, temperatures : tuple of float
-        Temperatures at the start of the step and the targets, °C.
-    ramp : float
-        Ramp duration, τ0; the rest check starts after it.
-    max_duration : float
-        The fixed duration, or the cap of an until-rest step, τ0.
-    until_rest : bool
-        Stop when max node speed < ``speed_tol`` (after the ramp).
-    speed_tol : float or None
-        Rest tolerance, Δ0/τ0 (None for fixed-duration steps).
+        Temperature of every region at the start of the step and its target, °C (regions the
+        step does not name keep their previous temperature).
     """
 
     cycle: int
     index: int
-    name: str
+    step: ProtocolStep
     regions: tuple[str, ...]
     start_temperatures: tuple[float, ...]
     temperatures: tuple[float, ...]
-    ramp: float
-    max_duration: float
-    until_rest: bool
-    speed_tol: float | None
+
+    @property
+    def name(self) -> str:
+        """The step's name."""
+        return self.step.name
+
+    @property
+    def ramp(self) -> float:
+        """Ramp duration, τ0; the rest check starts after it."""
+        return self.step.ramp
+
+    @property
+    def max_duration(self) -> float:
+        """The fixed duration, or the cap of an until-rest step, τ0."""
+        return self.step.max_duration
+
+    @property
+    def until_rest(self) -> bool:
+        """Whether the step ends when max node speed < :attr:`speed_tol` (after the ramp)."""
+        return self.step.until_rest
+
+    @property
+    def speed_tol(self) -> float | None:
+        """Rest tolerance, Δ0/τ0 (None for fixed-duration steps)."""
+        return self.step.speed_tol if self.step.until_rest else None
+
+    def target_temperatures(self) -> dict[str, float]:
+        """The target temperature of every region, °C, by region name."""
+        return dict(zip(self.regions, self.temperatures, strict=True))
 
 
 @dataclass(frozen=True)
@@ -202,31 +214,35 @@ class Protocol:
             )
 
     def steps(self) -> Iterator[ScheduledStep]:
-        """The flattened schedule: initial steps (cycle INITIAL), then each repetition."""
-        for i, step in enumerate(self.initial):
-            yield ScheduledStep(INITIAL, i, step)
-        for c in range(self.cycles):
-            for i, step in enumerate(self.cycle):
-                yield ScheduledStep(c, i, step)
-
-    def step_plans(self) -> Iterator[StepPlan]:
-        """The flattened schedule with temperatures resolved (unnamed regions carried over)."""
+        """The flattened schedule: initial steps (cycle INITIAL), then each repetition of the
+        cycle, with temperatures resolved (unnamed regions carried over)."""
         current: dict[str, float] = {}
-        for cycle, index, step in self.steps():
+        for cycle, index, step in self._placed():
             start = tuple(current.get(r, step.temperatures.get(r)) for r in self.regions)
             current.update(step.temperatures)
-            yield StepPlan(
+            yield ScheduledStep(
                 cycle=cycle,
                 index=index,
-                name=step.name,
+                step=step,
                 regions=self.regions,
                 start_temperatures=start,
                 temperatures=tuple(current[r] for r in self.regions),
-                ramp=step.ramp,
-                max_duration=step.max_duration,
-                until_rest=step.until_rest,
-                speed_tol=step.speed_tol if step.until_rest else None,
             )
+
+    def to_dict(self) -> dict:
+        """JSON-friendly dict (regions, initial and cycle steps with every field, cycles)."""
+
+        def step_dict(step: ProtocolStep) -> dict:
+            return {f.name: getattr(step, f.name) for f in fields(step)} | {
+                "temperatures": dict(step.temperatures)
+            }
+
+        return {
+            "regions": list(self.regions),
+            "initial": [step_dict(s) for s in self.initial],
+            "cycle": [step_dict(s) for s in self.cycle],
+            "cycles": self.cycles,
+        }
 
     def mirrored(self, swap: Mapping[str, str] = _DEFAULT_SWAP) -> Protocol:
         """The same protocol with regions exchanged, e.g. L <-> R to reverse a gait.
@@ -270,8 +286,16 @@ class Protocol:
             cycles=self.cycles,
         )
 
+    def _placed(self) -> Iterator[tuple[int, int, ProtocolStep]]:
+        """(cycle, index within its list, step) of every step of the flattened schedule."""
+        for i, step in enumerate(self.initial):
+            yield INITIAL, i, step
+        for c in range(self.cycles):
+            for i, step in enumerate(self.cycle):
+                yield c, i, step
+
     def _labelled_steps(self) -> Iterator[tuple[str, ProtocolStep]]:
-        for cycle, index, step in self.steps():
+        for cycle, index, step in self._placed():
             where = "initial" if cycle == INITIAL else "cycle"
             yield f"{where} step {index} ({step.name!r})", step
 
@@ -309,19 +333,19 @@ def temperature_schedule(protocol: Protocol) -> schedule.TemperatureSchedule:
         the targets, columns named by ``protocol.regions``), ramping from the previous step's
         targets; before t = 0 and after the end, the first and the last targets.
     """
-    plans = list(protocol.step_plans())
+    plans = list(protocol.steps())
     for plan in plans:
         if plan.until_rest:
             where = "initial" if plan.cycle == INITIAL else f"cycle {plan.cycle}"
             raise GelbotsInputError(
                 f"{where} step {plan.index} ({plan.name!r}) runs until rest: a fixed table "
-                "needs fixed durations; run it step by step with Protocol.step_plans()"
+                "needs fixed durations; run it step by step (gelbots.run.loop.protocol_phases)"
             )
     ramps = sorted({plan.ramp for plan in plans[1:]})
     if len(ramps) > 1:
         raise GelbotsInputError(
             f"the steps ramp over {ramps} τ0: one schedule has one ramp time; run the steps "
-            "one by one with Protocol.step_plans() (gelbots.driver.drive_protocol)"
+            "one by one (gelbots.run.loop.protocol_phases)"
         )
     durations = [plan.max_duration for plan in plans]
     return schedule.piecewise(
@@ -329,6 +353,32 @@ def temperature_schedule(protocol: Protocol) -> schedule.TemperatureSchedule:
         [plan.temperatures for plan in plans],
         ramp=ramps[0] if ramps else 0.0,
         region_names=protocol.regions,
+    )
+
+
+def step_schedule(placed: ScheduledStep, t_start: float) -> schedule.TemperatureSchedule:
+    """The two-row schedule of one step started at ``t_start``.
+
+    Parameters
+    ----------
+    placed : ScheduledStep
+        The step (start temperatures, targets, ramp, region names).
+    t_start : float
+        Start time of the step, τ0.
+
+    Returns
+    -------
+    TemperatureSchedule
+        times (2,) = (t_start - max(ramp, 1), t_start), values (2, R) = (start temperatures,
+        targets) with named columns, the step's ramp. The same shapes for every step, so that
+        switching from one step's schedule to the next does not recompile a jitted step.
+    """
+    lead = max(placed.ramp, 1.0)
+    return schedule.piecewise(
+        [t_start - lead, t_start],
+        [placed.start_temperatures, placed.temperatures],
+        ramp=placed.ramp,
+        region_names=placed.regions,
     )
 
 

@@ -20,7 +20,7 @@ The points run on a dask cluster (a ``LocalCluster`` of ``n_workers`` single-thr
 processes by default, or an existing scheduler), each into ``<out>/point_<k>``, in batches of
 consecutive points (:func:`plan_batches`: at most ``batch_size`` points, and at least one batch
 per worker): one task (:func:`run_points`) advances the runs of a batch together
-(:func:`gelbots.lockstep.drive_together`), so that points which share a shape
+(:func:`gelbots.run.lockstep.drive_together`), so that points which share a shape
 (:func:`gelbots.batch.can_batch`) step as one vmapped batch; ``batch_size = 1`` runs every point
 on its own. Every point gives a row: its parameters, ``metric``, ``status`` ("ok", "failed" or
 "skipped"), ``error``, ``wall_time`` (s, from the start of its task to its end) and
@@ -215,7 +215,7 @@ def _outcome_row(point: Point, metric: str, outcome) -> dict:
 def run_points(base: dict, source: str, points: Sequence[Point], metric: str) -> list[dict]:
     """Run a batch of sweep points together, each into its run directory (a dask task).
 
-    The runs advance in lockstep (:func:`gelbots.lockstep.drive_together`): the chunks of
+    The runs advance in lockstep (:func:`gelbots.run.lockstep.drive_together`): the chunks of
     points that share a shape run as one vmapped batch, the others on their own. Never
     raises: a point that fails gets a "failed" row, the others go on.
 
@@ -224,7 +224,7 @@ def run_points(base: dict, source: str, points: Sequence[Point], metric: str) ->
     list of dict
         The result rows, in the order of ``points``.
     """
-    from gelbots.lockstep import drive_together
+    from gelbots.run.lockstep import drive_together
 
     outcomes = drive_together([_point_program(base, source, p) for p in points])
     return [_outcome_row(p, metric, o) for p, o in zip(points, outcomes, strict=True)]

@@ -16,7 +16,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from gelbots.engine import StepFailure
 from gelbots.errors import GelbotsInputError
 from gelbots.io import META_FILE
-from gelbots.runner import RunInterrupted, interrupt_on_signals
+from gelbots.run.signals import RunInterrupted, interrupt_on_signals
 
 FAILURE_EXIT_CODE = 1
 

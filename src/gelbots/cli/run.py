@@ -90,9 +90,10 @@ def execute(start, quiet: bool):
     """
     from rich.progress import Progress
 
-    from gelbots import engine, runner
+    from gelbots import engine
+    from gelbots.run.signals import RunInterrupted, interrupt_on_signals
 
-    with runner.interrupt_on_signals() as stop:
+    with interrupt_on_signals() as stop:
         progress = None if quiet else Progress(*_progress_columns(), transient=False)
         sinks: list = []
 
@@ -104,7 +105,7 @@ def execute(start, quiet: bool):
             if progress is not None:
                 progress.start()
             return start(sinks, stop, on_start)
-        except runner.RunInterrupted as stopped:
+        except RunInterrupted as stopped:
             _stop_progress(progress)
             typer.echo(f"stopped: {stopped}; continue with gelbots run --resume", err=True)
             sys.exit(stopped.exit_code)

@@ -1,9 +1,14 @@
 """``gelbots walk``: the three-block gel bot that walks between two plates (report Figs. 6-8).
 
 By default it runs the bot without loops and with loops (l = 4 in M) for 4 cycles of the
-6-step gait (docs/model.md §8.2), one after the other, and writes into the run directory (default
-``gelbots-out/walk``; a non-empty one is refused unless ``--overwrite``):
+6-step gait (docs/model.md §8.2), one after the other, and writes into the output directory
+(default ``gelbots-out/walk``; a non-empty one is refused unless ``--overwrite``):
 
+* ``noloops/`` and ``loops/``: one run directory per run, run by the run program of
+  :mod:`gelbots.run` (:func:`gelbots.scenarios.gelbot.run_gelbot`): ``series.h5/.xdmf``
+  (ParaView series: positions, velocities; per element phi, p_u, temperature, region, ...; per
+  node the plate load and contact flags), ``checkpoints/``, ``run.log``, ``meta.json`` and, once
+  the run is complete, its ``summary.json`` entry;
 * ``summary.json``: per run the stride per cycle, the mean stride (cycles 2.. when there are
   at least two: cycle 1 starts from the state after the initial steps; the cycles used are
   listed), per-step displacements, slip and anchoring (:mod:`gelbots.analysis`), time per
@@ -12,10 +17,12 @@ By default it runs the bot without loops and with loops (l = 4 in M) for 4 cycle
 * ``walk.png`` (centroid x vs time), ``strides.png`` (stride per cycle, report values dashed),
   ``gait.png`` (side views after every step of the first cycle, like report Figs. 7-8),
   ``walk.gif`` (or ``walk.mp4``: side-view animation of the loops run, or of the only run);
-* ``noloops.h5/.xdmf`` and ``loops.h5/.xdmf`` (ParaView series: positions; per element phi,
-  p_U, T, region; per node the plate load), ``meta.json`` (provenance).
+* ``meta.json`` (provenance and the walk's settings, the source of truth for ``--resume``).
 
-It prints a table of the strides, their means, the ratio and the wall times.
+SIGINT/SIGTERM stop the running run cleanly with a checkpoint (exit code 130/143);
+``gelbots walk --resume --out DIR`` continues the unfinished runs (also after ``kill -9``, from
+the newest checkpoint) and keeps the finished ones. It prints a table of the strides, their
+means, the ratio and the wall times.
 """
 
 from __future__ import annotations
@@ -136,32 +143,6 @@ def _enable_compile_cache() -> None:
 # Output
 
 
-class _SeriesSink:
-    """Sink writing every observed frame of a run to an HDF5/XDMF series."""
-
-    def __init__(self, writer, region_id, seconds_per_tau0: float):
-        self.writer = writer
-        self.region = np.asarray(region_id, dtype=np.int32)
-        self.seconds_per_tau0 = seconds_per_tau0
-
-    def __call__(self, t, state, observables) -> None:
-        gel = observables["gels"][0]
-        self.writer.append(
-            t,
-            [np.asarray(state.positions[0])],
-            [
-                {
-                    "phi": gel["phi"],
-                    "p_U": gel["p_u"],
-                    "T": gel["temperature"],
-                    "region": self.region,
-                }
-            ],
-            [{"plate_load": np.asarray(observables["aux"]["normal_force"][0])}],
-            time_seconds=t * self.seconds_per_tau0,
-        )
-
-
 def _mean_stride(strides: np.ndarray) -> tuple[float, list[int]]:
     """Mean stride over cycles 2.. (1-based) when there are two or more, else cycle 1."""
     cycles = list(range(2, strides.size + 1)) if strides.size >= 2 else [1] * strides.size
@@ -171,12 +152,12 @@ def _mean_stride(strides: np.ndarray) -> tuple[float, list[int]]:
 
 def run_summary(name: str, result, wall_time: float) -> dict:
     """summary.json entry of one run."""
-    from gelbots.scenarios.gelbot import MICRONS_PER_UNIT, SECONDS_PER_TAU0
+    from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
-    metrics = result.metrics(seconds_per_tau0=SECONDS_PER_TAU0)
+    metrics = result.metrics(seconds_per_tau0=TAU0_SECONDS)
     strides = np.asarray(metrics.strides)
     mean, used = _mean_stride(strides)
-    cycle_s = np.asarray(metrics.cycle_durations) * SECONDS_PER_TAU0
+    cycle_s = np.asarray(metrics.cycle_durations) * TAU0_SECONDS
     cycle_mean_s = float(np.mean(cycle_s[[c - 1 for c in used]])) if used else math.nan
     per_um = cycle_mean_s / (mean * MICRONS_PER_UNIT) if mean and math.isfinite(mean) else None
     return {
@@ -200,12 +181,12 @@ def run_summary(name: str, result, wall_time: float) -> dict:
 def _write_figures(out: Path, results: dict, animation: str) -> list[Path]:
     from gelbots.plotting.animation import animation_snapshots, write_animation
     from gelbots.plotting.walk import REPORT_STRIDES, WalkRun, plot_gait, plot_strides, plot_walk
-    from gelbots.scenarios.gelbot import SECONDS_PER_TAU0
+    from gelbots.units import TAU0_SECONDS
 
     runs = [
         WalkRun(RUN_LABELS[name], r.times, r.centroid[:, 0], r.steps) for name, r in results.items()
     ]
-    written = [plot_walk(out / "walk.png", runs, seconds_per_tau0=SECONDS_PER_TAU0)]
+    written = [plot_walk(out / "walk.png", runs, seconds_per_tau0=TAU0_SECONDS)]
     strides = {RUN_LABELS[name]: r.strides for name, r in results.items()}
     if any(s.size for s in strides.values()):
         written.append(plot_strides(out / "strides.png", strides, references=REPORT_STRIDES))
@@ -224,7 +205,7 @@ def _write_figures(out: Path, results: dict, animation: str) -> list[Path]:
         max_frames=ANIMATION_FRAMES,
     )
     written.append(
-        write_animation(out / f"walk.{animation}", frames, seconds_per_tau0=SECONDS_PER_TAU0)
+        write_animation(out / f"walk.{animation}", frames, seconds_per_tau0=TAU0_SECONDS)
     )
     return written
 
@@ -265,37 +246,92 @@ def _print_table(console, summary: dict, wall_total: float) -> None:
 # ---------------------------------------------------------------------------------------------
 # The command
 
+#: The walk's settings recorded in meta.json (besides the designs), read back by --resume.
+SETTINGS = ("cycles", "speed_tol", "step_cap", "reverse", "checkpoint_every")
 
-def _run_one(name, design, protocol, out: Path, progress):
-    from gelbots.io import SeriesWriter
-    from gelbots.scenarios.gelbot import SECONDS_PER_TAU0, bot_gel, run_gelbot
 
-    gel = bot_gel(design)
-    task = None
-    if progress is not None:
-        total = sum(1 for _ in protocol.steps())
-        task = progress.add_task(f"{RUN_LABELS[name]}: starting", total=total)
+def recorded_walk(out: Path) -> tuple[dict, dict]:
+    """The designs and settings of the walk in ``out`` (its ``meta.json``), for ``--resume``.
 
-    def on_step(record, n_steps):
-        if progress is not None:
-            where = "start" if record.cycle < 0 else f"cycle {record.cycle + 1}"
-            progress.update(
-                task,
-                advance=1,
-                description=f"{RUN_LABELS[name]}: {where}, {record.name} (t = {record.t_end:.0f} τ0)",
-            )
+    Returns
+    -------
+    designs : dict of str to GelBotDesign
+        By run name ("noloops", "loops").
+    settings : dict
+        The :data:`SETTINGS` values.
 
-    with SeriesWriter(
-        out / f"{name}.h5",
-        np.asarray(gel.element_mask),
-        gel_names=[f"gelbot ({RUN_LABELS[name]})"],
-        flush_every=200,
-        attrs={"scenario": "gelbot walk", "run": name},
-    ) as writer:
-        sink = _SeriesSink(writer, gel.region_id, SECONDS_PER_TAU0)
-        return run_gelbot(
-            design, protocol, sinks=(sink,), progress=on_step, observe_every=OBSERVE_EVERY
+    Raises
+    ------
+    GelbotsInputError
+        If ``out`` holds no readable meta.json of a ``gelbots walk``.
+    """
+    import json
+
+    from gelbots.io import META_FILE
+    from gelbots.scenarios.gelbot import GelBotDesign
+
+    path = out / META_FILE
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise GelbotsInputError(f"--resume: {path} is missing or unreadable") from None
+    if meta.get("command") != "gelbots walk" or not isinstance(meta.get("designs"), dict):
+        raise GelbotsInputError(f"--resume: {out} is not a gelbots walk directory")
+    missing = [key for key in SETTINGS if key not in meta]
+    if missing or not set(meta["designs"]) <= set(RUN_LABELS):
+        raise GelbotsInputError(f"--resume: {path} lacks {', '.join(missing) or 'run names'}")
+    designs = {name: GelBotDesign(**d) for name, d in meta["designs"].items()}
+    return designs, {key: meta[key] for key in SETTINGS}
+
+
+def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, stop):
+    """Run (or continue, or read back) one walking run in its run directory.
+
+    Returns
+    -------
+    result : WalkResult
+    entry : dict
+        Its summary.json entry (:func:`run_summary`), stored in ``<run_dir>/summary.json``
+        once the run is complete and reused when a later ``--resume`` finds it there.
+    """
+    import json
+
+    from gelbots.io import META_FILE, latest_checkpoint, write_json
+    from gelbots.run.directory import CHECKPOINT_DIR
+    from gelbots.scenarios.gelbot import run_gelbot
+
+    n_steps = sum(1 for _ in protocol.steps())
+    label = RUN_LABELS[name]
+    task = progress.add_task(f"{label}: starting", total=n_steps)
+
+    def on_step(record, _state) -> None:
+        where = "start" if record.cycle < 0 else f"cycle {record.cycle + 1}"
+        progress.update(
+            task,
+            completed=record.index + 1,
+            description=f"{label}: {where}, {record.name} (t = {record.t_end:.0f} τ0)",
         )
+
+    done = run_dir / "summary.json"
+    started = (run_dir / META_FILE).is_file()
+    resume = started and latest_checkpoint(run_dir / CHECKPOINT_DIR) is not None
+    result = run_gelbot(
+        design,
+        run_dir,
+        protocol,
+        stop=stop,
+        resume=resume,
+        overwrite=started,  # a run stopped before its first checkpoint starts again
+        observe_every=OBSERVE_EVERY,
+        checkpoint_every=settings["checkpoint_every"],
+        on_step_end=on_step,
+    )
+    progress.update(task, completed=n_steps, description=f"{label}: complete")
+    if done.is_file():
+        return result, json.loads(done.read_text(encoding="utf-8"))
+    entry = run_summary(name, result, result.wall_time)
+    write_json(done, entry)
+    return result, entry
 
 
 @app.command()
@@ -331,9 +367,18 @@ def walk(
         True, "--top-plate/--no-top-plate", help="Keep or remove the top plate."
     ),
     runs: str = typer.Option("both", "--runs", help="both, loops or noloops."),
+    checkpoint_every: str = typer.Option(
+        "5000", "--checkpoint-every", help="Simulated time between checkpoints, τ0."
+    ),
     animation: str = typer.Option("gif", "--animation", help="gif or mp4."),
-    out: Annotated[Path, typer.Option("--out", help="Run directory.")] = DEFAULT_OUT,
-    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a previous run there."),
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = DEFAULT_OUT,
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a previous walk there."),
+    resume: bool = typer.Option(
+        False,
+        "--resume",
+        help="Continue the walk in --out (settings from its meta.json; the run options are "
+        "ignored): unfinished runs go on from their newest checkpoint, finished ones are kept.",
+    ),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars and no table."),
     compile_cache: bool = typer.Option(
         True,
@@ -343,62 +388,70 @@ def walk(
 ) -> None:
     """Walk the three-block gel bot between two plates, without and with loops (Figs. 6-8).
 
-    Writes summary.json, walk.png, strides.png, gait.png, walk.gif (or .mp4), the ParaView
-    series noloops.h5/.xdmf and loops.h5/.xdmf, and meta.json into --out.
+    Writes summary.json, walk.png, strides.png, gait.png, walk.gif (or .mp4) and meta.json
+    into --out, and one run directory per run (noloops/, loops/: the ParaView series
+    series.h5/.xdmf, checkpoints/, run.log). SIGINT/SIGTERM stop cleanly with a checkpoint;
+    --resume continues.
     """
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from gelbots import engine
     from gelbots.io import create_run_dir, write_json, write_meta
-    from gelbots.scenarios.gelbot import (
-        MICRONS_PER_UNIT,
-        SECONDS_PER_TAU0,
-        default_protocol,
-    )
+    from gelbots.run.signals import RunInterrupted, interrupt_on_signals
+    from gelbots.scenarios.gelbot import default_protocol
+    from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
     started = time.perf_counter()
-    gap_text = str(plate_gap).strip().lower()
-    options = {
-        "runs": _choice("--runs", runs, tuple(RUN_CHOICES)),
-        "end_size": parse_size("--end-size", end_size),
-        "middle_size": parse_size("--middle-size", middle_size),
-        "loop_length": parse_positive("--loop-length", loop_length, allow_zero=True),
-        "loop_blocks": parse_blocks("--loop-blocks", loop_blocks),
-        "cold": parse_number("--cold", cold),
-        "hot": parse_number("--hot", hot),
-        "plate_gap": None if gap_text == "rule" else parse_positive("--plate-gap", plate_gap),
-        "gap_fraction": parse_number("--gap-fraction", gap_fraction),
-        "friction": parse_positive("--friction", friction, allow_zero=True),
-        "friction_law": _choice("--friction-law", friction_law, ("drag", "coulomb")),
-        "plates": plates,
-        "top_plate": top_plate,
-    }
-    n_cycles = parse_count("--cycles", cycles, 1)
-    tol = parse_positive("--speed-tol", speed_tol)
-    cap = parse_positive("--step-cap", step_cap)
     animation = _choice("--animation", animation, ANIMATIONS)
-    designs = _designs(options)
+    if resume:
+        if overwrite:
+            raise GelbotsInputError("--resume and --overwrite exclude each other")
+        designs, settings = recorded_walk(out)
+    else:
+        gap_text = str(plate_gap).strip().lower()
+        options = {
+            "runs": _choice("--runs", runs, tuple(RUN_CHOICES)),
+            "end_size": parse_size("--end-size", end_size),
+            "middle_size": parse_size("--middle-size", middle_size),
+            "loop_length": parse_positive("--loop-length", loop_length, allow_zero=True),
+            "loop_blocks": parse_blocks("--loop-blocks", loop_blocks),
+            "cold": parse_number("--cold", cold),
+            "hot": parse_number("--hot", hot),
+            "plate_gap": None if gap_text == "rule" else parse_positive("--plate-gap", plate_gap),
+            "gap_fraction": parse_number("--gap-fraction", gap_fraction),
+            "friction": parse_positive("--friction", friction, allow_zero=True),
+            "friction_law": _choice("--friction-law", friction_law, ("drag", "coulomb")),
+            "plates": plates,
+            "top_plate": top_plate,
+        }
+        settings = {
+            "cycles": parse_count("--cycles", cycles, 1),
+            "speed_tol": parse_positive("--speed-tol", speed_tol),
+            "step_cap": parse_positive("--step-cap", step_cap),
+            "reverse": reverse,
+            "checkpoint_every": parse_positive("--checkpoint-every", checkpoint_every),
+        }
+        designs = _designs(options)
     protocols = {
-        name: default_protocol(d, cycles=n_cycles, speed_tol=tol, step_cap=cap, reverse=reverse)
+        name: default_protocol(
+            d,
+            cycles=settings["cycles"],
+            speed_tol=settings["speed_tol"],
+            step_cap=settings["step_cap"],
+            reverse=settings["reverse"],
+        )
         for name, d in designs.items()
     }
     if compile_cache:
         _enable_compile_cache()
-    try:
-        run_dir = create_run_dir(out, overwrite=overwrite)
-    except OSError as error:
-        raise GelbotsInputError(f"--out = {str(out)!r} cannot be created: {error}") from None
-    write_meta(
-        run_dir,
-        {
-            "command": "gelbots walk",
-            "designs": {name: d.to_dict() for name, d in designs.items()},
-            "cycles": n_cycles,
-            "speed_tol": tol,
-            "step_cap": cap,
-            "reverse": reverse,
-        },
-    )
+    if not resume:
+        try:
+            create_run_dir(out, overwrite=overwrite)
+        except OSError as error:
+            raise GelbotsInputError(f"--out = {str(out)!r} cannot be created: {error}") from None
+        designs_meta = {name: d.to_dict() for name, d in designs.items()}
+        write_meta(out, {"command": "gelbots walk", "designs": designs_meta, **settings})
 
     console = Console(quiet=quiet)
     results, summary_runs = {}, {}
@@ -410,17 +463,27 @@ def walk(
         console=console,
         disable=quiet,
     )
-    with progress:
-        for name, design in designs.items():
-            t0 = time.perf_counter()
-            results[name] = _run_one(name, design, protocols[name], run_dir, progress)
-            summary_runs[name] = run_summary(name, results[name], time.perf_counter() - t0)
+    with interrupt_on_signals() as stop, progress:
+        try:
+            for name, design in designs.items():
+                results[name], summary_runs[name] = _run_one(
+                    name, design, protocols[name], out / name, settings, progress, stop
+                )
+        except RunInterrupted as stopped:
+            progress.stop()
+            hint = f"continue with gelbots walk --resume --out {out}"
+            typer.echo(f"stopped: {stopped}; {hint}", err=True)
+            raise typer.Exit(stopped.exit_code) from None
+        except engine.StepFailure as failure:
+            progress.stop()
+            typer.echo(f"simulation failed: {failure} (checkpoint written)", err=True)
+            raise typer.Exit(1) from None
     summary = {
         "length_unit_um": MICRONS_PER_UNIT,
-        "seconds_per_tau0": SECONDS_PER_TAU0,
+        "seconds_per_tau0": TAU0_SECONDS,
         "tau0_note": "τ0 = 11 s: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s (docs/model.md §1)",
-        "cycles": n_cycles,
-        "reverse": reverse,
+        "cycles": settings["cycles"],
+        "reverse": settings["reverse"],
         "report_strides": {"noloops": 3.2, "loops": 7.0},
         "runs": summary_runs,
         "ratio_loops_to_noloops": None,
@@ -429,9 +492,9 @@ def walk(
         base = summary_runs["noloops"]["stride_mean"]
         if base and math.isfinite(base):
             summary["ratio_loops_to_noloops"] = summary_runs["loops"]["stride_mean"] / base
-    write_json(run_dir / "summary.json", summary)
-    written = _write_figures(run_dir, results, animation)
+    write_json(out / "summary.json", summary)
+    written = _write_figures(out, results, animation)
     wall_total = time.perf_counter() - started
     _print_table(console, summary, wall_total)
-    for path in [run_dir / "summary.json", *written]:
+    for path in [out / "summary.json", *written]:
         console.print(f"wrote {path}", soft_wrap=True, highlight=False)

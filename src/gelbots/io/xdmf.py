@@ -701,6 +701,32 @@ def read_frame(path: str | os.PathLike[str], index: int) -> SeriesFrame:
         return SeriesFrame(float(h5["time"][index]), float(h5["time_seconds"][index]), gels)
 
 
+def read_frames(path: str | os.PathLike[str]) -> list[SeriesFrame]:
+    """Every frame of a series file, in order (as :func:`read_frame`, the file opened once).
+
+    Parameters
+    ----------
+    path : path-like
+        The series HDF5 file.
+
+    Returns
+    -------
+    list of SeriesFrame
+    """
+    with _open_series(Path(path)) as h5:
+        mesh = _read_mesh(h5)
+        names = json.loads(h5.attrs["gel_names"])
+        times, seconds = h5["time"][...], h5["time_seconds"][...]
+        return [
+            SeriesFrame(
+                float(times[k]),
+                float(seconds[k]),
+                [_gel_frame(h5[frame_group(k)], mesh, g, names[g]) for g in range(mesh.n_gels)],
+            )
+            for k in range(len(times))
+        ]
+
+
 # --------------------------------------------------------------------------------------------
 # VTU snapshot
 # --------------------------------------------------------------------------------------------

@@ -3,14 +3,13 @@ a spec's phases in a run directory, the run statistics and the summary file."""
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from gelbots import runner
 from gelbots.engine import Numerics
 from gelbots.io import write_json
+from gelbots.run.directory import CHECKPOINT_DIR, RunOutcome, run_in_directory
 
 SUMMARY_FILE = "summary.json"
 
@@ -25,10 +24,10 @@ def run_spec(
     stop: Callable[[], bool] | None = None,
     resume: bool = False,
     overwrite: bool = False,
-) -> runner.RunOutcome:
-    """:func:`gelbots.runner.run_in_directory` for a built scenario (``setup.phases`` from
+) -> RunOutcome:
+    """:func:`gelbots.run.directory.run_in_directory` for a built scenario (``setup.phases`` from
     ``setup.initial_state``), with the spec's parameters, checkpoint, frame and tau0 settings."""
-    return runner.run_in_directory(
+    return run_in_directory(
         run_dir,
         scenario,
         spec.parameters(),
@@ -45,7 +44,7 @@ def run_spec(
     )
 
 
-def run_statistics(outcome: runner.RunOutcome, tau0_seconds: float) -> dict[str, Any]:
+def run_statistics(outcome: RunOutcome, tau0_seconds: float) -> dict[str, Any]:
     """The summary's run statistics: final time (tau0 and s), steps, rejections, phases and
     the checkpoint the run resumed from."""
     state = outcome.state
@@ -55,13 +54,13 @@ def run_statistics(outcome: runner.RunOutcome, tau0_seconds: float) -> dict[str,
         "t_final_seconds": t * tau0_seconds,
         "steps": int(state.steps),
         "rejections": int(state.rejections),
-        "phases": [dataclasses.asdict(r) for r in outcome.records],
+        "phases": [r.to_dict() for r in outcome.records],
         "resumed_from": outcome.resumed_from,
     }
 
 
 def write_summary(
-    outcome: runner.RunOutcome, summary: Mapping[str, Any], **figures: str
+    outcome: RunOutcome, summary: Mapping[str, Any], **figures: str
 ) -> dict[str, Any]:
     """``summary`` with its ``files`` (series, xdmf, ``figures``, checkpoints), written to
     ``summary.json`` of the run directory.
@@ -72,6 +71,6 @@ def write_summary(
         The summary written.
     """
     files = {"series": "series.h5", "xdmf": "series.xdmf", **figures}
-    summary = dict(summary) | {"files": files | {"checkpoints": runner.CHECKPOINT_DIR}}
+    summary = dict(summary) | {"files": files | {"checkpoints": CHECKPOINT_DIR}}
     write_json(outcome.run_dir / SUMMARY_FILE, summary)
     return summary

@@ -34,7 +34,7 @@ from gelbots.config import (
     WallBoundary,
     rule,
 )
-from gelbots.io import read_frame, read_times
+from gelbots.io import read_frames
 
 if TYPE_CHECKING:
     from gelbots.scenarios.registry import ScenarioConfig
@@ -161,7 +161,7 @@ class RunData:
     times : ndarray, shape (F,)
         Series frame times, τ0.
     frames : list of list of GelFrame
-        Per frame, the frame of every gel (:func:`gelbots.io.read_frame`).
+        Per frame, the frame of every gel (:func:`gelbots.io.read_frames`).
     steps : list of tuple
         Protocol steps as run, ``(t_start, t_end, name, temperatures, cycle)``.
     run_dir : pathlib.Path
@@ -335,8 +335,8 @@ def apply_temperature_fields(world, fields: Sequence[Any]):
 
 def read_series(series_path: Path) -> tuple[np.ndarray, list]:
     """Frame times (τ0) and, per frame, the frame of every gel of a series file."""
-    times, _ = read_times(series_path)
-    return times, [read_frame(series_path, k).gels for k in range(len(times))]
+    frames = read_frames(series_path)
+    return np.array([frame.time for frame in frames]), [frame.gels for frame in frames]
 
 
 def mean_stretch(volume, mask) -> float:

@@ -90,7 +90,7 @@ def build_gels(config: ScenarioConfig, protocol) -> WorldParts:
         ``initial_stretch`` about its origin.
     """
     from gelbots import contact, lattice
-    from gelbots.driver import step_schedule
+    from gelbots.protocol import step_schedule
 
     materials = {k: v.to_material(config.model) for k, v in config.materials.items()}
     gels = [build_gel(g, materials) for g in config.gels]
@@ -99,7 +99,7 @@ def build_gels(config: ScenarioConfig, protocol) -> WorldParts:
         + spec.initial_stretch * (np.asarray(gel.reference_positions) - _column(spec.origin))
         for gel, spec in zip(gels, config.gels, strict=True)
     ]
-    world = lattice.make_world(gels, step_schedule(next(protocol.step_plans()), 0.0))
+    world = lattice.make_world(gels, step_schedule(next(protocol.steps()), 0.0))
     plates = None
     if config.plates is not None:
         plates = contact.Plates(

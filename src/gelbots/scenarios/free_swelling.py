@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from gelbots import engine, lattice, runner
+from gelbots import engine, lattice
 from gelbots.config import (
     NonNegativeFloat,
     PositiveFloat,
@@ -56,6 +56,8 @@ from gelbots.errors import GelbotsInputError, SimulationError, require
 from gelbots.io import read_frame, read_times
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.timeseries import plot_stretch_history
+from gelbots.run.directory import RunOutcome
+from gelbots.run.loop import Phase
 from gelbots.scenarios._common import run_spec, run_statistics, write_summary
 from gelbots.scenarios.base import (
     Built,
@@ -66,6 +68,7 @@ from gelbots.scenarios.base import (
     stretch_figure,
 )
 from gelbots.scenarios.custom import build_gels
+from gelbots.units import TAU0_SECONDS
 
 if TYPE_CHECKING:
     from gelbots.scenarios.registry import ScenarioConfig
@@ -195,7 +198,7 @@ class FreeSwellingSpec(MaterialOverrides, SpecModel):
     observe_every: PositiveFloat = 10.0
     frame_every: PositiveFloat = 10.0
     checkpoint_every: PositiveFloat = 500.0
-    tau0_seconds: PositiveFloat = runner.TAU0_SECONDS
+    tau0_seconds: PositiveFloat = TAU0_SECONDS
 
     @model_validator(mode="after")
     def _valid_material(self) -> FreeSwellingSpec:
@@ -224,7 +227,7 @@ class FreeSwellingSetup:
         Homogeneous equilibrium stretch at T0 (the start).
     lam_equilibrium : float
         Homogeneous equilibrium stretch at T1 (the target).
-    phases : tuple of runner.Phase
+    phases : tuple of Phase
         "equilibrate" (T0) and "jump" (T1).
     initial_state : State
     """
@@ -233,7 +236,7 @@ class FreeSwellingSetup:
     material: GelMaterial
     lam_initial: float
     lam_equilibrium: float
-    phases: tuple[runner.Phase, ...]
+    phases: tuple[Phase, ...]
     initial_state: State
 
 
@@ -255,8 +258,8 @@ def build(spec: FreeSwellingSpec, numerics: Numerics = DEFAULT_NUMERICS) -> Free
     gel = lattice.box((spec.size,) * 3, material, name="cube", region="cube")
     world = lattice.make_world(gel, spec.t0_c)
     phases = (
-        runner.Phase("equilibrate", world, spec.t_end, spec.observe_every, spec.rest_speed),
-        runner.Phase(
+        Phase("equilibrate", world, spec.t_end, spec.observe_every, spec.rest_speed),
+        Phase(
             "jump", world.with_schedule(spec.t1_c), spec.t_end, spec.observe_every, spec.rest_speed
         ),
     )
@@ -309,7 +312,7 @@ def stretch_history(series_path: str | Path) -> dict[str, np.ndarray]:
     return {"time": times, "lam_volume": lam[:, 0], "lam_edge": lam[:, 1]}
 
 
-def summarize(setup: FreeSwellingSetup, outcome: runner.RunOutcome) -> dict[str, Any]:
+def summarize(setup: FreeSwellingSetup, outcome: RunOutcome) -> dict[str, Any]:
     """Final size against the equilibrium, and run statistics (the summary.json content)."""
     state = outcome.state
     observables = engine.observe(setup.phases[-1].world, state)
@@ -351,7 +354,7 @@ def run(
     sinks : sequence of callables
         Extra sinks (progress bar).
     stop : callable, optional
-        Stop flag (:func:`gelbots.runner.interrupt_on_signals`).
+        Stop flag (:func:`gelbots.run.signals.interrupt_on_signals`).
     resume : bool
         Continue the run in ``run_dir`` from its newest checkpoint.
     overwrite : bool
@@ -364,8 +367,8 @@ def run(
 
     Raises
     ------
-    gelbots.runner.RunInterrupted, gelbots.engine.StepFailure
-        As :func:`gelbots.runner.run_phases`.
+    gelbots.run.signals.RunInterrupted, gelbots.engine.StepFailure
+        As :func:`gelbots.run.loop.run_phases`.
     """
     setup = build(spec, numerics)
     outcome = run_spec(SCENARIO, spec, setup, run_dir, numerics, sinks, stop, resume, overwrite)

@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-import jax
 import numpy as np
 from pydantic import Field, model_validator
 
@@ -45,10 +45,13 @@ from gelbots.config import (
     rule,
 )
 from gelbots.contact import Plates, make_plate_hooks
-from gelbots.driver import StepRecord, drive_protocol, step_schedule
 from gelbots.equilibrium import free_swelling_stretch
+from gelbots.io import read_frames
 from gelbots.physics.material import GelMaterial
-from gelbots.protocol import Protocol, walking_gait
+from gelbots.protocol import Protocol, step_schedule, walking_gait
+from gelbots.run.directory import run_in_directory
+from gelbots.run.loop import SETTLE_TIME, StepRecord, protocol_phases
+from gelbots.run.sinks import LogSink, run_log
 from gelbots.scenarios.base import (
     Built,
     RunData,
@@ -56,6 +59,7 @@ from gelbots.scenarios.base import (
     ScenarioTable,
     WorldParts,
 )
+from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
 if TYPE_CHECKING:
     from gelbots.plotting.walk import SideSnapshot
@@ -64,9 +68,16 @@ if TYPE_CHECKING:
 BLOCKS = ("L", "M", "R")
 #: Name of the generated gel (``[[boundaries]] gel = "gelbot"``).
 GEL_NAME = "gelbot"
-#: τ0 in seconds (docs/model.md §1: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s gives τ0 ≈ 11 s).
-SECONDS_PER_TAU0 = 11.0
-MICRONS_PER_UNIT = analysis.MICRONS_PER_UNIT
+#: Scenario name of a walking run directory (meta.json, checkpoints).
+SCENARIO = "gelbot walk"
+#: Node fields of a walking run's series besides the velocity: series name -> key of the plate
+#: hooks' aux observables (:func:`gelbots.contact.make_plate_hooks`).
+SERIES_NODE_AUX = MappingProxyType(
+    {"plate_load": "normal_force", "on_bottom": "on_bottom", "on_top": "on_top"}
+)
+#: Simulated time between two checkpoints of a walking run, τ0 (about 4 per gait cycle: every
+#: checkpoint flushes the series, whose atomic rewrite costs the size of the file).
+CHECKPOINT_EVERY = 10000.0
 #: Rest criterion of the gait steps, Δ0/τ0, and the longest step, τ0 (see docs/walking.md).
 SPEED_TOL = 3e-5
 STEP_CAP = 20000.0
@@ -286,7 +297,7 @@ def build_gelbot(design: GelBotDesign) -> tuple[lattice.World, Plates, GelBotInf
     -------
     world : World
         One gel (regions L, M, R) with the plate hooks; its schedule holds T_hot everywhere,
-        in the two-row form of :func:`gelbots.driver.step_schedule` (no recompilation later).
+        in the two-row form of :func:`gelbots.protocol.step_schedule` (no recompilation later).
     plates : Plates
         Bottom plate at z = 0 and top plate at z = H (either may be absent).
     info : GelBotInfo
@@ -306,7 +317,7 @@ def build_gelbot(design: GelBotDesign) -> tuple[lattice.World, Plates, GelBotInf
         v_eps=design.coulomb_v_eps,
     )
     velocity_hook, projection_hook = make_plate_hooks(plates)
-    first = next(walking_gait(design.cold, design.hot, cycles=0).step_plans())
+    first = next(walking_gait(design.cold, design.hot, cycles=0).steps())
     world = lattice.make_world(
         gel,
         temperature=step_schedule(first, 0.0),
@@ -494,8 +505,8 @@ PLUGIN = ScenarioPlugin(
 
 @dataclass(frozen=True, eq=False)
 class WalkResult:
-    """Time series of a walking run (F frames: the initial state, every observation time and
-    every step end).
+    """Time series of a walking run, the frames of its series (F frames: the initial state,
+    every observation time, the end of every settle time and every step end).
 
     Attributes
     ----------
@@ -506,17 +517,18 @@ class WalkResult:
     times : ndarray, shape (F,)
         Frame times, τ0.
     positions : ndarray, shape (F, 3, Nx+1, Ny+1, Nz+1)
-        Node positions, Δ0.
+        Node positions, Δ0 (nodes outside the bot keep their initial positions).
     on_bottom, on_top : bool ndarray, shape (F, Nx+1, Ny+1, Nz+1)
         Node on the bottom / top plate.
     normal_force : ndarray, shape (F, Nx+1, Ny+1, Nz+1)
-        Plate reaction N on every node, (kT/v0) Δ0².
+        Plate reaction N on every node, (kT/v0) Δ0² (0 outside the bot).
     phi, p_u, temperature : ndarray, shape (F, Nx, Ny, Nz)
-        Polymer fraction, unfolded fraction of the looped strands, temperature (°C).
-    max_speed : ndarray, shape (F,)
-        Largest node speed, Δ0/τ0.
+        Polymer fraction, unfolded fraction of the looped strands, temperature (°C); 0 outside
+        the bot.
     state : State
         Final state.
+    run_dir : pathlib.Path
+        The run directory (series.h5/.xdmf, checkpoints/, meta.json, run.log).
     wall_time : float
         Seconds spent in :func:`run_gelbot`.
     """
@@ -531,8 +543,8 @@ class WalkResult:
     phi: np.ndarray
     p_u: np.ndarray
     temperature: np.ndarray
-    max_speed: np.ndarray
     state: engine.State
+    run_dir: Path
     wall_time: float
 
     @property
@@ -555,7 +567,7 @@ class WalkResult:
         """Centroid of L, M, R per frame, shape (F, 3, 3) (frame, block, xyz), Δ0."""
         return analysis.region_centroids(self.positions, self.info.layout)
 
-    def metrics(self, seconds_per_tau0: float | None = SECONDS_PER_TAU0) -> analysis.WalkMetrics:
+    def metrics(self, seconds_per_tau0: float | None = TAU0_SECONDS) -> analysis.WalkMetrics:
         """Strides, per-step displacements, slip and anchoring (:func:`analysis.walk_metrics`)."""
         return analysis.walk_metrics(
             self.times,
@@ -596,30 +608,8 @@ class WalkResult:
         )
 
 
-@dataclass
-class _Recorder:
-    """Sink that keeps the frames a :class:`WalkResult` needs (numpy copies)."""
-
-    frames: dict = field(default_factory=lambda: {k: [] for k in _FRAME_KEYS})
-
-    def __call__(self, t, state, observables) -> None:
-        gel = observables["gels"][0]
-        aux = observables["aux"]
-        self.frames["times"].append(float(t))
-        self.frames["positions"].append(np.asarray(jax.device_get(state.positions[0])))
-        self.frames["on_bottom"].append(np.asarray(aux["on_bottom"][0], dtype=bool))
-        self.frames["on_top"].append(np.asarray(aux["on_top"][0], dtype=bool))
-        self.frames["normal_force"].append(np.asarray(aux["normal_force"][0]))
-        self.frames["phi"].append(np.asarray(gel["phi"]))
-        self.frames["p_u"].append(np.asarray(gel["p_u"]))
-        self.frames["temperature"].append(np.asarray(gel["temperature"]))
-        self.frames["max_speed"].append(float(observables["max_speed"]))
-
-    def arrays(self) -> dict:
-        return {k: np.asarray(v) for k, v in self.frames.items()}
-
-
-_FRAME_KEYS = (
+#: The per-frame arrays of a :class:`WalkResult`, in the order of :class:`_Frames` rows.
+FRAME_FIELDS = (
     "times",
     "positions",
     "on_bottom",
@@ -628,34 +618,127 @@ _FRAME_KEYS = (
     "phi",
     "p_u",
     "temperature",
-    "max_speed",
 )
+
+
+class _Frames:
+    """The frames of a :class:`WalkResult`, as rows of :data:`FRAME_FIELDS`.
+
+    A row is masked alike whether it comes from a sink call (:meth:`__call__`, during the
+    run) or from the series file (:meth:`read`, after a resume): nodes outside the bot keep
+    their initial positions, fields outside it are 0. The series holds the same float64 and
+    boolean values as the observables, so both give the same arrays.
+    """
+
+    def __init__(self, info: GelBotInfo) -> None:
+        self.start = np.asarray(info.initial_positions)
+        self.nodes = np.asarray(info.gel.node_mask)
+        self.elements = np.asarray(info.gel.element_mask)
+        self.rows: list[tuple] = []
+
+    def _add(self, t, positions, on_bottom, on_top, load, phi, p_u, temperature) -> None:
+        if self.rows and float(t) <= self.rows[-1][0]:
+            return  # as the series: one frame per time
+        nodes, elements = self.nodes, self.elements
+        self.rows.append(
+            (
+                float(t),
+                np.where(nodes, np.asarray(positions), self.start),
+                np.where(nodes, np.asarray(on_bottom), 0).astype(bool),
+                np.where(nodes, np.asarray(on_top), 0).astype(bool),
+                np.where(nodes, np.asarray(load), 0.0),
+                np.where(elements, np.asarray(phi), 0.0),
+                np.where(elements, np.asarray(p_u), 0.0),
+                np.where(elements, np.asarray(temperature), 0.0),
+            )
+        )
+
+    def __call__(self, t: float, state: engine.State, observables: Mapping[str, Any]) -> None:
+        """Sink: keep the frame of an observation."""
+        gel, aux = observables["gels"][0], observables["aux"]
+        self._add(
+            t,
+            state.positions[0],
+            aux["on_bottom"][0],
+            aux["on_top"][0],
+            aux["normal_force"][0],
+            gel["phi"],
+            gel["p_u"],
+            gel["temperature"],
+        )
+
+    def read(self, series_path: Path) -> None:
+        """Replace the rows by every frame of a walking run's series (:data:`SERIES_NODE_AUX`)."""
+        self.rows = []
+        for frame in read_frames(series_path, ("phi", "p_u", "temperature", *SERIES_NODE_AUX)):
+            gel = frame.gels[0]
+            node, cell = gel.node_fields, gel.element_fields
+            self._add(
+                frame.time,
+                gel.positions,
+                node["on_bottom"],
+                node["on_top"],
+                node["plate_load"],
+                cell["phi"],
+                cell["p_u"],
+                cell["temperature"],
+            )
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """:data:`FRAME_FIELDS` as stacked arrays (F, ...)."""
+        return {name: np.asarray(column) for name, column in zip(FRAME_FIELDS, zip(*self.rows))}
 
 
 def run_gelbot(
     design: GelBotDesign,
+    run_dir: str | Path,
     protocol: Protocol | None = None,
     numerics: engine.Numerics | None = None,
     sinks: Sequence[Callable] = (),
-    progress: Callable[[StepRecord, int], None] | None = None,
+    stop: Callable[[], bool] | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
     observe_every: float | None = 10.0,
+    checkpoint_every: float = CHECKPOINT_EVERY,
+    settle_time: float = SETTLE_TIME,
+    on_step_end: Callable[[StepRecord, engine.State], Any] | None = None,
 ) -> WalkResult:
-    """Build a bot, run a protocol on it, and return its time series.
+    """Build a bot, run a protocol on it in a run directory, and return its time series.
+
+    The run is the run-directory program (:func:`gelbots.run.directory.run_in_directory`):
+    ``meta.json``, ``series.h5``/``.xdmf`` (the series of :class:`~gelbots.run.sinks.SeriesSink`
+    plus the node fields of :data:`SERIES_NODE_AUX`), ``checkpoints/`` and ``run.log``. Every
+    protocol step is one phase (:func:`gelbots.run.loop.protocol_phases`). The frames of the
+    result are kept by a sink during the run; a resumed run reads them back from the series,
+    which holds the same values, so it gives the same result as an uninterrupted one.
 
     Parameters
     ----------
     design : GelBotDesign
+    run_dir : path-like
+        The run directory (new, or the one to resume).
     protocol : Protocol, optional
         Default: :func:`default_protocol` (4 cycles, until rest).
     numerics : Numerics, optional
         Default: :func:`default_numerics`.
     sinks : sequence of callables
-        Extra ``sink(t, state, observables)`` (e.g. an HDF5 writer); they also get the initial
-        state.
-    progress : callable, optional
-        ``progress(record, n_steps)`` after every step (n_steps: steps of the protocol).
+        Extra ``sink(t, state, observables)`` (e.g. a progress display).
+    stop : callable, optional
+        Stop flag (:func:`gelbots.run.signals.interrupt_on_signals`).
+    resume : bool
+        Continue the run in ``run_dir`` from its newest checkpoint (same design, protocol
+        and numerics); a complete run is not run again.
+    overwrite : bool
+        Replace a previous run in ``run_dir`` (new runs only).
     observe_every : float or None
-        Observation interval within a step, τ0 (frames are also taken at every step end).
+        Observation (frame) interval within a step, τ0; None: frames at step ends (and at the
+        end of every settle time) only.
+    checkpoint_every : float
+        Simulated time between checkpoints, τ0.
+    settle_time : float
+        Time an until-rest step runs before its first rest check, τ0.
+    on_step_end : callable, optional
+        ``on_step_end(record, state)`` after every step run by this call.
 
     Returns
     -------
@@ -663,40 +746,48 @@ def run_gelbot(
 
     Raises
     ------
+    gelbots.run.signals.RunInterrupted
+        On a stop request (checkpoint and series written).
     StepFailure
-        If the time step collapses (the exception carries the last good state).
+        If the time step collapses (checkpoint of the last good state written).
+    GelbotsInputError
+        On a run directory that cannot be used.
     """
     started = time.perf_counter()
     protocol = default_protocol(design) if protocol is None else protocol
     numerics = default_numerics() if numerics is None else numerics
     world, _, info = build_gelbot(design)
     state = engine.init_state(world, numerics, positions=[info.initial_positions])
-    recorder = _Recorder()
-    all_sinks = (recorder, *sinks)
-    observables = engine.observe(world, state)
-    for sink in all_sinks:
-        sink(float(state.t), state, observables)
-    n_steps = sum(1 for _ in protocol.steps())
-
-    def on_step_end(record, _state):
-        if progress is not None:
-            progress(record, n_steps)
-
-    run = drive_protocol(
-        world,
-        state,
-        protocol,
-        numerics,
-        sinks=all_sinks,
-        observe_every=observe_every,
-        on_step_end=on_step_end,
-    )
+    plan = protocol_phases(world, protocol, observe_every, settle_time)
+    frames = _Frames(info)
+    if not resume:
+        frames(float(state.t), state, engine.observe(plan.phases[0].world, state))
+    with run_log(run_dir) as logger:  # run.log is opened at the first line, in the new run_dir
+        outcome = run_in_directory(
+            run_dir,
+            SCENARIO,
+            {"design": design.to_dict(), "protocol": protocol.to_dict()},
+            plan.phases,
+            state,
+            numerics,
+            sinks=(frames, LogSink(logger), *sinks),
+            stop=stop,
+            resume=resume,
+            overwrite=overwrite,
+            checkpoint_every=checkpoint_every,
+            keep=2,
+            node_aux=SERIES_NODE_AUX,
+            on_step_end=on_step_end,
+        )
+    if resume:  # the frames before the checkpoint are in the series only
+        frames.read(outcome.series_path)
     return WalkResult(
         info=info,
-        records=run.records,
-        state=run.state,
+        records=tuple(outcome.records),
+        state=outcome.state,
+        run_dir=outcome.run_dir,
         wall_time=time.perf_counter() - started,
-        **recorder.arrays(),
+        **frames.arrays(),
     )
 
 
@@ -712,10 +803,12 @@ def default_numerics() -> engine.Numerics:
 
 __all__ = [
     "BLOCKS",
+    "CHECKPOINT_EVERY",
+    "FRAME_FIELDS",
     "GEL_NAME",
-    "MICRONS_PER_UNIT",
-    "SECONDS_PER_TAU0",
     "PLUGIN",
+    "SCENARIO",
+    "SERIES_NODE_AUX",
     "GelBotBody",
     "GelBotDesign",
     "GelBotInfo",

@@ -33,13 +33,15 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from gelbots import engine, lattice, runner
+from gelbots import engine, lattice
 from gelbots.config import PositiveFloat, Size3, SpecModel, Temperature, rule
 from gelbots.engine import Numerics, State
 from gelbots.io import read_frame, read_times
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.shapes3d import Gel3DPanel, gel_3d_figure
 from gelbots.plotting.timeseries import plot_stretch_history, save_stacked
+from gelbots.run.directory import RunOutcome
+from gelbots.run.loop import Phase
 from gelbots.scenarios._common import run_spec, run_statistics, write_summary
 from gelbots.scenarios.base import (
     Built,
@@ -56,6 +58,7 @@ from gelbots.scenarios.free_swelling import (
     reachable_equilibrium,
     valid_material,
 )
+from gelbots.units import TAU0_SECONDS
 
 SCENARIO = "pattern"
 SHAPES_FIGURE = "pattern_3d.png"
@@ -107,7 +110,7 @@ class PatternSpec(MaterialOverrides, SpecModel):
     observe_every: PositiveFloat = 25.0
     frame_every: PositiveFloat = 100.0
     checkpoint_every: PositiveFloat = 1000.0
-    tau0_seconds: PositiveFloat = runner.TAU0_SECONDS
+    tau0_seconds: PositiveFloat = TAU0_SECONDS
 
     @model_validator(mode="after")
     def _valid_material(self) -> PatternSpec:
@@ -145,7 +148,7 @@ class PatternSetup:
     equilibria : dict
         Homogeneous free-swelling stretch of each kind (``"loops"``, ``"no loops"``) at T0
         and T1: ``{kind: {"T0": lam, "T1": lam}}``.
-    phases : tuple of runner.Phase
+    phases : tuple of Phase
         "equilibrate" (T0) and "cool" (T1).
     initial_state : State
     """
@@ -153,7 +156,7 @@ class PatternSetup:
     spec: PatternSpec
     gel: lattice.Gel
     equilibria: dict[str, dict[str, float]]
-    phases: tuple[runner.Phase, ...]
+    phases: tuple[Phase, ...]
     initial_state: State
 
 
@@ -208,8 +211,8 @@ def build(spec: PatternSpec, numerics: Numerics = DEFAULT_NUMERICS) -> PatternSe
     equilibria = _equilibria(spec)
     world = lattice.make_world(gel, spec.t0_c)
     phases = (
-        runner.Phase("equilibrate", world, spec.t_equilibrate, spec.observe_every, spec.rest_speed),
-        runner.Phase(
+        Phase("equilibrate", world, spec.t_equilibrate, spec.observe_every, spec.rest_speed),
+        Phase(
             "cool", world.with_schedule(spec.t1_c), spec.t_end, spec.observe_every, spec.rest_speed
         ),
     )
@@ -261,7 +264,7 @@ def _frame_at(series_path: Path, time: float):
     return read_frame(series_path, int(np.argmin(np.abs(times - time)))).gels[0]
 
 
-def summarize(setup: PatternSetup, outcome: runner.RunOutcome) -> dict[str, Any]:
+def summarize(setup: PatternSetup, outcome: RunOutcome) -> dict[str, Any]:
     """Per-section sizes before and after cooling, and their changes (summary.json content).
 
     Returns
@@ -321,7 +324,7 @@ def _kind_field(setup: PatternSetup) -> np.ndarray:
     return (np.asarray(setup.gel.fields.l) > 0).astype(float)
 
 
-def write_shapes_figure(setup: PatternSetup, outcome: runner.RunOutcome, path: Path) -> Path:
+def write_shapes_figure(setup: PatternSetup, outcome: RunOutcome, path: Path) -> Path:
     """``pattern_3d.png``: initial and final shape by region kind (top) and by p_U (bottom)."""
     spec = setup.spec
     mask = np.asarray(setup.gel.element_mask)
@@ -387,7 +390,7 @@ def run(
     sinks : sequence of callables
         Extra sinks (progress bar).
     stop : callable, optional
-        Stop flag (:func:`gelbots.runner.interrupt_on_signals`).
+        Stop flag (:func:`gelbots.run.signals.interrupt_on_signals`).
     resume : bool
         Continue the run in ``run_dir`` from its newest checkpoint.
     overwrite : bool
@@ -400,8 +403,8 @@ def run(
 
     Raises
     ------
-    gelbots.runner.RunInterrupted, gelbots.engine.StepFailure
-        As :func:`gelbots.runner.run_phases`.
+    gelbots.run.signals.RunInterrupted, gelbots.engine.StepFailure
+        As :func:`gelbots.run.loop.run_phases`.
     """
     setup = build(spec, numerics)
     outcome = run_spec(SCENARIO, spec, setup, run_dir, numerics, sinks, stop, resume, overwrite)

@@ -201,17 +201,17 @@ def build(cfg: ScenarioConfig) -> Built:
     return Built(world, state, protocol, numerics, cfg.outputs, parts.plates, parts.info)
 
 
-def run_data(plan, outcome) -> RunData:
+def run_data(outcome) -> RunData:
     """What the summary and figure hooks read of a finished run.
 
     Parameters
     ----------
-    plan : gelbots.scenario_run.ProtocolPhases
-        The run's phases (for the steps as run).
-    outcome : gelbots.runner.RunOutcome
+    outcome : gelbots.run.directory.RunOutcome
+        Its records give the steps as run.
     """
     times, frames = read_series(outcome.series_path)
-    return RunData(times, frames, plan.step_intervals(outcome.records), outcome.run_dir)
+    steps = [record.interval() for record in outcome.records]
+    return RunData(times, frames, steps, outcome.run_dir)
 
 
 def summarize(cfg: ScenarioConfig, built: Built, data: RunData, outcome) -> dict[str, Any]:

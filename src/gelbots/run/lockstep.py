@@ -1,6 +1,6 @@
 """Advance many run programs together; chunks of members that share a shape run as one batch.
 
-A run program (:class:`gelbots.runner.ChunkRequest`, e.g.
+A run program (:class:`gelbots.run.loop.ChunkRequest`, e.g.
 :func:`gelbots.scenario_run.scenario_program`) is a generator that yields a chunk request
 whenever its state has to move on. :func:`drive_together` runs a list of them in rounds:
 
@@ -8,7 +8,7 @@ whenever its state has to move on. :func:`drive_together` runs a list of them in
 2. the requests are grouped by :func:`gelbots.batch.batch_key` of their world and by their
    numerics (integrator already chosen); a group of two or more runs as one vmapped chunk
    (:func:`gelbots.batch.run_chunks`), a lone request on its own
-   (:func:`gelbots.runner.run_request`);
+   (:func:`gelbots.run.loop.run_request`);
 3. every program is sent its new state and runs on (rest and failure checks, observations,
    series and checkpoints, phase changes) up to its next request, or to its end.
 
@@ -32,9 +32,10 @@ from typing import Any
 
 import jax
 
-from gelbots import batch, runner
+from gelbots import batch
 from gelbots.engine import State
 from gelbots.lattice import World
+from gelbots.run.loop import ChunkRequest, run_request
 
 LOGGER = logging.getLogger(__name__)
 #: Stacked worlds kept between rounds (one per combination of member phases in use).
@@ -82,11 +83,11 @@ class _Stacks:
         return self._stacked[ids][1]
 
 
-def _one_by_one(requests: Sequence[runner.ChunkRequest]) -> list[State | Exception]:
+def _one_by_one(requests: Sequence[ChunkRequest]) -> list[State | Exception]:
     results: list[State | Exception] = []
     for request in requests:
         try:
-            results.append(runner.run_request(request))
+            results.append(run_request(request))
         except Exception as error:  # noqa: BLE001 - delivered to the member's program
             results.append(error)
     return results
@@ -97,12 +98,12 @@ def padded_size(count: int) -> int:
     return 1 << (count - 1).bit_length()
 
 
-def _run_group(requests: Sequence[runner.ChunkRequest], stacks: _Stacks) -> list:
+def _run_group(requests: Sequence[ChunkRequest], stacks: _Stacks) -> list:
     """Per request, the new state, or the exception its chunk raised."""
     if len(requests) == 1:
         return _one_by_one(requests)
     first = requests[0]
-    idle = runner.ChunkRequest(first.world, first.state, float(first.state.t), first.numerics)
+    idle = ChunkRequest(first.world, first.state, float(first.state.t), first.numerics)
     members = [*requests, *[idle] * (padded_size(len(requests)) - len(requests))]
     try:
         states = batch.run_chunks(
@@ -128,7 +129,7 @@ def drive_together(programs: Sequence[Generator]) -> list[Outcome]:
     Parameters
     ----------
     programs : sequence of generator
-        Run programs (:class:`gelbots.runner.ChunkRequest`), not started yet.
+        Run programs (:class:`gelbots.run.loop.ChunkRequest`), not started yet.
 
     Returns
     -------
@@ -137,9 +138,9 @@ def drive_together(programs: Sequence[Generator]) -> list[Outcome]:
     """
     started = time.perf_counter()
     outcomes: list[Outcome | None] = [None] * len(programs)
-    pending: dict[int, runner.ChunkRequest] = {}
+    pending: dict[int, ChunkRequest] = {}
 
-    def resume(index: int, step: Callable[[], runner.ChunkRequest]) -> None:
+    def resume(index: int, step: Callable[[], ChunkRequest]) -> None:
         try:
             pending[index] = step()
         except StopIteration as done:
@@ -147,7 +148,7 @@ def drive_together(programs: Sequence[Generator]) -> list[Outcome]:
         except Exception as error:  # noqa: BLE001 - this program failed, the others go on
             outcomes[index] = Outcome(None, error, time.perf_counter() - started)
 
-    def deliver(program: Generator, result: State | Exception) -> runner.ChunkRequest:
+    def deliver(program: Generator, result: State | Exception) -> ChunkRequest:
         if isinstance(result, Exception):
             return program.throw(result)
         return program.send(result)

@@ -1,4 +1,4 @@
-"""gelbots.runner: exact state round trip, resume = uninterrupted, interrupts, failures, sinks."""
+"""gelbots.run (sinks, directory, signals): exact state round trip, resume = uninterrupted, interrupts, failures, sinks."""
 
 import os
 import signal
@@ -7,7 +7,7 @@ import h5py
 import numpy as np
 import pytest
 
-from gelbots import engine, runner
+from gelbots import engine
 from gelbots.io import (
     is_valid_checkpoint,
     latest_checkpoint,
@@ -15,7 +15,19 @@ from gelbots.io import (
     read_times,
     save_checkpoint,
 )
+from gelbots.run.directory import resume_state
+from gelbots.run.loop import advance_to, enter_world, run_phases
+from gelbots.run.signals import InterruptFlag, RunInterrupted, interrupt_on_signals
+from gelbots.run.sinks import (
+    SERIES_FIELDS,
+    CheckpointSink,
+    SeriesSink,
+    open_series,
+    state_from_arrays,
+    state_to_arrays,
+)
 from gelbots.scenarios import free_swelling
+from gelbots.units import TAU0_SECONDS
 
 SPEC = free_swelling.FreeSwellingSpec(size=2, t_end=400.0, observe_every=10.0)
 
@@ -33,7 +45,7 @@ def bits(state):
             if isinstance(value, dict)
             else np.asarray(value).tobytes()
         )
-        for name, value in runner.state_to_arrays(state).items()
+        for name, value in state_to_arrays(state).items()
     }
 
 
@@ -41,13 +53,13 @@ def run(setup, directory, stop=None, sinks=(), progress=None, state=None):
     """run_phases in ``directory`` with a series and checkpoints; returns (state, records)."""
     world = setup.phases[0].world
     resume_time = None if state is None else float(state.t)
-    writer = runner.open_series(directory / "series.h5", world, resume_time=resume_time)
+    writer = open_series(directory / "series.h5", world, resume_time=resume_time)
     with writer:
-        series = runner.SeriesSink(writer, world)
-        checkpoints = runner.CheckpointSink(
+        series = SeriesSink(writer, world)
+        checkpoints = CheckpointSink(
             directory / "checkpoints", 50.0, keep=2, metadata={"scenario": "test"}
         )
-        return runner.run_phases(
+        return run_phases(
             setup.phases,
             setup.initial_state if state is None else state,
             engine.Numerics(),
@@ -68,17 +80,17 @@ def uninterrupted(setup, tmp_path_factory):
 
 def test_state_arrays_round_trip_is_exact(setup, uninterrupted, tmp_path):
     _, state, _ = uninterrupted
-    arrays = runner.state_to_arrays(state)
+    arrays = state_to_arrays(state)
     assert set(arrays["positions"]) == {"gel0"} and arrays["steps"].shape == ()
     path = tmp_path / "c.h5"
     save_checkpoint(path, arrays)
     loaded, _ = load_checkpoint(path)
-    back = runner.state_from_arrays(setup.initial_state, loaded)
+    back = state_from_arrays(setup.initial_state, loaded)
     assert bits(back) == bits(state)
     assert all(np.asarray(a).dtype == np.asarray(b).dtype for a, b in zip(back.p_u, state.p_u))
     wrong = dict(loaded, positions={"gel0": np.zeros((3, 2, 2, 2))})
     with pytest.raises(ValueError, match="positions/gel0"):
-        runner.state_from_arrays(setup.initial_state, wrong)
+        state_from_arrays(setup.initial_state, wrong)
 
 
 def test_uninterrupted_run_reaches_rest_and_writes_outputs(uninterrupted):
@@ -87,10 +99,10 @@ def test_uninterrupted_run_reaches_rest_and_writes_outputs(uninterrupted):
     assert records[0].t_end == 0.0 and records[1].at_rest
     times, seconds = read_times(directory / "series.h5")
     assert times[-1] == float(state.t)
-    np.testing.assert_allclose(seconds, times * runner.TAU0_SECONDS)
+    np.testing.assert_allclose(seconds, times * TAU0_SECONDS)
     with h5py.File(directory / "series.h5") as h5:
         fields = set(h5["frames/000001/cell"])
-    assert fields == set(runner.SERIES_FIELDS)
+    assert fields == set(SERIES_FIELDS)
     kept = sorted((directory / "checkpoints").glob("checkpoint_*.h5"))
     assert len(kept) == 2  # keep=2 pruned the older ones
     _, meta = load_checkpoint(latest_checkpoint(directory / "checkpoints"))
@@ -100,7 +112,7 @@ def test_uninterrupted_run_reaches_rest_and_writes_outputs(uninterrupted):
 
 def test_interrupt_then_resume_is_bit_identical(setup, uninterrupted, tmp_path):
     _, full, full_records = uninterrupted
-    flag = runner.InterruptFlag()
+    flag = InterruptFlag()
     calls = []
 
     def interrupter(t, state, observables):
@@ -108,16 +120,16 @@ def test_interrupt_then_resume_is_bit_identical(setup, uninterrupted, tmp_path):
         if len(calls) == 4:
             flag.set(signal.SIGTERM)
 
-    with pytest.raises(runner.RunInterrupted) as caught:
+    with pytest.raises(RunInterrupted) as caught:
         run(setup, tmp_path, stop=flag, sinks=[interrupter])
     error = caught.value
     assert error.exit_code == 143 and "SIGTERM" in str(error)
-    assert runner.RunInterrupted(error.state, signal.SIGINT, None).exit_code == 130
+    assert RunInterrupted(error.state, signal.SIGINT, None).exit_code == 130
     assert is_valid_checkpoint(error.checkpoint)
     stopped_at = float(error.state.t)
     assert 0.0 < stopped_at < float(full.t)
     assert read_times(tmp_path / "series.h5")[0][-1] == stopped_at
-    state, metadata = runner.resume_state(tmp_path, setup.initial_state)
+    state, metadata = resume_state(tmp_path, setup.initial_state)
     assert metadata["reason"] == "interrupted" and float(state.t) == stopped_at
     final, records = run(setup, tmp_path, progress=metadata["progress"], state=state)
     assert bits(final) == bits(full)
@@ -142,7 +154,7 @@ def test_step_failure_writes_last_good_checkpoint(setup, tmp_path, monkeypatch):
     path = latest_checkpoint(tmp_path / "checkpoints")
     arrays, meta = load_checkpoint(path)
     assert meta["reason"] == "failure" and meta["progress"]["phase"] == 1
-    restored = runner.state_from_arrays(setup.initial_state, arrays)
+    restored = state_from_arrays(setup.initial_state, arrays)
     assert bits(restored) == bits(seen[-1])
     assert read_times(tmp_path / "series.h5")[0][-1] == float(seen[-1].t)
     assert not list(tmp_path.rglob("*.tmp"))
@@ -150,7 +162,7 @@ def test_step_failure_writes_last_good_checkpoint(setup, tmp_path, monkeypatch):
 
 def test_signal_handler_sets_flag_and_restores(monkeypatch):
     before = signal.getsignal(signal.SIGTERM)
-    with runner.interrupt_on_signals() as flag:
+    with interrupt_on_signals() as flag:
         assert not flag()
         os.kill(os.getpid(), signal.SIGTERM)
         assert flag() and flag.signum == signal.SIGTERM
@@ -161,17 +173,15 @@ def test_signal_handler_sets_flag_and_restores(monkeypatch):
 
 def test_series_sink_cadence(setup, tmp_path):
     world = setup.phases[1].world
-    writer = runner.open_series(tmp_path / "every.h5", world)
-    every = runner.SeriesSink(writer, world, every=3)
-    writer2 = runner.open_series(tmp_path / "interval.h5", world)
-    timed = runner.SeriesSink(writer2, world, interval=25.0)
-    state = runner.enter_world(world, setup.initial_state, engine.Numerics())
-    state, _, stopped = runner.advance(
-        world, state, 100.0, engine.Numerics(), 10.0, sinks=[every, timed]
-    )
+    writer = open_series(tmp_path / "every.h5", world)
+    every = SeriesSink(writer, world, every=3)
+    writer2 = open_series(tmp_path / "interval.h5", world)
+    timed = SeriesSink(writer2, world, interval=25.0)
+    state = enter_world(world, setup.initial_state, engine.Numerics())
+    state = advance_to(world, state, 100.0, engine.Numerics(), [every, timed], observe_every=10.0)
     writer.close()
     writer2.close()
-    assert not stopped and float(state.t) == 100.0
+    assert float(state.t) == 100.0
     np.testing.assert_array_equal(read_times(tmp_path / "every.h5")[0], [10.0, 40.0, 70.0, 100.0])
     np.testing.assert_array_equal(
         read_times(tmp_path / "interval.h5")[0], [10.0, 30.0, 50.0, 80.0, 100.0]
