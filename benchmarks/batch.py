@@ -5,7 +5,7 @@ Two kinds of member (``--mode``), each run batched and one by one:
 * ``cube``: a neo-Hookean free cube of ``--size``^3 elements (phi0 = 0.1) with its own strand
   density c0 ∈ [1e-3, 3e-3] and temperature T ∈ [15, 25] °C, from the reference state to
   ``--t-end`` τ0 with the explicit adaptive step: :func:`gelbots.batch.simulate_batch`
-  against :func:`gelbots.engine.simulate` per member;
+  against :func:`gelbots.run.loop.advance_to` per member;
 * ``bot``: the small three-block gel bot of tests/test_gelbot.py (2x2x4 | 6x2x2 | 2x2x4
   elements, no loops) between two plates (one fixed gap, friction 1e5), one cycle of the
   walking gait with fixed 60 τ0 steps (8 steps, 480 τ0; an observation per step and a phase
@@ -59,7 +59,7 @@ def timed(function, repeats: int) -> float:
 
 
 class Cubes:
-    """Free cubes: :func:`gelbots.batch.simulate_batch` against :func:`gelbots.engine.simulate`."""
+    """Free cubes: :func:`gelbots.batch.simulate_batch` against :func:`gelbots.run.loop.advance_to`."""
 
     unit = "gels"
 

@@ -2,6 +2,7 @@
 6x2x2 middle block, no loops, the default gel (phi0 = 0.2, c0 v0 = 1e-3, FJC n = 4)."""
 
 import math
+import signal
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from gelbots.errors import GelbotsInputError
 from gelbots.implicit import ImplicitOptions
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import walking_gait
+from gelbots.run.signals import InterruptFlag, RunInterrupted
 from gelbots.scenarios.gelbot import (
     GelBotDesign,
     build_gelbot,
@@ -125,6 +127,31 @@ def test_walk_metrics(forward):
     assert cool_m.contact["L"] == "anchored" and cool_m.contact["R"] != "anchored"
     assert abs(cool_m.slip["L"]) < 0.1 * forward.strides[0]
     assert cool_m.block_dx["R"] > 0.5 * ESTIMATE
+
+
+def test_an_interrupted_walk_resumes_to_the_same_result(runs, forward):
+    """The stop flag ends the run with a checkpoint; resume=True then gives the frames, the
+    records and the final state of the uninterrupted run (the earlier frames from the series)."""
+    flag, calls = InterruptFlag(), []
+
+    def interrupter(t, state, observables):
+        calls.append(t)
+        if len(calls) == 12:
+            flag.set(signal.SIGINT)
+
+    run_dir = runs()
+    protocol = default_protocol(SMALL, cycles=2)
+    with pytest.raises(RunInterrupted) as stopped:
+        run_gelbot(SMALL, run_dir, protocol, observe_every=200.0, sinks=[interrupter], stop=flag)
+    assert 0.0 < float(stopped.value.state.t) < forward.times[-1]
+    resumed = run_gelbot(SMALL, run_dir, protocol, observe_every=200.0, resume=True)
+    assert resumed.records == forward.records
+    np.testing.assert_array_equal(resumed.strides, forward.strides)
+    for name in ("times", "positions", "on_bottom", "on_top", "normal_force", "phi", "p_u"):
+        np.testing.assert_array_equal(getattr(resumed, name), getattr(forward, name), name)
+    np.testing.assert_array_equal(
+        np.asarray(resumed.state.positions[0]), np.asarray(forward.state.positions[0])
+    )
 
 
 def test_gap_rule_and_initial_placement_of_the_default_bot():

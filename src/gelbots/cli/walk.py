@@ -280,7 +280,7 @@ def recorded_walk(out: Path) -> tuple[dict, dict]:
     missing = [key for key in SETTINGS if key not in meta]
     if missing or not set(meta["designs"]) <= set(RUN_LABELS):
         raise GelbotsInputError(f"--resume: {path} lacks {', '.join(missing) or 'run names'}")
-    designs = {name: GelBotDesign(**d) for name, d in meta["designs"].items()}
+    designs = {name: GelBotDesign().with_(**d) for name, d in meta["designs"].items()}
     return designs, {key: meta[key] for key in SETTINGS}
 
 
@@ -368,7 +368,7 @@ def walk(
     ),
     runs: str = typer.Option("both", "--runs", help="both, loops or noloops."),
     checkpoint_every: str = typer.Option(
-        "5000", "--checkpoint-every", help="Simulated time between checkpoints, τ0."
+        "10000", "--checkpoint-every", help="Simulated time between checkpoints, τ0."
     ),
     animation: str = typer.Option("gif", "--animation", help="gif or mp4."),
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = DEFAULT_OUT,

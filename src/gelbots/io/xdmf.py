@@ -81,7 +81,7 @@ import math
 import os
 import shutil
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -245,10 +245,11 @@ def _attribute(parent: ET.Element, name: str, center: str, h5_name: str, dataset
     _data_item(element, h5_name, dataset)
 
 
-def _frame_grid(parent: ET.Element, h5: h5py.File, index: int, h5_name: str) -> None:
+def _frame_grid(h5: h5py.File, index: int, h5_name: str) -> ET.Element:
+    """The ``Grid`` element of frame ``index`` (it never changes once the frame is written)."""
     group = h5[frame_group(index)]
     connectivity = h5["topology/connectivity"]
-    grid = ET.SubElement(parent, "Grid", Name=f"frame_{index:06d}", GridType="Uniform")
+    grid = ET.Element("Grid", Name=f"frame_{index:06d}", GridType="Uniform")
     ET.SubElement(grid, "Time", Value=repr(float(h5["time"][index])))
     topology = ET.SubElement(
         grid,
@@ -265,6 +266,19 @@ def _frame_grid(parent: ET.Element, h5: h5py.File, index: int, h5_name: str) -> 
         _attribute(grid, name, "Cell", h5_name, dataset)
     for name, dataset in group["node"].items():
         _attribute(grid, name, "Node", h5_name, dataset)
+    return grid
+
+
+def _xdmf_document(grids: Sequence[ET.Element]) -> str:
+    """The XDMF 3 document of a temporal collection of frame grids."""
+    root = ET.Element("Xdmf", Version="3.0")
+    domain = ET.SubElement(root, "Domain")
+    series = ET.SubElement(
+        domain, "Grid", Name="gelbots", GridType="Collection", CollectionType="Temporal"
+    )
+    series.extend(grids)
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, "unicode") + "\n"
 
 
 def xdmf_text(h5: h5py.File, h5_name: str) -> str:
@@ -282,15 +296,7 @@ def xdmf_text(h5: h5py.File, h5_name: str) -> str:
     str
         The complete XML document.
     """
-    root = ET.Element("Xdmf", Version="3.0")
-    domain = ET.SubElement(root, "Domain")
-    series = ET.SubElement(
-        domain, "Grid", Name="gelbots", GridType="Collection", CollectionType="Temporal"
-    )
-    for index in range(len(h5["time"])):
-        _frame_grid(series, h5, index, h5_name)
-    ET.indent(root)
-    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, "unicode") + "\n"
+    return _xdmf_document([_frame_grid(h5, k, h5_name) for k in range(len(h5["time"]))])
 
 
 def write_xdmf(h5_path: str | os.PathLike[str]) -> Path:
@@ -435,6 +441,7 @@ class SeriesWriter:
         self.compression = compression
         self._attrs = dict(attrs or {})
         self._buffer: list[_Frame] = []
+        self._grids: list[ET.Element] = []  # XDMF grids of the written frames, once known
         self._closed = False
         self._xdmf_current = False
         if mode not in ("w", "a"):
@@ -594,7 +601,14 @@ class SeriesWriter:
                 for offset, frame in enumerate(self._buffer):
                     _write_frame(h5, self._n_written + offset, frame, self.compression)
                 _append_times(h5, self._buffer)
-                text = xdmf_text(h5, self.path.name)
+                # the grids of frames already described are reused: a flush costs its new
+                # frames, not the whole series (after a resume they are read once)
+                known = len(self._grids) if len(self._grids) == self._n_written else 0
+                self._grids[known:] = [
+                    _frame_grid(h5, k, self.path.name)
+                    for k in range(known, self._n_written + len(self._buffer))
+                ]
+                text = _xdmf_document(self._grids)
         self._new_file = False
         self._n_written += len(self._buffer)
         self._buffer.clear()
@@ -662,7 +676,11 @@ def read_times(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
         return h5["time"][...], h5["time_seconds"][...]
 
 
-def _gel_frame(group: h5py.Group, mesh: HexMesh, gel: int, name: str) -> GelFrame:
+def _gel_frame(
+    group: h5py.Group, mesh: HexMesh, gel: int, name: str, fields: Collection[str] | None = None
+) -> GelFrame:
+    """Gel ``gel`` of one frame group on its grid; only the cell and node fields named in
+    ``fields`` (None: all of them)."""
     cells, nodes = mesh.cell_slice(gel), mesh.node_slice(gel)
     grid = tuple(int(n) for n in mesh.grid_shapes[gel])
     node_grid = tuple(n + 1 for n in grid)
@@ -670,8 +688,14 @@ def _gel_frame(group: h5py.Group, mesh: HexMesh, gel: int, name: str) -> GelFram
     mask = scatter(np.ones(len(cell_index), dtype=bool), cell_index, grid)
     node_mask = scatter(np.ones(len(node_index), dtype=bool), node_index, node_grid)
     positions = scatter(group["geometry"][nodes], node_index, node_grid)
-    elements = {k: scatter(d[cells], cell_index, grid) for k, d in group["cell"].items()}
-    node_fields = {k: scatter(d[nodes], node_index, node_grid) for k, d in group["node"].items()}
+
+    def read(kind: str, rows: slice, index: np.ndarray, shape: tuple) -> dict:
+        stored = group[kind]
+        wanted = stored.keys() if fields is None else [k for k in fields if k in stored]
+        return {k: scatter(stored[k][rows], index, shape) for k in wanted}
+
+    elements = read("cell", cells, cell_index, grid)
+    node_fields = read("node", nodes, node_index, node_grid)
     return GelFrame(name, mask, node_mask, positions, elements, node_fields)
 
 
@@ -701,13 +725,18 @@ def read_frame(path: str | os.PathLike[str], index: int) -> SeriesFrame:
         return SeriesFrame(float(h5["time"][index]), float(h5["time_seconds"][index]), gels)
 
 
-def read_frames(path: str | os.PathLike[str]) -> list[SeriesFrame]:
+def read_frames(
+    path: str | os.PathLike[str], fields: Collection[str] | None = None
+) -> list[SeriesFrame]:
     """Every frame of a series file, in order (as :func:`read_frame`, the file opened once).
 
     Parameters
     ----------
     path : path-like
         The series HDF5 file.
+    fields : collection of str, optional
+        Read only the cell and node fields of these names (positions are always read);
+        default: all fields.
 
     Returns
     -------
@@ -721,7 +750,10 @@ def read_frames(path: str | os.PathLike[str]) -> list[SeriesFrame]:
             SeriesFrame(
                 float(times[k]),
                 float(seconds[k]),
-                [_gel_frame(h5[frame_group(k)], mesh, g, names[g]) for g in range(mesh.n_gels)],
+                [
+                    _gel_frame(h5[frame_group(k)], mesh, g, names[g], fields)
+                    for g in range(mesh.n_gels)
+                ],
             )
             for k in range(len(times))
         ]

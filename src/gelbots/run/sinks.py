@@ -152,7 +152,7 @@ def open_series(
     path: str | Path,
     world: World,
     resume_time: float | None = None,
-    flush_every: int = 20,
+    flush_every: int = 200,
     attrs: Mapping[str, Any] | None = None,
 ) -> SeriesWriter:
     """A series writer for the gels of ``world`` (new file, or continue one on resume).
@@ -166,7 +166,9 @@ def open_series(
     resume_time : float, optional
         Continue an existing file, dropping its frames after this time (tau0).
     flush_every : int
-        Frames buffered between flushes.
+        Frames buffered between flushes. Every flush copies the file (atomic write), so it
+        costs the size of the series; the series is also flushed before every checkpoint
+        (:class:`CheckpointSink` ``before_save``), at an interrupt and at the end.
     attrs : mapping, optional
         Extra root attributes of a new file.
 
