@@ -225,32 +225,46 @@ def _copy_file(source: Path, destination: Path) -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def _data_item(parent: ET.Element, h5_name: str, dataset: h5py.Dataset) -> None:
-    dtype = dataset.dtype
+def _data_item(parent: ET.Element, h5_name: str, path: str, data) -> None:
+    """A ``DataItem`` referencing ``<h5_name>:<path>``; ``data`` (array or h5py dataset)
+    gives the shape and dtype."""
+    dtype = data.dtype
     ET.SubElement(
         parent,
         "DataItem",
-        Dimensions=" ".join(str(n) for n in dataset.shape),
+        Dimensions=" ".join(str(n) for n in data.shape),
         DataType=_XDMF_NUMBER_TYPES[dtype.kind],
         Precision=str(dtype.itemsize),
         Format="HDF",
-    ).text = f"{h5_name}:{dataset.name}"
+    ).text = f"{h5_name}:{path}"
 
 
-def _attribute(parent: ET.Element, name: str, center: str, h5_name: str, dataset) -> None:
-    components = 1 if dataset.ndim == 1 else int(dataset.shape[1])
+def _attribute(parent: ET.Element, name: str, center: str, h5_name: str, path: str, data):
+    components = 1 if data.ndim == 1 else int(data.shape[1])
     element = ET.SubElement(
         parent, "Attribute", Name=name, AttributeType=_ATTRIBUTE_TYPES[components], Center=center
     )
-    _data_item(element, h5_name, dataset)
+    _data_item(element, h5_name, path, data)
 
 
-def _frame_grid(h5: h5py.File, index: int, h5_name: str) -> ET.Element:
-    """The ``Grid`` element of frame ``index`` (it never changes once the frame is written)."""
+def _stored_frame(h5: h5py.File, index: int) -> _Frame:
+    """Frame ``index`` of an open file, its datasets in place of the arrays (for the sidecar)."""
     group = h5[frame_group(index)]
-    connectivity = h5["topology/connectivity"]
+    time = float(h5["time"][index])
+    return _Frame(time, math.nan, group["geometry"], dict(group["cell"]), dict(group["node"]))
+
+
+def _grid_text(h5_name: str, index: int, frame: _Frame, mesh_data: Mapping[str, Any]) -> str:
+    """The ``Grid`` element of frame ``index`` as text, indented for its place in the document.
+
+    ``frame`` holds arrays or h5py datasets (only shapes and dtypes are used);
+    ``mesh_data`` the topology's ``connectivity`` and ``cell_gel_id`` likewise. A frame's grid
+    never changes once it is written.
+    """
+    connectivity = mesh_data["connectivity"]
+    path = frame_group(index)
     grid = ET.Element("Grid", Name=f"frame_{index:06d}", GridType="Uniform")
-    ET.SubElement(grid, "Time", Value=repr(float(h5["time"][index])))
+    ET.SubElement(grid, "Time", Value=repr(float(frame.time)))
     topology = ET.SubElement(
         grid,
         "Topology",
@@ -258,27 +272,30 @@ def _frame_grid(h5: h5py.File, index: int, h5_name: str) -> ET.Element:
         NumberOfElements=str(connectivity.shape[0]),
         NodesPerElement="8",
     )
-    _data_item(topology, h5_name, connectivity)
+    _data_item(topology, h5_name, "/topology/connectivity", connectivity)
     geometry = ET.SubElement(grid, "Geometry", GeometryType="XYZ")
-    _data_item(geometry, h5_name, group["geometry"])
-    _attribute(grid, GEL_ID_FIELD, "Cell", h5_name, h5["topology/cell_gel_id"])
-    for name, dataset in group["cell"].items():
-        _attribute(grid, name, "Cell", h5_name, dataset)
-    for name, dataset in group["node"].items():
-        _attribute(grid, name, "Node", h5_name, dataset)
-    return grid
+    _data_item(geometry, h5_name, f"{path}/geometry", frame.geometry)
+    gel_id = mesh_data["cell_gel_id"]
+    _attribute(grid, GEL_ID_FIELD, "Cell", h5_name, "/topology/cell_gel_id", gel_id)
+    for center, fields in (("Cell", frame.cell_fields), ("Node", frame.node_fields)):
+        for name, data in fields.items():
+            _attribute(grid, name, center, h5_name, f"{path}/{center.lower()}/{name}", data)
+    ET.indent(grid, level=3)
+    return ET.tostring(grid, "unicode")
 
 
-def _xdmf_document(grids: Sequence[ET.Element]) -> str:
-    """The XDMF 3 document of a temporal collection of frame grids."""
-    root = ET.Element("Xdmf", Version="3.0")
-    domain = ET.SubElement(root, "Domain")
-    series = ET.SubElement(
-        domain, "Grid", Name="gelbots", GridType="Collection", CollectionType="Temporal"
+def _xdmf_document(grids: Sequence[str]) -> str:
+    """The XDMF 3 document of a temporal collection of frame grids (:func:`_grid_text`)."""
+    collection = '<Grid Name="gelbots" GridType="Collection" CollectionType="Temporal"'
+    if grids:
+        collection += ">\n      " + "\n      ".join(grids) + "\n    </Grid>"
+    else:
+        collection += " />"
+    return (
+        '<?xml version="1.0" encoding="utf-8"?>\n<Xdmf Version="3.0">\n  <Domain>\n    '
+        + collection
+        + "\n  </Domain>\n</Xdmf>\n"
     )
-    series.extend(grids)
-    ET.indent(root)
-    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, "unicode") + "\n"
 
 
 def xdmf_text(h5: h5py.File, h5_name: str) -> str:
@@ -296,7 +313,10 @@ def xdmf_text(h5: h5py.File, h5_name: str) -> str:
     str
         The complete XML document.
     """
-    return _xdmf_document([_frame_grid(h5, k, h5_name) for k in range(len(h5["time"]))])
+    mesh_data = {name: h5[f"topology/{name}"] for name in ("connectivity", "cell_gel_id")}
+    return _xdmf_document(
+        [_grid_text(h5_name, k, _stored_frame(h5, k), mesh_data) for k in range(len(h5["time"]))]
+    )
 
 
 def write_xdmf(h5_path: str | os.PathLike[str]) -> Path:
@@ -441,7 +461,7 @@ class SeriesWriter:
         self.compression = compression
         self._attrs = dict(attrs or {})
         self._buffer: list[_Frame] = []
-        self._grids: list[ET.Element] = []  # XDMF grids of the written frames, once known
+        self._grids: list[str] = []  # XDMF grids of the written frames, once known
         self._closed = False
         self._xdmf_current = False
         if mode not in ("w", "a"):
@@ -604,9 +624,17 @@ class SeriesWriter:
                 # the grids of frames already described are reused: a flush costs its new
                 # frames, not the whole series (after a resume they are read once)
                 known = len(self._grids) if len(self._grids) == self._n_written else 0
+                name = self.path.name
+                mesh_data = {
+                    "connectivity": self.mesh.connectivity,
+                    "cell_gel_id": self.mesh.cell_gel_id,
+                }
                 self._grids[known:] = [
-                    _frame_grid(h5, k, self.path.name)
-                    for k in range(known, self._n_written + len(self._buffer))
+                    _grid_text(name, k, _stored_frame(h5, k), mesh_data)
+                    for k in range(known, self._n_written)
+                ] + [
+                    _grid_text(name, self._n_written + k, frame, mesh_data)
+                    for k, frame in enumerate(self._buffer)
                 ]
                 text = _xdmf_document(self._grids)
         self._new_file = False
