@@ -44,11 +44,11 @@ def measure(model: str, size: int, steps: int, repeats: int = 3) -> dict:
     state = jax.block_until_ready(engine.init_state(world, numerics))  # compiles the chunk
     compile_s = time.perf_counter() - start
     t_end = 1e12
-    jax.block_until_ready(engine.run_chunk(world, state, t_end, numerics))  # warm-up
+    jax.block_until_ready(engine.explicit_chunk(world, state, t_end, numerics))  # warm-up
     wall, cpu = math.inf, math.inf
     for _ in range(repeats):  # best of: the machine may be shared
         w, c = time.perf_counter(), time.process_time()
-        result = jax.block_until_ready(engine.run_chunk(world, state, t_end, numerics))
+        result = jax.block_until_ready(engine.explicit_chunk(world, state, t_end, numerics))
         wall, cpu = min(wall, time.perf_counter() - w), min(cpu, time.process_time() - c)
     if int(result.steps) != steps:
         raise RuntimeError(f"{model} {size}^3: {int(result.steps)} of {steps} steps accepted")

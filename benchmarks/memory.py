@@ -48,7 +48,7 @@ def measure(size: int, steps: int) -> dict:
     compiled = jax.jit(engine.step, static_argnums=1).lower(world, numerics, state, 1e12).compile()
     analysis = compiled.memory_analysis()
     started = time.perf_counter()
-    result = jax.block_until_ready(engine.run_chunk(world, state, 1e12, numerics))
+    result = jax.block_until_ready(engine.explicit_chunk(world, state, 1e12, numerics))
     run_s = time.perf_counter() - started
     if int(result.steps) != steps:
         raise RuntimeError(f"{int(result.steps)} of {steps} steps accepted")

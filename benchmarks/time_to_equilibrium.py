@@ -35,7 +35,7 @@ import jax
 import numpy as np
 from _common import machine_info, select_device
 
-from gelbots import engine, lattice
+from gelbots import engine, integrators, lattice
 from gelbots.equilibrium import free_swelling_stretch
 from gelbots.implicit import ImplicitOptions
 from gelbots.physics.material import GelMaterial
@@ -70,7 +70,7 @@ def run_once(
     chunks = 0
     while float(state.t) < t_cap and (max_chunks is None or chunks < max_chunks):
         chunks += 1
-        state = engine.run_chunk(world, state, t_cap, numerics)
+        state = integrators.run_chunk(world, state, t_cap, numerics)
         if int(state.status) != 0:
             raise RuntimeError(f"step failure at t = {float(state.t)}")
         volume = engine.observe(world, state)["gels"][0]["volume"]

@@ -121,10 +121,10 @@ def test_bad_arguments_exit_2_with_one_line(args, tmp_path, monkeypatch, capsys)
 
 KILLER = """
 import os, signal, sys
-from gelbots import engine
+from gelbots import integrators
 from gelbots.cli import main
 
-original, calls = engine.run_chunk, []
+original, calls = integrators.run_chunk, []
 
 def run_chunk(*args, **kwargs):
     calls.append(1)
@@ -132,7 +132,7 @@ def run_chunk(*args, **kwargs):
         os.kill(os.getpid(), signal.SIGTERM)  # a real signal, mid-run
     return original(*args, **kwargs)
 
-engine.run_chunk = run_chunk
+integrators.run_chunk = run_chunk
 sys.argv = ["gelbots", "swell-cube", "--size", "2", "--out", sys.argv[1], "--quiet"]
 main()
 """

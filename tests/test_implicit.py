@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gelbots import engine, implicit, lattice
+from gelbots import engine, implicit, integrators, lattice
 from gelbots.contact import Plates, make_plate_hooks
 from gelbots.equilibrium import free_swelling_stretch
 from gelbots.errors import GelbotsInputError
@@ -62,7 +62,7 @@ def test_end_state_mode_jumps_to_the_equilibrium_in_one_step(cube):
     world, hot = cube
     numerics = _implicit(error_tol=math.inf, dt=1e6, dt_max=1e9)
     state = engine.init_state(world, numerics, positions=hot)
-    state = engine.run_chunk(world, state, 1e6, numerics)
+    state = integrators.run_chunk(world, state, 1e6, numerics)
     assert int(state.rejections) == 0 and int(state.steps) == 1
     assert float(state.t) == 1e6 and float(state.dt) == 5e6  # grown by growth_limit
     stretch = np.cbrt(engine.observe(world, state)["gels"][0]["volume"])
@@ -99,7 +99,7 @@ def test_newton_failure_cuts_the_step_and_retries(cube):
         dt=1e3, max_iterations=1, linear_tol=1e-12, forcing_max=1e-12, newton_tol=1e-9
     )
     state = engine.init_state(world, numerics, positions=hot)
-    state = engine.run_chunk(world, state, 1e4, numerics)
+    state = integrators.run_chunk(world, state, 1e4, numerics)
     assert int(state.status) == 0
     assert int(state.rejections) >= 1
     assert int(state.steps) >= 1

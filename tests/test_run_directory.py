@@ -7,7 +7,7 @@ import h5py
 import numpy as np
 import pytest
 
-from gelbots import engine
+from gelbots import engine, integrators
 from gelbots.io import (
     is_valid_checkpoint,
     latest_checkpoint,
@@ -139,7 +139,7 @@ def test_interrupt_then_resume_is_bit_identical(setup, uninterrupted, tmp_path):
 
 
 def test_step_failure_writes_last_good_checkpoint(setup, tmp_path, monkeypatch):
-    original = engine.run_chunk
+    original = integrators.run_chunk
     seen = []
 
     def failing(world, state, *args, **kwargs):  # the third compiled chunk fails
@@ -148,7 +148,7 @@ def test_step_failure_writes_last_good_checkpoint(setup, tmp_path, monkeypatch):
             raise engine.StepFailure("boom", state, "cube", (0, 0, 0), (0.5,) * 3, "test")
         return original(world, state, *args, **kwargs)
 
-    monkeypatch.setattr(engine, "run_chunk", failing)
+    monkeypatch.setattr(integrators, "run_chunk", failing)
     with pytest.raises(engine.StepFailure):
         run(setup, tmp_path)
     path = latest_checkpoint(tmp_path / "checkpoints")

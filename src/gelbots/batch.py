@@ -259,7 +259,7 @@ def run_chunks(
 ) -> list[engine.State]:
     """One compiled chunk of step attempts for every member at once.
 
-    Member k gets what ``engine.run_chunk(world_k, states[k], t_ends[k], numerics)`` gives
+    Member k gets what ``integrators.run_chunk(world_k, states[k], t_ends[k], numerics)`` gives
     (the same attempts; values to round-off): up to ``numerics.chunk_steps`` attempts, fewer
     if it reaches its target or fails. The call returns when every member is done.
 

@@ -94,7 +94,8 @@ class Numerics:
         Hand-written forces (fast) or -jax.grad of the energy (reference).
     integrator : {"explicit", "implicit", "auto"}
         Forward Euler (this module), backward Euler (:mod:`gelbots.implicit`), or the rule
-        of :func:`gelbots.implicit.choose_integrator`, applied once per run.
+        of :func:`gelbots.implicit.choose_integrator`, applied per observation interval by
+        :func:`gelbots.integrators.run_chunk`.
     implicit : gelbots.implicit.ImplicitOptions or None
         Settings of the implicit integrator (None: its defaults).
     """
@@ -748,12 +749,13 @@ def _run_chunk(world: World, numerics: _StepConfig, state: State, t_end, max_ste
     return jax.lax.while_loop(running, body, (0, state))[1]
 
 
-def run_chunk(world: World, state: State, t_end: float, numerics: Numerics = Numerics()) -> State:
-    """Up to ``numerics.chunk_steps`` step attempts toward ``t_end`` in one compiled call.
-
-    The attempts are forward Euler (:func:`step`) or, with ``numerics.integrator`` "implicit"
-    (or "auto" choosing it for the interval to ``t_end``), backward Euler
-    (:func:`gelbots.implicit.run_chunk`). Stops early at ``t_end`` or on failure (``state.status == 1``); no Python runs per step.
+def explicit_chunk(
+    world: World, state: State, t_end: float, numerics: Numerics = Numerics()
+) -> State:
+    """Up to ``numerics.chunk_steps`` forward-Euler attempts (:func:`step`) toward ``t_end`` in
+    one compiled call; stops early at ``t_end`` or on failure (``state.status == 1``), no
+    Python runs per step. (Runs choose their integrator through
+    :func:`gelbots.integrators.run_chunk`.)
 
     Parameters
     ----------
@@ -767,25 +769,8 @@ def run_chunk(world: World, state: State, t_end: float, numerics: Numerics = Num
     -------
     State
     """
-    numerics = resolve_integrator(numerics, state, float(t_end) - float(state.t))
-    if numerics.integrator == "implicit":
-        from gelbots import implicit  # imported here: implicit builds on this module
-
-        return implicit.run_chunk(world, state, t_end, numerics)
     t_end = jnp.asarray(float(t_end), dtype=jnp.float64)
     return _run_chunk(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
-
-
-def resolve_integrator(numerics: Numerics, state: State, scale: float) -> Numerics:
-    """``numerics`` with ``integrator = "auto"`` replaced by the choice of
-    :func:`gelbots.implicit.choose_integrator` for a requested time scale ``scale`` (tau0,
-    e.g. the next observation interval); other integrators are returned unchanged."""
-    if numerics.integrator != "auto":
-        return numerics
-    from gelbots import implicit
-
-    choice = implicit.choose_integrator(numerics, float(state.dt_stable), scale)
-    return replace(numerics, integrator=choice)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1010,8 +995,7 @@ __all__ = [
     "initial_stimulus_state",
     "max_node_speed",
     "observe",
-    "resolve_integrator",
-    "run_chunk",
+    "explicit_chunk",
     "stable_time_step",
     "step",
     "step_failure",

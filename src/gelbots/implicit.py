@@ -565,7 +565,7 @@ def run_chunk(
 ) -> engine.State:
     """Up to ``numerics.chunk_steps`` backward-Euler attempts toward ``t_end``, compiled.
 
-    Called by :func:`gelbots.engine.run_chunk` (and so by every run program of
+    Called by :func:`gelbots.integrators.run_chunk` (and so by every run program of
     :mod:`gelbots.run.loop`) when ``numerics.integrator`` is "implicit".
 
     Parameters

@@ -35,7 +35,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from gelbots import engine
+from gelbots import engine, integrators
 from gelbots.engine import Numerics, State, StepFailure
 from gelbots.errors import GelbotsInputError
 from gelbots.lattice import World
@@ -199,8 +199,8 @@ class ChunkRequest:
 
 
 def run_request(request: ChunkRequest) -> State:
-    """Execute one chunk request on its own (:func:`gelbots.engine.run_chunk`)."""
-    return engine.run_chunk(request.world, request.state, request.t_end, request.numerics)
+    """Execute one chunk request on its own (:func:`gelbots.integrators.run_chunk`)."""
+    return integrators.run_chunk(request.world, request.state, request.t_end, request.numerics)
 
 
 def drive(program: Generator, execute: Callable[[ChunkRequest], State] = run_request) -> Any:
@@ -253,7 +253,7 @@ def _interval_program(world, state, target: float, numerics: Numerics, rest_spee
     """Program: chunks until ``target``, or until rest (max node speed < ``rest_speed``,
     checked after every chunk; None: no check). The integrator is chosen once for the
     interval; a failed chunk raises :class:`StepFailure`."""
-    chosen = engine.resolve_integrator(numerics, state, target - float(state.t))
+    chosen = integrators.resolve_integrator(numerics, state, target - float(state.t))
     while float(state.t) < target:
         state = yield ChunkRequest(world, state, target, chosen)
         if int(state.status) != 0:
