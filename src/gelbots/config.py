@@ -52,6 +52,7 @@ from gelbots.contact import FRICTION_LAWS
 from gelbots.errors import GelbotsInputError
 from gelbots.lattice import FACES
 from gelbots.physics.material import STRAND_MODELS
+from gelbots.protocol import SETTLE_TIME
 from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
 # ---------------------------------------------------------------------------------------------
@@ -723,7 +724,7 @@ class ImplicitConfig(StrictModel):
 
 
 class NumericsConfig(StrictModel):
-    """Time stepping (``engine.Numerics``) and the protocol driver's settle time."""
+    """Time stepping (``engine.Numerics``) and the run program's settle time before a rest check."""
 
     integrator: Literal["explicit", "implicit", "auto"] = Field(
         "explicit",
@@ -751,7 +752,7 @@ class NumericsConfig(StrictModel):
     mobility: PositiveFloat = Field(1.0, description="Mobility prefactor Lambda0.")
     chunk_steps: int = Field(256, ge=1, description="Step attempts per compiled chunk.")
     force_path: Literal["analytic", "autodiff"] = Field("analytic", description="Force code.")
-    settle_time: PositiveFloat = Field(1.0, description="Time before a rest check, τ0.")
+    settle_time: PositiveFloat = Field(SETTLE_TIME, description="Time before a rest check, τ0.")
     implicit: ImplicitConfig = Field(
         ImplicitConfig(),
         description='[numerics.implicit]: settings of the implicit step (integrator "implicit" '

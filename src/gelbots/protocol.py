@@ -29,6 +29,8 @@ from gelbots.errors import GelbotsInputError
 from gelbots.stimuli import schedule
 
 INITIAL = -1  # cycle index of the initial (non-repeated) steps
+#: Default time (tau0) an until-rest step runs before its first rest check (at least its ramp).
+SETTLE_TIME = 1.0
 T_MIN, T_MAX = 0.0, 100.0  # allowed temperatures, °C (liquid water)
 _DEFAULT_SWAP = MappingProxyType({"L": "R", "R": "L"})
 

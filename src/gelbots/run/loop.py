@@ -39,11 +39,9 @@ from gelbots import engine, integrators
 from gelbots.engine import Numerics, State, StepFailure
 from gelbots.errors import GelbotsInputError
 from gelbots.lattice import World
-from gelbots.protocol import INITIAL, Protocol, ScheduledStep, step_schedule
+from gelbots.protocol import INITIAL, SETTLE_TIME, Protocol, ScheduledStep, step_schedule
 from gelbots.run.signals import RunInterrupted
 
-#: Default time (tau0) an until-rest step runs before its first rest check (at least its ramp).
-SETTLE_TIME = 1.0
 #: Time stepping of :func:`advance_to` and :func:`advance_to_rest` when none is given.
 DEFAULT_NUMERICS = Numerics()
 
@@ -712,7 +710,6 @@ def protocol_phases(
 
 __all__ = [
     "DEFAULT_NUMERICS",
-    "SETTLE_TIME",
     "ChunkRequest",
     "Phase",
     "ProtocolPhases",

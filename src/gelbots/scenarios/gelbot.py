@@ -48,9 +48,9 @@ from gelbots.contact import Plates, make_plate_hooks
 from gelbots.equilibrium import free_swelling_stretch
 from gelbots.io import read_frames
 from gelbots.physics.material import GelMaterial
-from gelbots.protocol import Protocol, step_schedule, walking_gait
+from gelbots.protocol import SETTLE_TIME, Protocol, step_schedule, walking_gait
 from gelbots.run.directory import run_in_directory
-from gelbots.run.loop import SETTLE_TIME, StepRecord, protocol_phases
+from gelbots.run.loop import StepRecord, protocol_phases
 from gelbots.run.sinks import LogSink, run_log
 from gelbots.scenarios.base import (
     Built,
