@@ -2,13 +2,14 @@
 or as a subprocess that is interrupted once it has written a checkpoint."""
 
 import os
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 from gelbots.cli import main
-from gelbots.io import latest_checkpoint
+from gelbots.io import latest_checkpoint, load_checkpoint
 
 #: The console script of this environment.
 GELBOTS = Path(sys.executable).with_name("gelbots")
@@ -70,3 +71,18 @@ def wait_for_checkpoint(process: subprocess.Popen, directory: Path, timeout: flo
         assert time.monotonic() < deadline, "no checkpoint appeared"
         time.sleep(0.05)
     assert process.poll() is None, "the run ended before it could be interrupted"
+
+
+def interrupt_after_checkpoint(process: subprocess.Popen, checkpoints: Path, sig: int) -> None:
+    """Send ``sig`` once the run has written a checkpoint into ``checkpoints``, and check the
+    stop: a non-zero exit; for SIGTERM exit 143, a message naming --resume and a last
+    checkpoint written for the interrupt."""
+    wait_for_checkpoint(process, checkpoints)
+    process.send_signal(sig)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode != 0
+    if sig == signal.SIGTERM:
+        assert process.returncode == 128 + signal.SIGTERM, stderr
+        assert "stopped: interrupted by SIGTERM" in stderr and "--resume" in stderr
+        _, metadata = load_checkpoint(latest_checkpoint(checkpoints))
+        assert metadata["reason"] == "interrupted"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_helpers import run_gelbots, start_gelbots, wait_for_checkpoint
+from cli_helpers import interrupt_after_checkpoint, run_gelbots, start_gelbots
 from test_config import CUBE, cli, write
 
 from gelbots import scenario_run
@@ -176,15 +176,8 @@ def test_interrupted_run_resumes_exactly(long_scenario, tmp_path, sig):
     scenario, reference, reference_times = long_scenario
     out, cache = tmp_path / "run", tmp_path.parent / "jax-cache"
     process = _start(scenario, out, cache)
-    wait_for_checkpoint(process, out / CHECKPOINT_DIR)
-    process.send_signal(sig)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode != 0
+    interrupt_after_checkpoint(process, out / CHECKPOINT_DIR, sig)
     if sig == signal.SIGTERM:
-        assert process.returncode == 128 + signal.SIGTERM, stderr
-        assert "stopped: interrupted by SIGTERM" in stderr and "--resume" in stderr
-        _, metadata = load_checkpoint(latest_checkpoint(out / CHECKPOINT_DIR))
-        assert metadata["reason"] == "interrupted"
         assert (out / "config.resolved.toml").is_file()
     assert not (out / "summary.json").exists()
     resumed = _resume(out, cache)

@@ -8,7 +8,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from cli_helpers import invoke_cli, run_gelbots, start_gelbots, wait_for_checkpoint
+from cli_helpers import interrupt_after_checkpoint, invoke_cli, run_gelbots, start_gelbots
 from PIL import Image
 
 from gelbots.cli.walk import parse_blocks, parse_size
@@ -158,15 +158,7 @@ def test_interrupted_walk_resumes_exactly(reference, tmp_path, sig):
     entry, positions, times = reference
     out, cache = tmp_path / "out", tmp_path.parent / "jax-cache"
     process = start_gelbots(["walk", *LONG, "--out", str(out)], cache)
-    wait_for_checkpoint(process, out / "noloops" / CHECKPOINT_DIR)
-    process.send_signal(sig)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode != 0
-    if sig == signal.SIGTERM:
-        assert process.returncode == 128 + signal.SIGTERM, stderr
-        assert "stopped: interrupted by SIGTERM" in stderr and "--resume" in stderr
-        _, metadata = load_checkpoint(latest_checkpoint(out / "noloops" / CHECKPOINT_DIR))
-        assert metadata["reason"] == "interrupted"
+    interrupt_after_checkpoint(process, out / "noloops" / CHECKPOINT_DIR, sig)
     assert not (out / "summary.json").exists()
     resumed = run_gelbots(["walk", "--resume", "--out", str(out), "--quiet"], cache)
     assert resumed.returncode == 0, resumed.stderr
