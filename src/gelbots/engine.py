@@ -335,8 +335,14 @@ def _stiffness_sum(response, gel, environment):
 
 def element_site(world: World, g: int, positions) -> stimulus_base.ElementSite:
     """Where the elements of gel ``g`` are at ``positions`` (active nodes), for the stimuli."""
-    centroids = jax.lax.stop_gradient(kin.element_centroids(positions))
-    return stimulus_base.ElementSite(world.region_index[g], centroids, g)
+    frozen = jax.lax.stop_gradient(positions)
+    return stimulus_base.ElementSite(
+        region_index=world.region_index[g],
+        centroids=kin.element_centroids(frozen),
+        cofactors=kin.element_kinematics(frozen).cofactors,
+        element_mask=world.gels[g].element_mask,
+        gel_index=g,
+    )
 
 
 def gel_states(stimulus_state, g: int) -> dict:

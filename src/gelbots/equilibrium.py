@@ -18,6 +18,11 @@ Stability: sigma > 0 is tension and a tensile gel shrinks (relaxational dynamics
 d sigma/d phi < 0). Because sigma -> -inf as phi -> 1 and sigma > 0 at large stretch, the roots
 alternate stable / unstable / stable from the collapsed end.
 
+Free swelling also takes an extra constant term of chi0, ``chi_shift``: chi_SP Z_ss of a
+photo-gel under steady uniform light (:meth:`gelbots.physics.light.PhotoParameters.
+steady_chi_shift`, light eq. 2), which moves the transition down by about
+chi_shift / |dchi0/dT|.
+
 Also: laterally constrained swelling (gel bonded to a rigid substrate, docs/model.md §9.2) and
 swelling under a uniaxial stress (docs/model.md §9.3). Stresses in kT/v0, temperatures in °C.
 """
@@ -33,7 +38,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from gelbots.errors import GelbotsInputError, SimulationError
-from gelbots.physics.flory_huggins import osmotic_pressure
+from gelbots.physics.flory_huggins import chi0, osmotic_pressure, osmotic_pressure_chi
 from gelbots.physics.material import GelMaterial
 from gelbots.physics.stress import (
     elastic_isotropic_stress,
@@ -130,6 +135,8 @@ class SwellingBranches:
         Jumps in the order they happen (cooling: decreasing temperature).
     p_u : float or None
         The forced unfolded fraction, or None for the steady state.
+    chi_shift : float
+        The constant term added to chi0 (0: none; chi_SP Z_ss under steady light).
     """
 
     material: GelMaterial
@@ -143,6 +150,7 @@ class SwellingBranches:
     cooling_jumps: tuple[Jump, ...]
     heating_jumps: tuple[Jump, ...]
     p_u: float | None = field(default=None)
+    chi_shift: float = 0.0
 
     @property
     def n_branches(self) -> int:
@@ -361,9 +369,10 @@ def free_swelling_bounds(
 class _FreeSwellingProblem:
     """Residual of the isotropic balance, with the T-independent elastic part cached on a grid."""
 
-    def __init__(self, material, p_u, lam_max, grid_points):
+    def __init__(self, material, p_u, lam_max, grid_points, chi_shift=0.0):
         self.material = material
         self.p_u = p_u
+        self.chi_shift = _check_number(chi_shift, "chi_shift")
         lo, hi = free_swelling_bounds(material, lam_max)
         limited = math.isfinite(strand_extension_limit(material)) and (
             lam_max is None or hi < float(lam_max)
@@ -375,14 +384,19 @@ class _FreeSwellingProblem:
 
     def residual_grid(self, temperatures: np.ndarray) -> np.ndarray:
         """sigma on the (temperature, stretch) grid, shape (n_T, n_grid)."""
-        pi = osmotic_pressure(self.phi_grid[None, :], temperatures[:, None], self.material.chi1)
+        pi = self._pressure(self.phi_grid[None, :], temperatures[:, None])
         return self.elastic_grid[None, :] - pi
+
+    def _pressure(self, phi, temperature_c):
+        """pi_FH at chi0(T) + chi_shift (report eq. 8, light eq. 2)."""
+        chi = chi0(temperature_c) + self.chi_shift
+        return osmotic_pressure_chi(phi, chi, self.material.chi1)
 
     def _parts(self, x, temperature_c):
         material = self.material
         with np.errstate(all="ignore"):
             el = elastic_isotropic_stress(x, material, self.p_u)
-        pi = osmotic_pressure(material.phi0 / x**3, temperature_c, material.chi1)
+        pi = self._pressure(material.phi0 / x**3, temperature_c)
         return el, pi
 
     def residual(self, x, temperature_c):
@@ -418,6 +432,7 @@ def free_swelling_roots(
     p_u: float | None = None,
     lam_max: float | None = None,
     grid_points: int = DEFAULT_GRID_POINTS,
+    chi_shift: float = 0.0,
 ) -> tuple[SwellingRoot, ...]:
     """All free-swelling equilibria at one temperature (docs/model.md §9.1, report Fig. 4).
 
@@ -438,6 +453,8 @@ def free_swelling_roots(
         Optional cap on the stretch searched.
     grid_points : int
         Points of the bracketing grid (two roots closer than a grid step are missed).
+    chi_shift : float
+        Constant added to chi0 (e.g. chi_SP Z_ss of steady light, light eq. 2).
 
     Returns
     -------
@@ -445,7 +462,9 @@ def free_swelling_roots(
         In increasing lam; stable ones have d sigma/d lam > 0.
     """
     material, t, p_u = _check_inputs(material, temperature_c, p_u)
-    problem = _FreeSwellingProblem(material, p_u, lam_max, _check_grid_points(grid_points))
+    problem = _FreeSwellingProblem(
+        material, p_u, lam_max, _check_grid_points(grid_points), chi_shift
+    )
     return problem.roots(np.array([t]))[0]
 
 
@@ -456,6 +475,7 @@ def free_swelling_stretch(
     branch: Literal["swollen", "collapsed"] = "swollen",
     p_u: float | None = None,
     lam_max: float | None = None,
+    chi_shift: float = 0.0,
 ) -> float:
     """Stretch of the most swollen (or most collapsed) stable free-swelling equilibrium.
 
@@ -471,6 +491,8 @@ def free_swelling_stretch(
         Forced unfolded fraction; None = steady state.
     lam_max : float or None
         Optional cap on the stretch searched.
+    chi_shift : float
+        Constant added to chi0 (light eq. 2).
 
     Returns
     -------
@@ -479,7 +501,9 @@ def free_swelling_stretch(
     """
     if branch not in ("swollen", "collapsed"):
         raise GelbotsInputError(f"branch = {branch!r} is not one of swollen, collapsed")
-    roots = free_swelling_roots(material, temperature_c, p_u=p_u, lam_max=lam_max)
+    roots = free_swelling_roots(
+        material, temperature_c, p_u=p_u, lam_max=lam_max, chi_shift=chi_shift
+    )
     stable = [r.lam for r in roots if r.stable]
     if not stable:
         raise SimulationError(
@@ -582,6 +606,7 @@ def swelling_branches(
     p_u: float | None = None,
     lam_max: float | None = None,
     grid_points: int = DEFAULT_GRID_POINTS,
+    chi_shift: float = 0.0,
 ) -> SwellingBranches:
     """All free-swelling branches over a temperature grid, with the cooling and heating paths.
 
@@ -606,6 +631,8 @@ def swelling_branches(
         Optional cap on the stretch searched.
     grid_points : int
         Points of the bracketing grid.
+    chi_shift : float
+        Constant added to chi0 (chi_SP Z_ss of steady light, light eq. 2).
 
     Returns
     -------
@@ -614,7 +641,9 @@ def swelling_branches(
     material = _check_material(material)
     temps = _check_temperatures(temperatures)
     p_u = _check_p_u(p_u, material)
-    problem = _FreeSwellingProblem(material, p_u, lam_max, _check_grid_points(grid_points))
+    problem = _FreeSwellingProblem(
+        material, p_u, lam_max, _check_grid_points(grid_points), chi_shift
+    )
     roots = problem.roots(temps)
 
     branch_ids: list[list[int]] = []
@@ -655,6 +684,7 @@ def swelling_branches(
         cooling_jumps=cooling_jumps,
         heating_jumps=heating_jumps,
         p_u=p_u,
+        chi_shift=problem.chi_shift,
     )
 
 

@@ -13,6 +13,7 @@ are in degrees Celsius at this interface and converted to kelvin inside chi0.
 from __future__ import annotations
 
 from gelbots.physics._xp import array_namespace
+from gelbots.physics.light import PHOTO_CHI
 
 BOLTZMANN = 1.380649e-23  # J/K
 KELVIN_OFFSET = 273.15  # T[K] = T[°C] + 273.15
@@ -63,7 +64,9 @@ def chi(phi, temperature_c, chi1=CHI1):
 
 def chi_zero(environment):
     """chi0 of every element from its environment (report eq. 8): the sum of the chi terms of
-    the stimulus fields it holds; today chi0(T) of the ``"temperature"`` field (°C).
+    the stimulus fields it holds: chi0(T) of the ``"temperature"`` field (°C), plus chi_SP Z of
+    the ``"photo_chi"`` field of a light stimulus where there is one
+    (:mod:`gelbots.physics.light`, light eq. 2).
 
     Parameters
     ----------
@@ -75,7 +78,10 @@ def chi_zero(environment):
     array
         chi0, dimensionless, the fields' shape.
     """
-    return chi0(environment["temperature"])
+    value = chi0(environment["temperature"])
+    if PHOTO_CHI in environment:
+        value = value + environment[PHOTO_CHI]  # light eq. 2
+    return value
 
 
 def osmotic_pressure_chi(phi, chi_zero_value, chi1=CHI1):

@@ -32,10 +32,13 @@ from gelbots.io import SeriesWriter, checkpoint_name, save_checkpoint
 from gelbots.io.checkpoint import CHECKPOINT_PATTERN
 from gelbots.lattice import World
 from gelbots.run.loop import next_on_grid
+from gelbots.stimuli.light import LIGHT_FIELDS
 from gelbots.units import TAU0_SECONDS
 
 SERIES_FILE = "series.h5"
 SERIES_FIELDS = ("phi", "p_u", "mean_stretch", "temperature", "region", "volume")
+#: Element fields written too when the world has a light stimulus (:mod:`gelbots.stimuli.light`).
+LIGHT_SERIES_FIELDS = LIGHT_FIELDS
 LOG_FILE = "run.log"
 LOGGER = "gelbots.run"
 
@@ -191,7 +194,9 @@ class SeriesSink:
     Every frame holds the node positions (Delta0) and node velocities (Delta0/tau0), and per
     element ``phi``, ``p_u`` (unfolded fraction), ``mean_stretch`` (lam_bar = (I1/3)^1/2),
     ``temperature`` (°C), ``region`` (world region index, :attr:`World.region_names`) and
-    ``volume`` (Delta0^3); its time in tau0 and in seconds (``t * tau0_seconds``).
+    ``volume`` (Delta0^3), and with a light stimulus ``light`` (local intensity) and ``Z``
+    (hydrophobic chromophore fraction); its time in tau0 and in seconds
+    (``t * tau0_seconds``).
 
     Parameters
     ----------
@@ -267,6 +272,7 @@ class SeriesSink:
                     "region": region,
                     "volume": gel["volume"],
                 }
+                | {name: gel[name] for name in LIGHT_SERIES_FIELDS if name in gel}
             )
         aux = observables["aux"]
         nodes = [
@@ -437,6 +443,7 @@ def run_log(run_dir: str | Path) -> Iterator[logging.Logger]:
 __all__ = [
     "LOG_FILE",
     "LOGGER",
+    "LIGHT_SERIES_FIELDS",
     "SERIES_FIELDS",
     "SERIES_FILE",
     "CheckpointSink",

@@ -42,12 +42,20 @@ class ElementSite:
     centroids : array, shape (3, Nx, Ny, Nz)
         Current element centres in the lab frame, Delta0 (their gradient is stopped: a field
         that depends on position does not add a force).
+    cofactors : tuple of 3 arrays (3, Nx, Ny, Nz) or None
+        Current mean face area vectors a_y x a_z, a_z x a_x, a_x x a_y of every element,
+        Delta0^2 (gradient stopped), for fields that depend on the element's shape (light
+        attenuation, :mod:`gelbots.stimuli.light`).
+    element_mask : bool array, shape (Nx, Ny, Nz) or None
+        Which elements hold gel.
     gel_index : int
         Which gel of the world (static).
     """
 
     region_index: jax.Array
     centroids: jax.Array
+    cofactors: tuple | None = None
+    element_mask: jax.Array | None = None
     gel_index: int = field(default=0, metadata={"static": True})
 
 
