@@ -49,7 +49,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from gelbots.contact import FRICTION_LAWS
-from gelbots.errors import GelbotsInputError
+from gelbots.errors import GelbotsInputError, did_you_mean
 from gelbots.lattice import FACES
 from gelbots.physics.material import STRAND_MODELS
 from gelbots.protocol import SETTLE_TIME
@@ -116,8 +116,12 @@ class StrictModel(BaseModel):
             if unknown:
                 raise PydanticCustomError(
                     "unknown_key",
-                    "unknown key {key}; allowed keys: {allowed}",
-                    {"key": repr(unknown[0]), "allowed": ", ".join(cls.model_fields)},
+                    "unknown key {key}{suggestion}; allowed keys: {allowed}",
+                    {
+                        "key": repr(unknown[0]),
+                        "suggestion": did_you_mean(str(unknown[0]), cls.model_fields),
+                        "allowed": ", ".join(cls.model_fields),
+                    },
                 )
         return data
 

@@ -3,6 +3,9 @@
 The CLI prints a :class:`GelbotsInputError` message on one line and exits with code 2.
 """
 
+import difflib
+from collections.abc import Iterable
+
 
 class GelbotsInputError(ValueError):
     """Bad user input: the message names the offending parameter and the allowed range."""
@@ -22,3 +25,9 @@ def require_choice(name: str, value, allowed) -> None:
     """Raise GelbotsInputError unless ``value`` is one of ``allowed``."""
     if value not in allowed:
         raise GelbotsInputError(f"{name} = {value!r} is not one of {', '.join(allowed)}")
+
+
+def did_you_mean(name: str, choices: Iterable[str]) -> str:
+    """``" (did you mean X?)"`` for the choice closest to ``name`` (difflib), or ``""``."""
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""

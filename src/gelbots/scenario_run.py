@@ -157,7 +157,11 @@ def load_run_config(run_dir: str | Path) -> registry.ScenarioConfig:
     meta = Path(run_dir) / META_FILE
     if not meta.is_file():
         raise GelbotsInputError(f"{run_dir} is not a run directory (no {META_FILE})")
-    parameters = json.loads(meta.read_text(encoding="utf-8")).get("parameters")
+    try:
+        recorded = json.loads(meta.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as error:
+        raise GelbotsInputError(f"{meta} is unreadable ({error}); cannot resume") from None
+    parameters = recorded.get("parameters") if isinstance(recorded, dict) else None
     if not isinstance(parameters, dict):
         raise GelbotsInputError(f"{meta} holds no scenario configuration")
     return registry.validate_data(parameters, str(meta))

@@ -1,13 +1,30 @@
 """The ``gelbots`` command line. Each command lives in its own module of this package and is
-registered on :data:`app`; :func:`main` turns typed input errors into one line and exit code 2."""
+registered on :data:`app`; :func:`main` is the one place where bad input becomes one line.
+
+Every bad input ends the same way: one line ``error: ...`` on stderr and exit code 2, never
+a traceback or a boxed panel. :func:`main` catches the three kinds of it: a typed input error
+of the package (:class:`gelbots.errors.GelbotsInputError`), a command-line parse error of
+click (unknown option or command, a value of the wrong type, a missing argument; an unknown
+name gets a "did you mean ...?" suggestion) and an operating-system error (an output place
+that cannot be created or written, a file that cannot be read).
+"""
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 
 import typer
 
-from gelbots.errors import GelbotsInputError
+try:  # recent typer versions ship their own copy of click
+    from typer._click import exceptions as parse_errors
+except ImportError:  # older ones run on click itself
+    from click import exceptions as parse_errors
+
+from gelbots.errors import GelbotsInputError, did_you_mean
+
+#: Exit code of bad input (files, flags, output places, resume directories, sweeps).
+INPUT_ERROR_EXIT_CODE = 2
 
 app = typer.Typer(
     name="gelbots",
@@ -23,13 +40,60 @@ def _root() -> None:
     """gelbots: gLSM simulations of pNIPAAm gels with loops, and gel bots that walk."""
 
 
-def main() -> None:
-    """Console-script entry point: bad input prints ``error: ...`` on one line and exits 2."""
+def usage_message(error: parse_errors.UsageError) -> str:
+    """One line for a click parse error: the command, the problem, a suggestion (click
+    suggests close command names itself)."""
+    command = error.ctx.command_path if error.ctx is not None else "gelbots"
+    if isinstance(error, parse_errors.NoSuchOption):
+        choices = error.possibilities or ()
+        if error.ctx is not None:
+            params = error.ctx.command.get_params(error.ctx)
+            choices = [o for p in params for o in p.opts + p.secondary_opts]
+        return f"{command}: unknown option {error.option_name}" + did_you_mean(
+            error.option_name, choices
+        )
+    message = error.format_message()
+    return f"{command}: {message[:1].lower()}{message[1:]}"
+
+
+def os_message(error: OSError) -> str:
+    """One line for an operating-system error: the path and the reason."""
+    reason = error.strerror or type(error).__name__
+    paths = [str(p) for p in (error.filename, error.filename2) if p is not None]
+    return f"{' -> '.join(paths)}: {reason.lower()}" if paths else f"{reason.lower()}: {error}"
+
+
+def _fail(message: str) -> None:
+    typer.echo(f"error: {' '.join(message.split())}", err=True)
+    sys.exit(INPUT_ERROR_EXIT_CODE)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Console-script entry point; bad input prints ``error: ...`` on one line and exits 2.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after ``gelbots`` (default: ``sys.argv[1:]``).
+    """
     # Imported for its side effect: every command module registers itself on ``app``.
     from gelbots.cli import commands  # noqa: F401
 
     try:
-        app()
+        code = app(args=argv, prog_name="gelbots", standalone_mode=False)
     except GelbotsInputError as error:
-        typer.echo(f"error: {error}", err=True)
-        sys.exit(2)
+        _fail(str(error))
+    except parse_errors.NoArgsIsHelpError as error:
+        typer.echo(error.ctx.get_help())
+        sys.exit(0)
+    except parse_errors.UsageError as error:
+        _fail(usage_message(error))
+    except typer.TyperException as error:
+        _fail(error.format_message())
+    except typer.Abort:
+        typer.echo("stopped: interrupted", err=True)
+        sys.exit(130)
+    except OSError as error:
+        _fail(os_message(error))
+    if isinstance(code, int) and code != 0:
+        sys.exit(code)

@@ -82,8 +82,9 @@ def _progress_columns():
 def execute(start, quiet: bool):
     """Run ``start(sinks, stop, on_start)`` with signal handling and an optional progress bar.
 
-    ``on_start`` adds the progress sink to ``sinks`` once the world is built (the bar needs
-    the protocol's total time), before the run reads the list.
+    ``on_start`` adds the progress sink to ``sinks`` and starts the bar once the world is
+    built (the bar needs the protocol's total time), before the run reads the list; input
+    errors before it print nothing but their one line.
 
     Interrupts and numerical failures print one line on stderr and exit non-zero (128 +
     signal number, or 1 for a failure).
@@ -100,10 +101,9 @@ def execute(start, quiet: bool):
         def on_start(plan, built) -> None:
             if progress is not None:
                 sinks.append(ProgressSink(progress, plan.total_time, float(built.state.t)))
+                progress.start()
 
         try:
-            if progress is not None:
-                progress.start()
             return start(sinks, stop, on_start)
         except RunInterrupted as stopped:
             _stop_progress(progress)
@@ -118,7 +118,7 @@ def execute(start, quiet: bool):
 
 
 def _stop_progress(progress) -> None:
-    if progress is not None:
+    if progress is not None and progress.live.is_started:
         progress.stop()
 
 

@@ -446,10 +446,7 @@ def walk(
     if compile_cache:
         _enable_compile_cache()
     if not resume:
-        try:
-            create_run_dir(out, overwrite=overwrite)
-        except OSError as error:
-            raise GelbotsInputError(f"--out = {str(out)!r} cannot be created: {error}") from None
+        create_run_dir(out, overwrite=overwrite)
         designs_meta = {name: d.to_dict() for name, d in designs.items()}
         write_meta(out, {"command": "gelbots walk", "designs": designs_meta, **settings})
 

@@ -47,7 +47,8 @@ def create_run_dir(path: str | os.PathLike[str], overwrite: bool = False) -> Pat
     ------
     GelbotsInputError
         If ``path`` is a file; if the directory is not empty and ``overwrite`` is False; if
-        ``overwrite`` is True but the non-empty directory is not a run directory.
+        ``overwrite`` is True but the non-empty directory is not a run directory; if it
+        cannot be created (a parent is a file, no permission) or is not writable.
     """
     path = Path(path)
     if path.exists() and not path.is_dir():
@@ -64,8 +65,25 @@ def create_run_dir(path: str | os.PathLike[str], overwrite: bool = False) -> Pat
                 "gelbots run directory; refusing to delete its content even with overwrite"
             )
         _empty_directory(path)
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        reason = (error.strerror or str(error)).lower()
+        raise GelbotsInputError(f"run directory {path} cannot be created: {reason}") from None
+    require_writable(path)
     return path
+
+
+def require_writable(directory: str | os.PathLike[str]) -> None:
+    """Check that files can be created in an existing ``directory`` (before any compute).
+
+    Raises
+    ------
+    GelbotsInputError
+        If it is not writable (permissions, a read-only file system).
+    """
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise GelbotsInputError(f"run directory {directory} is not writable")
 
 
 def _empty_directory(path: Path) -> None:
