@@ -112,10 +112,11 @@ def test_the_import_graph_has_no_cycle():
 
 def test_nothing_imports_the_cli():
     graph = _graph()
+    command_line = ("gelbots.cli", "gelbots.__main__")  # __main__: `python -m gelbots`
     offenders = [
         m
         for m, t in graph.items()
-        if not m.startswith("gelbots.cli") and any(x.startswith("gelbots.cli") for x in t)
+        if not m.startswith(command_line) and any(x.startswith("gelbots.cli") for x in t)
     ]
     assert offenders == []
 

@@ -14,10 +14,10 @@ import pytest
 from pydantic import ValidationError
 
 from gelbots import config
-from gelbots.cli import main, reference
+from gelbots.cli import main
 from gelbots.errors import GelbotsInputError
 from gelbots.implicit import ImplicitOptions
-from gelbots.scenarios import registry
+from gelbots.scenarios import reference, registry
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"

@@ -7,6 +7,9 @@ of the package (:class:`gelbots.errors.GelbotsInputError`), a command-line parse
 click (unknown option or command, a value of the wrong type, a missing argument; an unknown
 name gets a "did you mean ...?" suggestion) and an operating-system error (an output place
 that cannot be created or written, a file that cannot be read).
+
+The command modules import JAX and the engine only inside their command bodies, so that
+``gelbots --help`` and ``gelbots CMD --help`` answer at once (tests/test_cli_front.py).
 """
 
 from __future__ import annotations
@@ -35,8 +38,24 @@ app = typer.Typer(
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from gelbots import __version__
+
+        typer.echo(f"gelbots {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(
+        False,
+        "--version",
+        callback=_print_version,
+        is_eager=True,
+        help="Print the gelbots version and exit.",
+    ),
+) -> None:
     """gelbots: gLSM simulations of pNIPAAm gels with loops, and gel bots that walk."""
 
 

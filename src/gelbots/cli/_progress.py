@@ -10,13 +10,8 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from gelbots.engine import StepFailure
 from gelbots.errors import GelbotsInputError
-from gelbots.io import META_FILE
-from gelbots.run.signals import RunInterrupted, interrupt_on_signals
 
 FAILURE_EXIT_CODE = 1
 
@@ -44,6 +39,9 @@ class ProgressSink:
     """
 
     def __init__(self, t_total: float, tau0_seconds: float, rest_speed: float, enabled: bool):
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
         self.tau0_seconds = tau0_seconds
         self.rest_speed = rest_speed
         self.progress = Progress(
@@ -101,6 +99,9 @@ def run_with_progress(
         After one message line: on an interrupt (code 128 + signal: 130, 143) or a numerical
         failure (code 1); a checkpoint has been written in both cases.
     """
+    from gelbots.engine import StepFailure
+    from gelbots.run.signals import RunInterrupted, interrupt_on_signals
+
     with interrupt_on_signals() as stop:
         try:
             with ProgressSink(t_total, tau0_seconds, rest_speed, not quiet) as progress:
@@ -121,6 +122,8 @@ def recorded_parameters(out: Path, scenario: str) -> dict[str, Any]:
     GelbotsInputError
         If ``out`` has no readable meta.json of ``scenario``.
     """
+    from gelbots.io import META_FILE
+
     path = out / META_FILE
     try:
         meta = json.loads(path.read_text())

@@ -1,4 +1,8 @@
-"""Registry of CLI command modules: importing this module imports each of them."""
+"""Registry of CLI command modules: importing this module imports each of them.
+
+A command module imports only the command line's own modules at its top (typer, the standard
+library, numpy); JAX, the engine and the scenarios are imported inside the command bodies, so
+that registering every command (and ``--help``) stays fast."""
 
 # Each import registers its commands on gelbots.cli.app.
 import gelbots.cli.chains  # noqa: F401
@@ -7,6 +11,7 @@ import gelbots.cli.swell_cube  # noqa: F401
 import gelbots.cli.swelling  # noqa: F401
 import gelbots.cli.walk  # noqa: F401
 from gelbots.cli import (
+    examples,  # noqa: F401
     info,  # noqa: F401
     reference,  # noqa: F401
     run,  # noqa: F401

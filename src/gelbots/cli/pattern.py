@@ -28,7 +28,6 @@ from gelbots.cli._progress import (
     scenario_spec,
 )
 from gelbots.errors import GelbotsInputError
-from gelbots.scenarios import pattern
 
 DEFAULT_OUT = Path("gelbots-out/pattern")
 
@@ -92,6 +91,8 @@ def pattern_command(
     quiet: QuietOption = False,
 ) -> None:
     """Patterned gel (report Fig. 1): loop sections swell more than the others on cooling."""
+    from gelbots.scenarios import pattern
+
     spec = scenario_spec(
         pattern,
         out,

@@ -1,14 +1,80 @@
-"""``gelbots sweep``: run a parameter sweep of a scenario on dask.distributed."""
+"""``gelbots sweep``: run a parameter sweep of a scenario on dask.distributed.
+
+Sweeps need the ``cluster`` extra (dask.distributed, pandas, pyarrow); without it the command
+says so in one line. A ``--scheduler`` address is checked (a TCP connection within
+:data:`SCHEDULER_CONNECT_TIMEOUT` seconds) before any work is planned.
+"""
 
 from __future__ import annotations
 
+import socket
 from pathlib import Path
 from typing import Annotated
+from urllib.parse import urlsplit
 
 import typer
 
 from gelbots.cli import app
-from gelbots.sweep import DEFAULT_BATCH_SIZE, RESULTS_CSV, load_sweep, run_sweep
+from gelbots.errors import GelbotsInputError
+
+#: Modules of the ``cluster`` extra that a sweep imports.
+CLUSTER_MODULES = ("distributed", "pandas", "pyarrow")
+CLUSTER_INSTALL = 'pip install "gelbots[cluster]"'
+#: Seconds to wait for a TCP connection to ``--scheduler``.
+SCHEDULER_CONNECT_TIMEOUT = 3.0
+DEFAULT_SCHEDULER_PORT = 8786
+
+
+def require_cluster_extra() -> None:
+    """Import the ``cluster`` extra's modules.
+
+    Raises
+    ------
+    GelbotsInputError
+        Naming the missing module and the install command.
+    """
+    import importlib
+
+    for name in CLUSTER_MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            raise GelbotsInputError(
+                f"gelbots sweep needs the cluster extra ({name} is not installed): "
+                f"{CLUSTER_INSTALL}"
+            ) from None
+
+
+def check_scheduler(address: str) -> None:
+    """Fail fast unless a TCP connection to the dask scheduler at ``address`` opens.
+
+    Parameters
+    ----------
+    address : str
+        ``tcp://host:port``, ``host:port`` or ``host`` (port 8786).
+
+    Raises
+    ------
+    GelbotsInputError
+        If the address cannot be parsed or nothing accepts a connection there within
+        :data:`SCHEDULER_CONNECT_TIMEOUT` seconds.
+    """
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    try:
+        host, port = parts.hostname, parts.port or DEFAULT_SCHEDULER_PORT
+    except ValueError:
+        host = None
+    if parts.scheme != "tcp" or not host:
+        raise GelbotsInputError(f"--scheduler = {address!r} must look like tcp://host:8786")
+    try:
+        socket.create_connection((host, port), timeout=SCHEDULER_CONNECT_TIMEOUT).close()
+    except OSError as error:
+        reason = "timed out" if isinstance(error, TimeoutError) else (error.strerror or error)
+        raise GelbotsInputError(
+            f"--scheduler = {address!r}: no dask scheduler reachable at {host}:{port} "
+            f"({reason}); start one with `dask scheduler` or leave --scheduler out for a "
+            "local cluster"
+        ) from None
 
 
 @app.command()
@@ -19,25 +85,33 @@ def sweep(
         typer.Option("--scheduler", help="Address of a running dask scheduler (tcp://host:8786)."),
     ] = None,
     workers: Annotated[
-        int, typer.Option("--workers", help="Worker processes of the local cluster.")
+        int, typer.Option("--workers", min=1, help="Worker processes of the local cluster.")
     ] = 2,
     out: Annotated[
         Path | None, typer.Option("--out", help="Sweep directory (default gelbots-out/<stem>).")
     ] = None,
     batch_size: Annotated[
-        int,
+        int | None,
         typer.Option(
             "--batch-size",
-            help="Most points per task; points of one task that share a shape run as one "
-            "vmapped batch (docs/batching.md). 1 = every point on its own.",
+            min=1,
+            help="Most points per task (default 16); points of one task that share a shape run "
+            "as one vmapped batch. 1 = every point on its own.",
         ),
-    ] = DEFAULT_BATCH_SIZE,
+    ] = None,
 ) -> None:
     """Run every point of a sweep (one run directory each) and write results.csv,
     results.parquet and sweep.png. Points with a complete summary.json are skipped, so an
-    interrupted sweep continues where it stopped; failed points are recorded, not fatal."""
+    interrupted sweep continues where it stopped; failed points are recorded, not fatal.
+    Needs the cluster extra: pip install "gelbots[cluster]"."""
+    require_cluster_extra()
+    if scheduler is not None:
+        check_scheduler(scheduler)
+
+    from gelbots.sweep import DEFAULT_BATCH_SIZE, RESULTS_CSV, load_sweep, run_sweep
+
     spec = load_sweep(file, out)
-    table = run_sweep(spec, scheduler, workers, batch_size)
+    table = run_sweep(spec, scheduler, workers, batch_size or DEFAULT_BATCH_SIZE)
     counts = table["status"].value_counts().to_dict()
     summary = ", ".join(f"{counts.get(s, 0)} {s}" for s in ("ok", "failed", "skipped"))
     typer.echo(f"{len(table)} points: {summary}; results in {spec.out / RESULTS_CSV}")

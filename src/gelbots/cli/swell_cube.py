@@ -27,7 +27,6 @@ from gelbots.cli._progress import (
     run_scenario,
     scenario_spec,
 )
-from gelbots.scenarios import free_swelling
 
 DEFAULT_OUT = Path("gelbots-out/swell-cube")
 
@@ -72,14 +71,16 @@ def swell_cube(
         float, typer.Option(help="Longest time after the jump, τ0 (stops earlier at rest).")
     ] = 20000.0,
     rest_speed: Annotated[
-        float, typer.Option(help="Rest criterion: max node speed, Δ0/τ0.")
-    ] = free_swelling.FreeSwellingSpec.model_fields["rest_speed"].default,
+        float | None, typer.Option(help="Rest criterion: max node speed, Δ0/τ0 (default 1e-8).")
+    ] = None,
     out: OutOption = DEFAULT_OUT,
     overwrite: OverwriteOption = False,
     resume: ResumeOption = False,
     quiet: QuietOption = False,
 ) -> None:
     """Free gel cube after a temperature jump: final size against the equilibrium root."""
+    from gelbots.scenarios import free_swelling
+
     spec = scenario_spec(
         free_swelling,
         out,
@@ -95,7 +96,7 @@ def swell_cube(
             gamma_over_b=gamma,
             kappa=kappa,
             t_end=t_end,
-            rest_speed=rest_speed,
+            **({} if rest_speed is None else {"rest_speed": rest_speed}),
         ),
     )
     summary = run_scenario(free_swelling, spec, out, spec.t_end, resume, overwrite, quiet)
