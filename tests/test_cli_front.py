@@ -27,9 +27,9 @@ from gelbots.cli import app, commands, main
 names = [c.name or c.callback.__name__.replace("_", "-") for c in app.registered_commands]
 codes = {}
 for argv in [["--help"], *[[name, "--help"] for name in names]]:
-    sys.argv = ["gelbots", *argv]
     try:
-        main()
+        main(argv)
+        codes[" ".join(argv)] = 0
     except SystemExit as stop:
         codes[" ".join(argv)] = stop.code
 print(json.dumps({"codes": codes, "loaded": sorted(m for m in sys.modules
