@@ -101,20 +101,19 @@ def test_exact_models_and_options(tmp_path):
 @pytest.mark.parametrize(
     "args,name",
     [
-        (["--n", "0"], "n"),
-        (["--n", "-3"], "n"),
-        (["--l", "-1"], "l"),
-        (["--gamma", ""], "gamma"),
-        (["--gamma", "0.5,abc"], "gamma"),
-        (["--gamma", "0.5,,1"], "gamma"),
-        (["--gamma", "0,1"], "gamma"),
-        (["--gamma", "-1"], "gamma"),
-        (["--gamma", "nan"], "gamma"),
-        (["--gamma", "1,1"], "gamma"),
-        (["--kappa", "0"], "kappa"),
-        (["--kappa", "-5"], "kappa"),
-        (["--density", "gauss"], "density"),
-        (["--closure", "saddle"], "closure"),
+        (["--n", "0"], "--n"),
+        (["--n", "-3"], "--n"),
+        (["--l", "-1"], "--l"),
+        (["--gamma", ""], "--gamma"),
+        (["--gamma", "0.5,abc"], "--gamma"),
+        (["--gamma", "0.5,,1"], "--gamma"),
+        (["--gamma", "0,1"], "--gamma"),
+        (["--gamma", "-1"], "--gamma"),
+        (["--gamma", "nan"], "--gamma"),
+        (["--gamma", "1,1"], "--gamma"),
+        (["--kappa", "0"], "--kappa"),
+        (["--kappa", "-5"], "--kappa"),
+        # the physics library's own checks name its arguments
         (["--density", "exact", "--n", "4.5"], "n"),
         (["--closure", "exact", "--l", "2"], "l"),
     ],
@@ -124,6 +123,20 @@ def test_bad_arguments_name_the_parameter(tmp_path, args, name):
     assert isinstance(result.exception, GelbotsInputError), result.output
     assert str(result.exception).startswith(f"{name} = ")
     assert not (tmp_path / "o" / "fig3_unfolding.csv").exists()
+
+
+@pytest.mark.parametrize(
+    "args,option",
+    [
+        (["--density", "gauss"], "--density"),
+        (["--closure", "saddle"], "--closure"),
+        (["--points", "1"], "--points"),
+    ],
+)
+def test_bad_choices_and_ranges_are_parse_errors(tmp_path, args, option):
+    result = CliRunner().invoke(app, ["chains", *args, "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2 and option in result.output
+    assert not (tmp_path / "o").exists()
 
 
 def test_parse_gammas():
@@ -142,5 +155,5 @@ def test_console_script_bad_input_exits_2(tmp_path):
     )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: l = ")
+    assert len(lines) == 1 and lines[0].startswith("error: --l = ")
     assert "Traceback" not in proc.stderr + proc.stdout

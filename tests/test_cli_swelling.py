@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from cli_helpers import invoke_cli
 from PIL import Image
+from typer import BadParameter
 
-from gelbots.cli.swelling import CSV_COLUMNS, parse_temperatures
-from gelbots.errors import GelbotsInputError
+from gelbots.cli._types import temperatures
+from gelbots.cli.swelling import CSV_COLUMNS
 
 
 def run(monkeypatch, capsys, *args):
@@ -68,9 +69,9 @@ def test_bad_arguments_exit_2_with_one_line(monkeypatch, capsys, tmp_path, args,
 
 
 def test_parse_temperatures():
-    np.testing.assert_allclose(parse_temperatures("--T", "5:40:0.25")[[0, -1]], [5.0, 40.0])
-    assert parse_temperatures("--T", "5:40:0.25").size == 141
-    np.testing.assert_allclose(parse_temperatures("--T", "15, 30"), [15.0, 30.0])
+    np.testing.assert_allclose(temperatures("5:40:0.25")[[0, -1]], [5.0, 40.0])
+    assert temperatures("5:40:0.25").size == 141
+    np.testing.assert_allclose(temperatures("15, 30"), [15.0, 30.0])
     for bad in ("40:5:1", "5:40:0", "5:40", "1:2:3:4", "nan", "5:inf:1"):
-        with pytest.raises(GelbotsInputError, match="--T"):
-            parse_temperatures("--T", bad)
+        with pytest.raises(BadParameter, match=repr(bad).replace(":", ".")):
+            temperatures(bad)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from cli_helpers import interrupt_after_checkpoint, invoke_cli, run_gelbots, start_gelbots
 from PIL import Image
+from typer import BadParameter
 
-from gelbots.cli.walk import parse_blocks, parse_size
-from gelbots.errors import GelbotsInputError
+from gelbots.cli._types import blocks, gap_or_rule, size3
 from gelbots.io import latest_checkpoint, load_checkpoint, read_times
 from gelbots.run.directory import CHECKPOINT_DIR
 
@@ -121,10 +121,13 @@ def test_bad_arguments_exit_2_with_one_line(monkeypatch, capsys, tmp_path, args,
 
 
 def test_parsers():
-    assert parse_size("--end-size", "4x4x8") == (4, 4, 8)
-    assert parse_blocks("--loop-blocks", "l, m,R") == ("L", "M", "R")
-    with pytest.raises(GelbotsInputError, match="twice"):
-        parse_blocks("--loop-blocks", "M,M")
+    assert size3("4x4x8") == (4, 4, 8)
+    assert blocks("l, m,R") == ("L", "M", "R")
+    assert gap_or_rule("rule") is None and gap_or_rule("2.5") == 2.5
+    with pytest.raises(BadParameter, match="twice"):
+        blocks("M,M")
+    with pytest.raises(BadParameter, match="'rule' or a number > 0"):
+        gap_or_rule("-1")
 
 
 # ---------------------------------------------------------------------------------------------

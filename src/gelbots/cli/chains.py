@@ -10,6 +10,7 @@ import numpy as np
 import typer
 
 from gelbots.cli import app
+from gelbots.cli._types import ClosureModel, DensityModel
 from gelbots.errors import GelbotsInputError
 
 DEFAULT_OUT = Path("gelbots-out") / "chains"
@@ -22,38 +23,32 @@ def parse_gammas(text: str) -> list[float]:
     rule = "must be a comma-separated list of distinct numbers > 0, e.g. 0.25,0.5,1,2"
     items = [item.strip() for item in text.split(",")]
     if not text.strip() or any(not item for item in items):
-        raise GelbotsInputError(f"gamma = {text!r} {rule}")
+        raise GelbotsInputError(f"--gamma = {text!r} {rule}")
     values = []
     for item in items:
         try:
             value = float(item)
         except ValueError:
-            raise GelbotsInputError(f"gamma = {text!r}: {item!r} is not a number; {rule}") from None
+            raise GelbotsInputError(
+                f"--gamma = {text!r}: {item!r} is not a number; {rule}"
+            ) from None
         if not math.isfinite(value) or value <= 0.0:
-            raise GelbotsInputError(f"gamma = {text!r}: {item!r} {rule}")
+            raise GelbotsInputError(f"--gamma = {text!r}: {item!r} {rule}")
         values.append(value)
     if len(set(values)) != len(values):
-        raise GelbotsInputError(f"gamma = {text!r} has repeated values; {rule}")
+        raise GelbotsInputError(f"--gamma = {text!r} has repeated values; {rule}")
     return values
 
 
-def _validate(n: float, l: float, kappa: float, density: str, closure: str, points: int) -> None:
-    from gelbots.physics.chains import CLOSURE_MODELS, DENSITY_MODELS
-
+def _validate(n: float, l: float, kappa: float) -> None:
     if not (math.isfinite(n) and n > 1.0):
         raise GelbotsInputError(
-            f"n = {n!r} must be a finite number > 1 (the curve spans 1 <= lambda_bar < sqrt(n))"
+            f"--n = {n!r} must be a finite number > 1 (the curve spans 1 <= lambda_bar < sqrt(n))"
         )
     if not (math.isfinite(l) and l >= 0.0):
-        raise GelbotsInputError(f"l = {l!r} must be a finite number >= 0")
+        raise GelbotsInputError(f"--l = {l!r} must be a finite number >= 0")
     if not (math.isfinite(kappa) and kappa > 0.0):
-        raise GelbotsInputError(f"kappa = {kappa!r} must be a finite number > 0")
-    if density not in DENSITY_MODELS:
-        raise GelbotsInputError(f"density = {density!r} is not one of {', '.join(DENSITY_MODELS)}")
-    if closure not in CLOSURE_MODELS:
-        raise GelbotsInputError(f"closure = {closure!r} is not one of {', '.join(CLOSURE_MODELS)}")
-    if points < 2:
-        raise GelbotsInputError(f"points = {points!r} must be >= 2")
+        raise GelbotsInputError(f"--kappa = {kappa!r} must be a finite number > 0")
 
 
 def half_unfolding_stretch(lam_bar, p_u, p_of_lambda) -> float | None:
@@ -82,22 +77,25 @@ def chains(
     ] = 4.0,
     l: Annotated[float, typer.Option("--l", help="Kuhn segments hidden in the loop, >= 0.")] = 4.0,
     gamma: Annotated[
-        str, typer.Option("--gamma", help="Comma-separated Bell sensitivities gamma0/b, each > 0.")
+        str,
+        typer.Option(
+            "--gamma", metavar="G1,G2,...", help="Distinct Bell sensitivities gamma0/b, each > 0."
+        ),
     ] = "0.25,0.5,1,2",
     kappa: Annotated[
         float, typer.Option("--kappa", help="k_f0 / (k_r0 b^3), > 0 (report eq. 6).")
     ] = 1e4,
     density: Annotated[
-        str,
+        DensityModel,
         typer.Option(
             "--density", help="End-to-end density: saddle (report eq. 5) or exact (FJC sum)."
         ),
     ] = "saddle",
     closure: Annotated[
-        str, typer.Option("--closure", help="Loop-closure density P_l(0): gaussian or exact.")
+        ClosureModel, typer.Option("--closure", help="Loop-closure density P_l(0).")
     ] = "gaussian",
     points: Annotated[
-        int, typer.Option("--points", help="Number of lambda_bar values, >= 2.")
+        int, typer.Option("--points", min=2, help="Number of lambda_bar values.")
     ] = 400,
     out: Annotated[
         Path, typer.Option("--out", help="Output directory (created if missing).")
@@ -114,9 +112,10 @@ def chains(
     Prints a table of the lambda_bar at which p_U = 1/2 for each gamma0/b. The exact models need integer n >= 3 (and l >= 3 for the exact closure).
     """
     gammas = parse_gammas(gamma)
-    _validate(n, l, kappa, density, closure, points)
+    _validate(n, l, kappa)
+    density, closure = DensityModel(density).value, ClosureModel(closure).value
     if out.exists() and not out.is_dir():
-        raise GelbotsInputError(f"out = '{out}' exists and is not a directory")
+        raise GelbotsInputError(f"--out = '{out}' exists and is not a directory")
 
     from gelbots.io.atomic import atomic_write_text
     from gelbots.physics.chains import unfolded_fraction_steady

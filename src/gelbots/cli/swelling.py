@@ -31,59 +31,13 @@ import numpy as np
 import typer
 
 from gelbots.cli import app
+from gelbots.cli._types import Numbers, StrandModel, Temperatures, number_list, temperatures
 from gelbots.errors import GelbotsInputError, require
-from gelbots.physics.material import STRAND_MODELS, GelMaterial
+from gelbots.physics.material import GelMaterial
 
-MAX_TEMPERATURES = 20001
 CSV_COLUMNS = ("l", "T_C", "lam", "stable", "branch_id")
 REPORT_TEMPERATURES = (15.0, 30.0)
 DEFAULT_OUT = Path("gelbots-out/swelling")
-
-
-def parse_number(option: str, text: str) -> float:
-    """A finite float from ``text``; GelbotsInputError naming ``option`` otherwise."""
-    try:
-        value = float(str(text).strip())
-    except ValueError:
-        raise GelbotsInputError(f"{option} = {text!r} is not a number") from None
-    if math.isnan(value):
-        raise GelbotsInputError(f"{option} = {text!r} is not a number")
-    return value
-
-
-def parse_number_list(option: str, text: str) -> list[float]:
-    """Comma-separated numbers, e.g. ``0,2,4,8,16``."""
-    items = [item for item in str(text).split(",") if item.strip()]
-    if not items:
-        raise GelbotsInputError(f"{option} = {text!r} is empty: give comma-separated numbers")
-    return [parse_number(option, item) for item in items]
-
-
-def parse_temperatures(option: str, text: str) -> np.ndarray:
-    """``start:stop:step`` (stop included) or a comma-separated list of temperatures in °C."""
-    text = str(text).strip()
-    if ":" in text:
-        parts = text.split(":")
-        if len(parts) != 3:
-            raise GelbotsInputError(f"{option} = {text!r} must be start:stop:step (°C)")
-        start, stop, step = (parse_number(option, p) for p in parts)
-        if not all(math.isfinite(v) for v in (start, stop, step)):
-            raise GelbotsInputError(f"{option} = {text!r} must use finite numbers")
-        if step <= 0:
-            raise GelbotsInputError(f"{option} = {text!r}: step must be > 0")
-        if stop < start:
-            raise GelbotsInputError(f"{option} = {text!r} is an empty range (stop < start)")
-        count = math.floor((stop - start) / step + 1e-9) + 1
-        if count > MAX_TEMPERATURES:
-            raise GelbotsInputError(
-                f"{option} = {text!r} has {count} points (at most {MAX_TEMPERATURES})"
-            )
-        temps = start + step * np.arange(count)
-    else:
-        temps = np.array(parse_number_list(option, text))
-    if not np.all(np.isfinite(temps)) or np.any(temps <= -273.15):
-        raise GelbotsInputError(f"{option} = {text!r} must be finite temperatures above -273.15 °C")
-    return temps
 
 
 def _materials(n, loops, phi0, c0, gamma, kappa, strand_model) -> list[tuple[float, GelMaterial]]:
@@ -92,12 +46,6 @@ def _materials(n, loops, phi0, c0, gamma, kappa, strand_model) -> list[tuple[flo
     require(n > 0, "--n", n, "must be > 0 (inf for neo-Hookean strands without loops)")
     require(0 < gamma < math.inf, "--gamma", gamma, "must be > 0")
     require(0 < kappa < math.inf, "--kappa", kappa, "must be > 0")
-    require(
-        strand_model in STRAND_MODELS,
-        "--strand-model",
-        strand_model,
-        f"is not one of {', '.join(STRAND_MODELS)}",
-    )
     for l in loops:
         require(0 <= l < math.inf, "--l", l, "must be >= 0 (Kuhn segments in the loop)")
         require(l == 0 or math.isfinite(n), "--n", n, "must be finite when --l has loops")
@@ -164,30 +112,39 @@ def _jump_text(jumps) -> str:
 
 @app.command()
 def swelling(
-    n: str = typer.Option(
-        "4", "--n", help="Kuhn segments of the load-bearing (folded) strand; inf = neo-Hookean."
-    ),
-    l: str = typer.Option(
-        "0,2,4,8,16", "--l", help="Loop lengths (Kuhn segments), comma-separated."
-    ),
-    phi0: str = typer.Option(
-        "0.3", "--phi0", help="Polymer fraction in the as-prepared state, in (0, 1)."
-    ),
-    c0: str = typer.Option("5e-4", "--c0", help="Strand density c0 v0 (dimensionless), > 0."),
-    gamma: str = typer.Option(
-        "1", "--gamma", help="Bell sensitivity gamma0/b of the loop bond, > 0."
-    ),
-    kappa: str = typer.Option("1e4", "--kappa", help="Closure/rupture ratio k_f0/(k_r0 b^3), > 0."),
-    strand_model: str = typer.Option(
-        "shared-end-to-end",
-        "--strand-model",
-        help="Unfolded-strand model: shared-end-to-end or report-literal.",
-    ),
-    temperatures: str = typer.Option(
-        "5:40:0.25",
-        "--T",
-        help="Temperatures in °C: start:stop:step (stop included) or a comma list.",
-    ),
+    n: Annotated[
+        float,
+        typer.Option(help="Kuhn segments of the load-bearing (folded) strand; inf = neo-Hookean."),
+    ] = 4.0,
+    l: Annotated[
+        Numbers,
+        typer.Option(
+            parser=number_list, metavar="L1,L2,...", help="Loop lengths (Kuhn segments), >= 0."
+        ),
+    ] = "0,2,4,8,16",
+    phi0: Annotated[
+        float, typer.Option(help="Polymer fraction in the as-prepared state, in (0, 1).")
+    ] = 0.3,
+    c0: Annotated[float, typer.Option(help="Strand density c0 v0 (dimensionless), > 0.")] = 5e-4,
+    gamma: Annotated[
+        float, typer.Option(help="Bell sensitivity gamma0/b of the loop bond, > 0.")
+    ] = 1.0,
+    kappa: Annotated[float, typer.Option(help="Closure/rupture ratio k_f0/(k_r0 b^3), > 0.")] = 1e4,
+    strand_model: Annotated[
+        StrandModel,
+        typer.Option(
+            help="Unfolded-strand model (the report's literal one or the shared end-to-end)."
+        ),
+    ] = "shared-end-to-end",
+    temperature_grid: Annotated[
+        Temperatures,
+        typer.Option(
+            "--T",
+            parser=temperatures,
+            metavar="START:STOP:STEP|T1,T2,...",
+            help="Temperatures in °C: start:stop:step (stop included) or a comma list.",
+        ),
+    ] = "5:40:0.25",
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = DEFAULT_OUT,
 ) -> None:
     """Equilibrium swelling curves lam(T) with loops, all branches and the hysteresis (report Fig. 4).
@@ -204,16 +161,8 @@ def swelling(
     from gelbots.plotting.fig4 import write_swelling_figure
 
     started = time.perf_counter()
-    curves_in = _materials(
-        parse_number("--n", n),
-        parse_number_list("--l", l),
-        parse_number("--phi0", phi0),
-        parse_number("--c0", c0),
-        parse_number("--gamma", gamma),
-        parse_number("--kappa", kappa),
-        strand_model,
-    )
-    temps = parse_temperatures("--T", temperatures)
+    curves_in = _materials(n, l, phi0, c0, gamma, kappa, StrandModel(strand_model).value)
+    temps = temperature_grid
     extra = [t for t in REPORT_TEMPERATURES if temps.min() <= t <= temps.max()]
     temps = np.unique(np.concatenate([temps, extra]))
     curves = [(loop, swelling_branches(material, temps)) for loop, material in curves_in]

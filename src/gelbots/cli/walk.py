@@ -37,67 +37,23 @@ import numpy as np
 import typer
 
 from gelbots.cli import app
-from gelbots.cli.swelling import parse_number
+from gelbots.cli._types import (
+    Animation,
+    FrictionLaw,
+    Size3,
+    WalkRuns,
+    blocks,
+    gap_or_rule,
+    positive,
+    size3,
+)
 from gelbots.errors import GelbotsInputError
 
 DEFAULT_OUT = Path("gelbots-out/walk")
 RUN_LABELS = {"noloops": "no loops", "loops": "loops"}
 RUN_CHOICES = {"both": ("noloops", "loops"), "noloops": ("noloops",), "loops": ("loops",)}
-ANIMATIONS = ("gif", "mp4")
 OBSERVE_EVERY = 250.0  # τ0 between frames inside a step (frames also at every step end)
 ANIMATION_FRAMES = 120
-
-
-# ---------------------------------------------------------------------------------------------
-# Argument parsing
-
-
-def parse_size(option: str, text: str) -> tuple[int, int, int]:
-    """``4x4x8`` -> (4, 4, 8); GelbotsInputError naming ``option`` otherwise."""
-    parts = str(text).lower().replace("×", "x").split("x")
-    try:
-        size = tuple(int(p) for p in parts)
-    except ValueError:
-        raise GelbotsInputError(
-            f"{option} = {text!r} must look like 4x4x8 (elements x, y, z)"
-        ) from None
-    if len(size) != 3 or min(size) < 1:
-        raise GelbotsInputError(f"{option} = {text!r} must be 3 positive integers like 4x4x8")
-    return size
-
-
-def parse_blocks(option: str, text: str) -> tuple[str, ...]:
-    """``L,M,R`` -> ("L", "M", "R")."""
-    blocks = tuple(b.strip().upper() for b in str(text).split(",") if b.strip())
-    bad = [b for b in blocks if b not in ("L", "M", "R")]
-    if not blocks or bad:
-        raise GelbotsInputError(f"{option} = {text!r} must name blocks among L, M, R (e.g. M)")
-    if len(set(blocks)) != len(blocks):
-        raise GelbotsInputError(f"{option} = {text!r} names a block twice")
-    return blocks
-
-
-def parse_count(option: str, text: str, minimum: int) -> int:
-    """An integer >= ``minimum``."""
-    value = parse_number(option, text)
-    if not (math.isfinite(value) and value == int(value) and value >= minimum):
-        raise GelbotsInputError(f"{option} = {text!r} must be an integer >= {minimum}")
-    return int(value)
-
-
-def parse_positive(option: str, text: str, allow_zero: bool = False) -> float:
-    """A finite number > 0 (or >= 0)."""
-    value = parse_number(option, text)
-    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        raise GelbotsInputError(f"{option} = {text!r} must be {'>= 0' if allow_zero else '> 0'}")
-    return value
-
-
-def _choice(option: str, value: str, allowed) -> str:
-    if value not in allowed:
-        raise GelbotsInputError(f"{option} = {value!r} is not one of {', '.join(allowed)}")
-    return value
 
 
 def _designs(options: dict) -> dict:
@@ -336,41 +292,63 @@ def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, st
 
 @app.command()
 def walk(
-    cycles: str = typer.Option("4", "--cycles", help="Gait cycles (report steps 2-6), >= 1."),
-    loop_length: str = typer.Option(
-        "4", "--loop-length", help="Kuhn segments l of a loop in the loop blocks (loops run)."
-    ),
-    loop_blocks: str = typer.Option(
-        "M", "--loop-blocks", help="Blocks with loops in the loops run, e.g. M or L,M,R."
-    ),
-    cold: str = typer.Option("15", "--cold", help="Swelling temperature T_cold, °C."),
-    hot: str = typer.Option("30", "--hot", help="Collapse temperature T_hot, °C."),
-    friction: str = typer.Option(
-        "1e5", "--friction", help="Plate friction: ξ_f (τ0/Δ0) for drag, μ for coulomb."
-    ),
-    friction_law: str = typer.Option("drag", "--friction-law", help="drag or coulomb."),
-    plate_gap: str = typer.Option(
-        "rule", "--plate-gap", help="Plate gap H in Δ0, or 'rule' (docs/model.md §8.1)."
-    ),
-    gap_fraction: str = typer.Option(
-        "0.5", "--gap-fraction", help="f of the gap rule H = h [λ_hot + f (λ_cold - λ_hot)]."
-    ),
-    end_size: str = typer.Option("4x4x8", "--end-size", help="L and R blocks, elements x×y×z."),
-    middle_size: str = typer.Option("12x4x4", "--middle-size", help="M block, elements x×y×z."),
-    speed_tol: str = typer.Option(
-        "3e-5", "--speed-tol", help="Rest criterion of every step, max node speed in Δ0/τ0."
-    ),
-    step_cap: str = typer.Option("20000", "--step-cap", help="Longest step, τ0."),
-    reverse: bool = typer.Option(False, "--reverse", help="Mirrored gait: walk towards -x."),
-    plates: bool = typer.Option(True, "--plates/--no-plates", help="Remove both plates."),
-    top_plate: bool = typer.Option(
-        True, "--top-plate/--no-top-plate", help="Keep or remove the top plate."
-    ),
-    runs: str = typer.Option("both", "--runs", help="both, loops or noloops."),
-    checkpoint_every: str = typer.Option(
-        "10000", "--checkpoint-every", help="Simulated time between checkpoints, τ0."
-    ),
-    animation: str = typer.Option("gif", "--animation", help="gif or mp4."),
+    cycles: Annotated[int, typer.Option(min=1, help="Gait cycles (report steps 2-6).")] = 4,
+    loop_length: Annotated[
+        float,
+        typer.Option(min=0, help="Kuhn segments l of a loop in the loop blocks (loops run)."),
+    ] = 4.0,
+    loop_blocks: Annotated[
+        tuple,
+        typer.Option(
+            parser=blocks,
+            metavar="BLOCKS",
+            help="Blocks with loops in the loops run: M, L,M,R, ...",
+        ),
+    ] = "M",
+    cold: Annotated[float, typer.Option(help="Swelling temperature T_cold, °C.")] = 15.0,
+    hot: Annotated[float, typer.Option(help="Collapse temperature T_hot, °C.")] = 30.0,
+    friction: Annotated[
+        float, typer.Option(min=0, help="Plate friction: ξ_f (τ0/Δ0) for drag, μ for coulomb.")
+    ] = 1e5,
+    friction_law: Annotated[FrictionLaw, typer.Option(help="Plate friction law.")] = "drag",
+    plate_gap: Annotated[
+        float | None,
+        typer.Option(
+            parser=gap_or_rule,
+            metavar="GAP|rule",
+            help="Plate gap H in Δ0, or 'rule': H = h [λ_hot + f (λ_cold - λ_hot)] with the "
+            "bot's thickness h and f = --gap-fraction.",
+        ),
+    ] = "rule",
+    gap_fraction: Annotated[float, typer.Option(help="f of the gap rule.")] = 0.5,
+    end_size: Annotated[
+        Size3, typer.Option(parser=size3, metavar="NXxNYxNZ", help="L and R blocks, elements.")
+    ] = "4x4x8",
+    middle_size: Annotated[
+        Size3, typer.Option(parser=size3, metavar="NXxNYxNZ", help="M block, elements.")
+    ] = "12x4x4",
+    speed_tol: Annotated[
+        float,
+        typer.Option(
+            parser=positive,
+            metavar="FLOAT>0",
+            help="Rest criterion of every step, max node speed in Δ0/τ0.",
+        ),
+    ] = "3e-5",
+    step_cap: Annotated[
+        float, typer.Option(parser=positive, metavar="FLOAT>0", help="Longest step, τ0.")
+    ] = "20000",
+    reverse: Annotated[bool, typer.Option(help="Mirrored gait: walk towards -x.")] = False,
+    plates: Annotated[bool, typer.Option(help="Keep or remove both plates.")] = True,
+    top_plate: Annotated[bool, typer.Option(help="Keep or remove the top plate.")] = True,
+    runs: Annotated[WalkRuns, typer.Option(help="Which runs: both, loops or noloops.")] = "both",
+    checkpoint_every: Annotated[
+        float,
+        typer.Option(
+            parser=positive, metavar="FLOAT>0", help="Simulated time between checkpoints, τ0."
+        ),
+    ] = "10000",
+    animation: Annotated[Animation, typer.Option(help="Animation file format.")] = "gif",
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = DEFAULT_OUT,
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a previous walk there."),
     resume: bool = typer.Option(
@@ -403,34 +381,32 @@ def walk(
     from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
     started = time.perf_counter()
-    animation = _choice("--animation", animation, ANIMATIONS)
     if resume:
         if overwrite:
             raise GelbotsInputError("--resume and --overwrite exclude each other")
         designs, settings = recorded_walk(out)
     else:
-        gap_text = str(plate_gap).strip().lower()
         options = {
-            "runs": _choice("--runs", runs, tuple(RUN_CHOICES)),
-            "end_size": parse_size("--end-size", end_size),
-            "middle_size": parse_size("--middle-size", middle_size),
-            "loop_length": parse_positive("--loop-length", loop_length, allow_zero=True),
-            "loop_blocks": parse_blocks("--loop-blocks", loop_blocks),
-            "cold": parse_number("--cold", cold),
-            "hot": parse_number("--hot", hot),
-            "plate_gap": None if gap_text == "rule" else parse_positive("--plate-gap", plate_gap),
-            "gap_fraction": parse_number("--gap-fraction", gap_fraction),
-            "friction": parse_positive("--friction", friction, allow_zero=True),
-            "friction_law": _choice("--friction-law", friction_law, ("drag", "coulomb")),
+            "runs": WalkRuns(runs).value,
+            "end_size": tuple(end_size),
+            "middle_size": tuple(middle_size),
+            "loop_length": loop_length,
+            "loop_blocks": loop_blocks,
+            "cold": cold,
+            "hot": hot,
+            "plate_gap": plate_gap,
+            "gap_fraction": gap_fraction,
+            "friction": friction,
+            "friction_law": FrictionLaw(friction_law).value,
             "plates": plates,
             "top_plate": top_plate,
         }
         settings = {
-            "cycles": parse_count("--cycles", cycles, 1),
-            "speed_tol": parse_positive("--speed-tol", speed_tol),
-            "step_cap": parse_positive("--step-cap", step_cap),
+            "cycles": cycles,
+            "speed_tol": speed_tol,
+            "step_cap": step_cap,
             "reverse": reverse,
-            "checkpoint_every": parse_positive("--checkpoint-every", checkpoint_every),
+            "checkpoint_every": checkpoint_every,
         }
         designs = _designs(options)
     protocols = {
@@ -490,7 +466,7 @@ def walk(
         if base and math.isfinite(base):
             summary["ratio_loops_to_noloops"] = summary_runs["loops"]["stride_mean"] / base
     write_json(out / "summary.json", summary)
-    written = _write_figures(out, results, animation)
+    written = _write_figures(out, results, Animation(animation).value)
     wall_total = time.perf_counter() - started
     _print_table(console, summary, wall_total)
     for path in [out / "summary.json", *written]:
