@@ -10,7 +10,14 @@ import pytest
 from test_config import CUBE, cli, write
 
 from gelbots.errors import GelbotsInputError
-from gelbots.sweep import finished_row, load_sweep, plan_batches, run_point
+from gelbots.sweep import (
+    content_key,
+    finished_row,
+    load_sweep,
+    plan_batches,
+    run_point,
+    stale_points,
+)
 
 SWEEP = """
 base = "cube.toml"
@@ -125,3 +132,45 @@ def test_plan_batches_caps_the_size_and_fills_every_worker():
     assert plan_batches(points[:3], 16, 8) == [[0], [1], [2]]
     assert sum(plan_batches(points, 3, 2), []) == points
     assert plan_batches([], 16, 2) == []
+
+
+@pytest.mark.slow  # two sweeps on a LocalCluster
+def test_changed_points_and_a_changed_base_run_again(tmp_path, capsys):
+    cube = write(tmp_path, CUBE, "cube.toml")
+    text = SWEEP.split("# forward")[0]
+    path = write(tmp_path, text, "sweep.toml")
+    out = tmp_path / "sweep"
+    first = load_sweep(path, out)
+    old = [run_point(first.base, first.source, p, first.metric) for p in first.points]
+    assert [row["status"] for row in old] == ["ok", "ok"]
+
+    # phi0 = 0.15 -> 0.12: point 1 is another scenario now, point 0 is the same
+    write(tmp_path, text.replace("0.15", "0.12"), "sweep.toml")
+    edited = load_sweep(path, out)
+    assert edited.points[0].key == first.points[0].key != edited.points[1].key
+    assert [p.index for p in stale_points(edited)] == [1]
+    assert finished_row(edited.points[0], edited.metric)["value"] == old[0]["value"]
+    assert finished_row(edited.points[1], edited.metric) is None
+    code, stdout, stderr = cli(["sweep", str(path), "--workers", "1", "--out", str(out)], capsys)
+    assert code == 0, stderr
+    assert "1 point(s) changed since the last sweep run again: 1" in stdout
+    assert "2 points: 1 ok, 0 failed, 1 skipped" in stdout
+    table = pd.read_csv(out / "results.csv")
+    assert list(table["status"]) == ["skipped", "ok"]
+    assert table["value"][0] == old[0]["value"]
+    assert 1.0 < table["value"][1] < old[1]["value"]  # less polymer swells less at 15 °C
+
+    # a changed base scenario: reported, and both points run again
+    cube.write_text(CUBE.replace("phi0 = 0.1", "phi0 = 0.1\nc0 = 2e-3"), encoding="utf-8")
+    code, stdout, stderr = cli(["sweep", str(path), "--workers", "1", "--out", str(out)], capsys)
+    assert code == 0, stderr
+    assert "the base scenario changed since the last sweep" in stdout
+    assert "2 point(s) changed since the last sweep run again: 0, 1" in stdout
+    assert "2 points: 2 ok, 0 failed, 0 skipped" in stdout
+    assert pd.read_csv(out / "results.csv")["value"][0] != old[0]["value"]
+
+
+def test_content_key_ignores_table_order_and_sees_the_version():
+    assert content_key({"a": 1, "b": [1, 2]}) == content_key({"b": [1, 2], "a": 1})
+    assert content_key({"a": 1}) != content_key({"a": 1.5})
+    assert content_key({"a": 1}, "0.1.0") != content_key({"a": 1}, "0.2.0")

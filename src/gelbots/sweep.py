@@ -25,16 +25,24 @@ per worker): one task (:func:`run_points`) advances the runs of a batch together
 on its own. Every point gives a row: its parameters, ``metric``, ``status`` ("ok", "failed" or
 "skipped"), ``error``, ``wall_time`` (s, from the start of its task to its end) and
 ``run_dir``; the values equal those of separate runs (to round-off, docs/batching.md). A
-failing point is recorded with its error and stops neither its batch nor the sweep. A point
-whose run directory already holds a complete ``summary.json`` is not run again (the sweep is
-resumable). Results, written atomically: ``results.csv``, ``results.parquet`` and
-``sweep.png`` (the metric against every axis).
+failing point is recorded with its error and stops neither its batch nor the sweep.
+
+A point is identified by its content, not by its index or name: its key
+(:func:`scenario_key`) is a SHA-256 hash of its resolved, validated scenario and of the
+package version. A point whose run directory holds a complete ``summary.json`` of a run with
+the same key is not run again ("skipped": the sweep is resumable); a point whose values, set
+overrides or base scenario changed since (or that ran under another version) runs again into
+its directory (:func:`stale_points` names them). ``sweep.json`` records the key of the base
+scenario, so a changed base is reported. Results, written atomically: ``results.csv``,
+``results.parquet`` and ``sweep.png`` (the metric against every axis).
 """
 
 from __future__ import annotations
 
 import copy
+import hashlib
 import itertools
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -43,8 +51,10 @@ from typing import Any
 
 from pydantic import Field, ValidationError, model_validator
 
+import gelbots
 from gelbots import config
 from gelbots.errors import GelbotsInputError
+from gelbots.io import META_FILE, require_writable, write_json
 from gelbots.io.atomic import atomic_path
 from gelbots.scenarios import registry
 
@@ -53,6 +63,7 @@ DEFAULT_BATCH_SIZE = 16
 RESULTS_CSV = "results.csv"
 RESULTS_PARQUET = "results.parquet"
 PLOT_FILE = "sweep.png"
+SWEEP_FILE = "sweep.json"
 
 
 class SweepConfig(config.StrictModel):
@@ -88,17 +99,20 @@ class SweepConfig(config.StrictModel):
 
 @dataclass(frozen=True)
 class Point:
-    """One sweep point: index, parameter values, overrides and run directory."""
+    """One sweep point: index, parameter values, overrides, run directory and content key
+    (:func:`scenario_key` of its resolved scenario)."""
 
     index: int
     values: dict[str, Any]
     overrides: tuple[str, ...]
     run_dir: Path
+    key: str
 
 
 @dataclass(frozen=True)
 class Sweep:
-    """A loaded sweep: the base scenario data, metric, points and output directory."""
+    """A loaded sweep: the base scenario data and its key (:func:`content_key`), metric,
+    points and output directory."""
 
     source: str
     base: dict[str, Any]
@@ -106,6 +120,30 @@ class Sweep:
     axes: tuple[str, ...]
     points: tuple[Point, ...]
     out: Path
+    base_key: str
+
+
+def content_key(data: Any, version: str = gelbots.__version__) -> str:
+    """SHA-256 (hex) of JSON data and a package version: the same data gives the same key
+    whatever the order of its tables, any change of a value another one."""
+    text = json.dumps({"data": data, "gelbots_version": version}, sort_keys=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def scenario_key(cfg: registry.ScenarioConfig) -> str:
+    """The content key of a resolved scenario: :func:`content_key` of the configuration a run
+    records in its ``meta.json`` (:func:`gelbots.scenarios.registry.config_dict`)."""
+    return content_key(json.loads(json.dumps(registry.config_dict(cfg))))
+
+
+def recorded_key(run_dir: Path) -> str | None:
+    """The content key of the run recorded in ``<run_dir>/meta.json`` (its configuration and
+    the package version it ran under), or None without a readable one."""
+    try:
+        meta = json.loads((run_dir / META_FILE).read_text(encoding="utf-8"))
+        return content_key(meta["parameters"], meta["gelbots_version"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def _override(key: str, value: Any) -> str:
@@ -162,8 +200,9 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
             raise GelbotsInputError(f"{path}: point {k} {values}: {error}") from None
         if metric is None:
             metric = registry.plugin(cfg.scenario.kind).headline
-        points.append(Point(k, values, overrides, out / f"point_{k:03d}"))
-    return Sweep(str(path), base, metric, tuple(spec.axes()), tuple(points), out)
+        points.append(Point(k, values, overrides, out / f"point_{k:03d}", scenario_key(cfg)))
+    axes = tuple(spec.axes())
+    return Sweep(str(path), base, metric, axes, tuple(points), out, content_key(base))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -236,15 +275,52 @@ def run_point(base: dict, source: str, point: Point, metric: str) -> dict:
 
 
 def finished_row(point: Point, metric: str) -> dict | None:
-    """The row of a point whose run directory holds a complete summary.json, else None."""
-    import json
-
+    """The row of a point whose run directory holds a complete run of the point's scenario
+    (same content key), else None."""
     from gelbots.scenario_run import SUMMARY_FILE, is_complete
 
-    if not is_complete(point.run_dir):
+    if not is_complete(point.run_dir) or recorded_key(point.run_dir) != point.key:
         return None
     summary = json.loads((point.run_dir / SUMMARY_FILE).read_text(encoding="utf-8"))
     return _row(point, metric, "skipped", summary.get(metric, math.nan), "", 0.0)
+
+
+def stale_points(sweep: Sweep) -> list[Point]:
+    """The points whose run directory holds a complete run of another scenario (their
+    values, overrides or base changed, or another package version ran them): they run again."""
+    from gelbots.scenario_run import is_complete
+
+    return [p for p in sweep.points if is_complete(p.run_dir) and recorded_key(p.run_dir) != p.key]
+
+
+def base_changed(sweep: Sweep) -> bool:
+    """Whether ``<out>/sweep.json`` records another base scenario (or package version) than
+    ``sweep``'s; False for a new sweep directory."""
+    try:
+        recorded = json.loads((sweep.out / SWEEP_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return not isinstance(recorded, dict) or recorded.get("base_key") != sweep.base_key
+
+
+def _prepare_out(sweep: Sweep) -> None:
+    """Create the sweep directory (writable, before anything runs) and record the base key."""
+    try:
+        sweep.out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        reason = (error.strerror or str(error)).lower()
+        raise GelbotsInputError(
+            f"sweep directory {sweep.out} cannot be created: {reason}"
+        ) from None
+    require_writable(sweep.out)
+    write_json(
+        sweep.out / SWEEP_FILE,
+        {
+            "source": sweep.source,
+            "base_key": sweep.base_key,
+            "gelbots_version": gelbots.__version__,
+        },
+    )
 
 
 def _client(scheduler: str | None, workers: int):
@@ -287,7 +363,8 @@ def run_sweep(
     workers: int = 2,
     batch_size: int = DEFAULT_BATCH_SIZE,
 ):
-    """Run every unfinished point on dask and write the result files.
+    """Run every point without a complete run of its scenario on dask and write the result
+    files (and ``sweep.json``, the base scenario's key).
 
     Parameters
     ----------
@@ -309,7 +386,7 @@ def run_sweep(
         raise GelbotsInputError(f"--workers = {workers} must be >= 1")
     if batch_size < 1:
         raise GelbotsInputError(f"--batch-size = {batch_size} must be >= 1")
-    sweep.out.mkdir(parents=True, exist_ok=True)
+    _prepare_out(sweep)
     rows = {p.index: finished_row(p, sweep.metric) for p in sweep.points}
     todo = [p for p in sweep.points if rows[p.index] is None]
     if todo:
@@ -382,15 +459,21 @@ __all__ = [
     "PLOT_FILE",
     "RESULTS_CSV",
     "RESULTS_PARQUET",
+    "SWEEP_FILE",
     "Point",
     "Sweep",
     "SweepConfig",
+    "base_changed",
+    "content_key",
     "finished_row",
     "load_sweep",
     "plan_batches",
     "plot_sweep",
+    "recorded_key",
     "run_point",
     "run_points",
     "run_sweep",
+    "scenario_key",
+    "stale_points",
     "write_results",
 ]

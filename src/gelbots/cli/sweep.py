@@ -101,16 +101,33 @@ def sweep(
     ] = None,
 ) -> None:
     """Run every point of a sweep (one run directory each) and write results.csv,
-    results.parquet and sweep.png. Points with a complete summary.json are skipped, so an
-    interrupted sweep continues where it stopped; failed points are recorded, not fatal.
-    Needs the cluster extra: pip install "gelbots[cluster]"."""
+    results.parquet and sweep.png. Points with a complete run of the same resolved scenario
+    are skipped, so an interrupted sweep continues where it stopped; points whose scenario
+    changed since (values, overrides, base) run again, and are named; failed points are
+    recorded, not fatal. Needs the cluster extra: pip install "gelbots[cluster]"."""
     require_cluster_extra()
     if scheduler is not None:
         check_scheduler(scheduler)
 
-    from gelbots.sweep import DEFAULT_BATCH_SIZE, RESULTS_CSV, load_sweep, run_sweep
+    from gelbots.sweep import (
+        DEFAULT_BATCH_SIZE,
+        RESULTS_CSV,
+        base_changed,
+        load_sweep,
+        run_sweep,
+        stale_points,
+    )
 
     spec = load_sweep(file, out)
+    if base_changed(spec):
+        typer.echo(
+            f"the base scenario changed since the last sweep in {spec.out}: every point whose "
+            "resolved scenario changed runs again"
+        )
+    changed = stale_points(spec)
+    if changed:
+        indices = ", ".join(str(p.index) for p in changed)
+        typer.echo(f"{len(changed)} point(s) changed since the last sweep run again: {indices}")
     table = run_sweep(spec, scheduler, workers, batch_size or DEFAULT_BATCH_SIZE)
     counts = table["status"].value_counts().to_dict()
     summary = ", ".join(f"{counts.get(s, 0)} {s}" for s in ("ok", "failed", "skipped"))
