@@ -49,7 +49,7 @@ def bits(state):
     }
 
 
-def run(setup, directory, stop=None, sinks=(), progress=None, state=None):
+def run(setup, directory, stop=None, sinks=(), progress=None, state=None, numerics=None):
     """run_phases in ``directory`` with a series and checkpoints; returns (state, records)."""
     world = setup.phases[0].world
     resume_time = None if state is None else float(state.t)
@@ -62,7 +62,7 @@ def run(setup, directory, stop=None, sinks=(), progress=None, state=None):
         return run_phases(
             setup.phases,
             setup.initial_state if state is None else state,
-            engine.Numerics(),
+            engine.Numerics() if numerics is None else numerics,
             sinks=sinks,
             series=series,
             checkpoints=checkpoints,
@@ -166,9 +166,67 @@ def test_signal_handler_sets_flag_and_restores(monkeypatch):
         assert not flag()
         os.kill(os.getpid(), signal.SIGTERM)
         assert flag() and flag.signum == signal.SIGTERM
-        with pytest.raises(KeyboardInterrupt):  # a second signal ends at once
-            os.kill(os.getpid(), signal.SIGTERM)
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_second_signal_exits_at_once_and_says_so(monkeypatch, capfd):
+    exits = []
+    monkeypatch.setattr(os, "_exit", exits.append)  # what exit_now calls
+    with interrupt_on_signals() as flag:
+        os.kill(os.getpid(), signal.SIGINT)
+        assert flag() and not exits
+        os.kill(os.getpid(), signal.SIGINT)
+    assert exits == [130]
+    err = capfd.readouterr().err
+    assert err.startswith("stopped: second SIGINT") and "without a checkpoint" in err
+
+
+def test_stop_is_honoured_after_one_chunk_and_resumes_bit_identically(setup, tmp_path, monkeypatch):
+    numerics = engine.Numerics(chunk_steps=4)  # several chunks per observation interval
+    (tmp_path / "full").mkdir()
+    (tmp_path / "cut").mkdir()
+    full, full_records = run(setup, tmp_path / "full", numerics=numerics)
+    flag, chunks, original = InterruptFlag(), [], integrators.run_chunk
+
+    def counting(world, state, *args, **kwargs):
+        chunks.append(float(state.t))
+        if len(chunks) == 7:
+            flag.set(signal.SIGINT)
+        return original(world, state, *args, **kwargs)
+
+    monkeypatch.setattr(integrators, "run_chunk", counting)
+    with pytest.raises(RunInterrupted) as caught:
+        run(setup, tmp_path / "cut", stop=flag, numerics=numerics)
+    monkeypatch.undo()
+    assert len(chunks) == 7  # no chunk after the one during which the flag was set
+    stopped_at = float(caught.value.state.t)
+    assert stopped_at % SPEC.observe_every != 0.0  # inside an observation interval
+    state, metadata = resume_state(tmp_path / "cut", setup.initial_state)
+    assert float(state.t) == stopped_at and metadata["reason"] == "interrupted"
+    final, records = run(
+        setup, tmp_path / "cut", progress=metadata["progress"], state=state, numerics=numerics
+    )
+    assert bits(final) == bits(full) and records == full_records
+    np.testing.assert_array_equal(
+        read_times(tmp_path / "cut" / "series.h5")[0],
+        read_times(tmp_path / "full" / "series.h5")[0],
+    )
+
+
+def test_a_stability_cap_below_dt_min_fails_instead_of_crawling(setup):
+    numerics = engine.Numerics(mobility=1e12)  # dt_stable ~ 1e-12 tau0, far below dt_min
+    world = setup.phases[1].world
+    state = enter_world(world, setup.initial_state, numerics)
+    assert engine.stable_time_step(state) < numerics.dt_min
+    with pytest.raises(engine.StepFailure) as caught:
+        advance_to(world, state, 10.0, numerics)
+    message = str(caught.value)
+    assert "time step fell below dt_min = 1e-06 at t = 0:" in message
+    assert "stability estimate dt_stable" in message and "numerics.mobility" in message
+    assert float(caught.value.state.t) == 0.0 and int(caught.value.state.status) == 0
+    # the last step of an interval may be shorter than dt_min: it lands on the interval end
+    landed = advance_to(world, enter_world(world, state, engine.Numerics()), 1e-9)
+    assert float(landed.t) == 1e-9
 
 
 def test_series_sink_cadence(setup, tmp_path):

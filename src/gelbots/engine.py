@@ -19,7 +19,10 @@ of docs/model.md §4.8:
    finite, the trial is rejected and dt halved; otherwise it is accepted, and dt grows by
    ``growth`` (up to ``dt_max``) after ``grow_after`` accepted steps in a row. Below ``dt_min``
    the chunk stops and the run program (:mod:`gelbots.run.loop`) raises :class:`StepFailure`
-   with the last good state (:func:`step_failure`).
+   with the last good state (:func:`step_failure`). ``dt_min`` holds for accepted steps too:
+   a step that the stability cap below would make shorter than ``dt_min`` fails the same way
+   (code ``TOO_STIFF``) instead of crawling on at a vanishing dt; only the last step of an
+   interval, which lands on its end, may be shorter.
 
 With ``safety`` set, every step is also capped at ``safety`` times the stability estimate of
 docs/model.md §4.6, dt_stable = min_a Vbar_a / (Lambda_a k_a),
@@ -51,8 +54,8 @@ FORCE_PATHS = ("analytic", "autodiff")
 INTEGRATORS = ("explicit", "implicit", "auto")
 PHI_LIMIT = 0.99
 
-# Failure codes of a rejected trial step.
-OK, NON_FINITE, INVERTED, DENSE, OVERSTRETCHED, BAD_VELOCITY, NO_CONVERGENCE = range(7)
+# Failure codes of a rejected trial step; TOO_STIFF: the stability cap itself is below dt_min.
+OK, NON_FINITE, INVERTED, DENSE, OVERSTRETCHED, BAD_VELOCITY, NO_CONVERGENCE, TOO_STIFF = range(8)
 REASONS = {
     NON_FINITE: "non-finite element volume or invariant (NaN)",
     INVERTED: "inverted element (V <= 0)",
@@ -60,6 +63,11 @@ REASONS = {
     OVERSTRETCHED: "strand fully extended (x >= 1 - 1e-9)",
     BAD_VELOCITY: "non-finite node velocity (NaN or inf force)",
     NO_CONVERGENCE: "implicit (Newton-Krylov) solve did not converge; at the worst node",
+    TOO_STIFF: (
+        "the stability estimate caps every step below dt_min (a very stiff or very mobile "
+        'gel, e.g. numerics.mobility); use numerics.integrator = "implicit", a smaller '
+        "dt_min, or check the parameters"
+    ),
 }
 
 
@@ -230,18 +238,20 @@ class State:
 
 
 class StepFailure(SimulationError):
-    """The time step fell below dt_min: the run stopped at its last good state.
+    """The time step fell below dt_min (after rejected trials, or because the stability cap
+    of accepted steps is below it): the run stopped at its last good state.
 
     Attributes
     ----------
     state : State
         Last good (accepted) state; save it as a checkpoint.
     gel : str
-        Name of the gel of the offending element.
+        Name of the gel of the offending element ("" when no element is to blame: a
+        stability cap below dt_min).
     element : tuple of 3 int
-        Its index (i, j, k).
+        Its index (i, j, k) (empty without an offending element).
     position : tuple of 3 float
-        Its centroid in the last good state (Delta0).
+        Its centroid in the last good state (Delta0) (empty without an offending element).
     reason : str
         What the rejected trial step did to it.
     """
@@ -678,6 +688,10 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
     if numerics.capped:
         dt_cap = jnp.minimum(dt_cap, numerics.safety * state.dt_stable)
     landing = dt_cap >= remaining
+    # dt_min holds for accepted steps too: a stability cap below it fails (code TOO_STIFF)
+    too_stiff = jnp.asarray(False)
+    if numerics.capped:
+        too_stiff = ~landing & (numerics.safety * state.dt_stable < numerics.dt_min)
     dt_try = jnp.where(landing, remaining, dt_cap)
     t_try = jnp.where(landing, t_end, state.t + dt_try)
     trial = tuple(x + dt_try * v for x, v in zip(state.positions, state.velocities, strict=True))
@@ -685,7 +699,7 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
         trial = tuple(world.project(trial))
     previous = (state.p_u, state.stimulus_state)
     evaluation = _evaluate(world, numerics, numerics.p_u_mode, trial, previous, dt_try, t_try)
-    ok = evaluation.code == OK
+    ok = (evaluation.code == OK) & ~too_stiff
     reject = active & ~ok
     streak = state.streak + 1
     grow = streak >= numerics.grow_after
@@ -720,10 +734,12 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
         steps=state.steps,
         rejections=state.rejections + 1,
         streak=jnp.zeros_like(state.streak),
-        status=jnp.where(dt_rejected < numerics.dt_min, 1, state.status).astype(jnp.int32),
-        fail_gel=evaluation.fail_gel,
-        fail_element=evaluation.fail_element,
-        fail_reason=evaluation.code,
+        status=jnp.where(too_stiff | (dt_rejected < numerics.dt_min), 1, state.status).astype(
+            jnp.int32
+        ),
+        fail_gel=jnp.where(too_stiff, -1, evaluation.fail_gel).astype(jnp.int32),
+        fail_element=jnp.where(too_stiff, -1, evaluation.fail_element).astype(jnp.int32),
+        fail_reason=jnp.where(too_stiff, TOO_STIFF, evaluation.code).astype(jnp.int32),
     )
     accept = active & ~reject
     # big arrays: one select each (accepted trial or old state); scalars: rejected/accepted/old
@@ -963,9 +979,17 @@ def step_failure(world: World, state: State, context: str) -> StepFailure:
         Naming the gel, the element (index and centre position, Delta0) and the reason; its
         ``.state`` is ``state`` with the failure status cleared (the last good state).
     """
+    code = int(state.fail_reason)
+    good = replace(state, status=jnp.zeros_like(state.status))
+    if code == TOO_STIFF:  # no element to blame: the estimate is a minimum over all nodes
+        message = (
+            f"{context} at t = {float(state.t):.6g}: the stability estimate dt_stable = "
+            f"{float(state.dt_stable):.3g} tau0: {REASONS[code]}; the last good state is kept "
+            "on the exception (.state)"
+        )
+        return StepFailure(message, good, "", (), (), REASONS[code])
     g = int(state.fail_gel)
     gel = world.gels[g]
-    code = int(state.fail_reason)
     element = tuple(int(i) for i in np.unravel_index(int(state.fail_element), gel.shape))
     corners = np.asarray(state.positions[g])[
         :, element[0] : element[0] + 2, element[1] : element[1] + 2, element[2] : element[2] + 2
@@ -977,7 +1001,6 @@ def step_failure(world: World, state: State, context: str) -> StepFailure:
         f"({position[0]:.4g}, {position[1]:.4g}, {position[2]:.4g}): {reason}; the last good "
         "state is kept on the exception (.state)"
     )
-    good = replace(state, status=jnp.zeros_like(state.status))
     return StepFailure(message, good, gel.name, element, position, reason)
 
 

@@ -9,7 +9,7 @@ Every run of the package goes through the programs of this module:
   ``phase start + k * observe_every`` (steps land on it exactly) and ends at its cap, or at
   rest: max node speed < ``rest_speed``, checked after every compiled chunk once the settle
   time is over. After every interval the sinks get ``sink(t, state, observables)``
-  (:func:`gelbots.engine.observe`) and the stop flag is checked;
+  (:func:`gelbots.engine.observe`); the stop flag is checked after every compiled chunk;
 * at a phase change the state enters the next world re-evaluated (:func:`enter_world`): the
   cached velocities of the old temperatures are recomputed, so a gel at rest before a switch
   does not count as at rest after it;
@@ -247,10 +247,16 @@ def _observe_into(world: World, state: State, sinks: Sequence[Callable]) -> None
             sink(float(state.t), state, observables)
 
 
-def _interval_program(world, state, target: float, numerics: Numerics, rest_speed):
+def _interval_program(world, state, target: float, numerics: Numerics, rest_speed, stop):
     """Program: chunks until ``target``, or until rest (max node speed < ``rest_speed``,
-    checked after every chunk; None: no check). The integrator is chosen once for the
-    interval; a failed chunk raises :class:`StepFailure`."""
+    checked after every chunk; None: no check), or until the stop flag is set (checked after
+    every chunk, so that a stop request is honoured within one compiled chunk). The
+    integrator is chosen once for the interval; a failed chunk raises :class:`StepFailure`.
+
+    Returns ``(state, stopped)``: ``stopped`` when the flag ended the interval early. A stop
+    falls on a chunk boundary, where a resumed run starts its next chunk too, so the resumed
+    run takes the same steps and rest checks as an uninterrupted one.
+    """
     chosen = integrators.resolve_integrator(numerics, state, target - float(state.t))
     while float(state.t) < target:
         state = yield ChunkRequest(world, state, target, chosen)
@@ -260,7 +266,9 @@ def _interval_program(world, state, target: float, numerics: Numerics, rest_spee
             )
         if rest_speed is not None and engine.max_node_speed(state) < rest_speed:
             break
-    return state
+        if float(state.t) < target and stop is not None and stop():
+            return state, True
+    return state, False
 
 
 def advance_program(
@@ -277,9 +285,9 @@ def advance_program(
 ) -> Generator[ChunkRequest, State, tuple[State, bool, bool]]:
     """Program: advance to ``t_end`` or to rest, observing on a grid.
 
-    Before every interval the stop flag is checked; after it the sinks are called (at the
-    grid time, at ``rest_after``, at ``t_end``, or when the rest criterion is met inside an
-    interval).
+    The stop flag is checked before every interval and after every compiled chunk inside
+    one; after an interval the sinks are called (at the grid time, at ``rest_after``, at
+    ``t_end``, or when the rest criterion is met inside an interval).
 
     Parameters
     ----------
@@ -301,7 +309,7 @@ def advance_program(
     sinks : sequence of callables
         ``sink(t, state, observables)``.
     stop : callable, optional
-        ``stop() -> bool``; when True the run stops before the next interval.
+        ``stop() -> bool``; when True the run stops after the current compiled chunk.
 
     Returns
     -------
@@ -333,7 +341,9 @@ def advance_program(
         if t < rest_after:
             target = min(target, rest_after)
         check = rest_speed if t >= rest_after else None
-        state = yield from _interval_program(world, state, target, numerics, check)
+        state, stopped = yield from _interval_program(world, state, target, numerics, check, stop)
+        if stopped:
+            return state, False, True
         rested = at_rest(state)
         _observe_into(world, state, sinks)
     return state, rested, False
@@ -565,7 +575,7 @@ def run_phases(
         Called last; also writes a checkpoint at the end, on interrupt and on failure.
     stop : callable, optional
         ``stop() -> bool`` (e.g. a :class:`gelbots.run.signals.InterruptFlag`), checked
-        between intervals.
+        after every compiled chunk.
     progress : mapping, optional
         Where to resume (from checkpoint metadata); default: the start of phase 0 at
         ``state.t``.
