@@ -41,6 +41,13 @@ SHORT = {
     "gelbot_loops.toml": [*BOT, "protocol.step_time=4"],
     "gradient_gel.toml": ["gels.0.size=[3, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
     "warm_band_bot.toml": ["protocol.steps.0.duration=5", "protocol.steps.1.duration=5"],
+    "light_photomask.toml": [
+        "gels.0.size=[8, 8, 1]",
+        "gels.0.origin=[-4.53, -4.53, 0]",
+        "protocol.steps.1.until_rest.cap=30",
+    ],
+    "light_raster.toml": ["gels.0.size=[6, 2, 1]", "protocol.steps.1.duration=300"],
+    "light_bot.toml": [*BOT, "protocol.step_time=4"],
     "two_gels_contact.toml": [
         "gels.0.size=[1, 1, 1]",
         "gels.1.size=[1, 1, 1]",
@@ -57,6 +64,9 @@ HEADLINES = {
     "gelbot_loops.toml": "stride_mean",
     "two_gels_contact.toml": "mean_stretch",
     "gradient_gel.toml": "mean_stretch",
+    "light_photomask.toml": "lit_dark_ratio",
+    "light_raster.toml": "displacement_per_sweep",
+    "light_bot.toml": "stride_mean",
     "warm_band_bot.toml": "mean_stretch",
 }
 
@@ -79,7 +89,7 @@ def test_example_runs_shortened(name, tmp_path, capsys):
         assert (out / file).is_file(), file
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "complete" and np.isfinite(summary["headline"])
-    figure = "walk.png" if "gelbot" in name else "stretch.png"
+    figure = "walk.png" if "bot" in name and "band" not in name else "stretch.png"
     assert (out / figure).is_file()
     assert latest_checkpoint(out / CHECKPOINT_DIR) is not None
     resolved = registry.validate_data(

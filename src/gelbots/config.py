@@ -51,6 +51,7 @@ from pydantic_core import PydanticCustomError
 from gelbots.contact import FRICTION_LAWS
 from gelbots.errors import GelbotsInputError, did_you_mean
 from gelbots.lattice import FACES
+from gelbots.physics.light import ABSORBANCE, CHI_SP, K_DARK, K_LIGHT
 from gelbots.physics.material import STRAND_MODELS
 from gelbots.protocol import SETTLE_TIME
 from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
@@ -379,6 +380,7 @@ BoundaryConfig = tagged_union(
 
 Vector2 = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)]
 Axis = Literal["x", "y", "z"]
+Motion = Literal["once", "back-and-forth", "repeat"]
 
 
 class _TimedField(StrictModel):
@@ -403,39 +405,89 @@ class GradientField(_TimedField):
     origin: Vector3 = Field([0.0, 0.0, 0.0], description="Where the added temperature is 0, Δ0.")
 
 
-class BandField(_TimedField):
-    """Added temperature inside a band normal to ``axis`` moving at ``speed``."""
+class _BandShape(StrictModel):
+    """Where a band is and how it moves (shared by temperature and light bands)."""
 
-    kind: Literal["band"] = "band"
     axis: Axis = Field("x", description="Axis along which the band moves.")
     position: FiniteFloat = Field(0.0, description="Band centre at t = 0, Δ0.")
     speed: FiniteFloat = Field(0.0, description="Band speed, Δ0/τ0 (any sign).")
     width: PositiveFloat = Field(description="Full width of the band, Δ0.")
-    amplitude: FiniteFloat = Field(description="Added temperature inside the band, °C.")
     edge: NonNegativeFloat = Field(0.0, description="10-90 % width of the edges, Δ0 (0: sharp).")
     bounds: list[FiniteFloat] | None = Field(
         None,
         min_length=2,
         max_length=2,
-        description="[lower, upper]: the centre travels back and forth between them, Δ0.",
+        description="[lower, upper] of the path: the centre travels back and forth between "
+        "them, or sweeps them repeatedly (motion), Δ0.",
+    )
+    motion: Motion | None = Field(
+        None,
+        description="once, back-and-forth or repeat (a sawtooth: rastering in one direction); "
+        "unset = back-and-forth with bounds, once without.",
     )
 
     @model_validator(mode="after")
-    def _ordered_bounds(self) -> BandField:
+    def _ordered_bounds(self) -> _BandShape:
         if self.bounds is not None:
             rule(self.bounds[1] > self.bounds[0], f"bounds = {self.bounds} must be [lower, upper]")
+        _check_path(self.bounds, self.motion, self.speed != 0.0, "speed")
         return self
 
 
-class SpotField(_TimedField):
-    """Added temperature inside a disc in the x-y plane moving at ``velocity``."""
+def _check_path(bounds, motion, moving: bool, key: str) -> None:
+    """Cross-checks of a moving pattern's bounds, motion and speed."""
+    rule(
+        not (motion == "once" and bounds is not None),
+        "motion = 'once' takes no bounds",
+    )
+    rule(
+        not (motion in ("back-and-forth", "repeat") and bounds is None),
+        f"motion = {motion!r} needs bounds = [lower, upper]",
+    )
+    rule(
+        bounds is None or moving,
+        f"a pattern moving between bounds needs a {key} other than 0",
+    )
 
-    kind: Literal["spot"] = "spot"
+
+class _SpotShape(StrictModel):
+    """Where a disc is and how it moves (shared by temperature and light spots)."""
+
     centre: Vector2 = Field(description="Disc centre (x, y) at t = 0, Δ0.")
     velocity: Vector2 = Field([0.0, 0.0], description="Disc velocity (x, y), Δ0/τ0.")
     radius: PositiveFloat = Field(description="Disc radius, Δ0.")
-    amplitude: FiniteFloat = Field(description="Added temperature inside the disc, °C.")
     edge: NonNegativeFloat = Field(0.0, description="10-90 % width of the edge, Δ0 (0: sharp).")
+    bounds: list[FiniteFloat] | None = Field(
+        None,
+        min_length=2,
+        max_length=2,
+        description="[lower, upper] distances along the velocity from centre between which "
+        "the disc moves (motion), Δ0.",
+    )
+    motion: Motion | None = Field(
+        None, description="once, back-and-forth or repeat; unset as for a band."
+    )
+
+    @model_validator(mode="after")
+    def _ordered_bounds(self) -> _SpotShape:
+        if self.bounds is not None:
+            rule(self.bounds[1] > self.bounds[0], f"bounds = {self.bounds} must be [lower, upper]")
+        _check_path(self.bounds, self.motion, any(v != 0.0 for v in self.velocity), "velocity")
+        return self
+
+
+class BandField(_TimedField, _BandShape):
+    """Added temperature inside a band normal to ``axis`` moving at ``speed``."""
+
+    kind: Literal["band"] = "band"
+    amplitude: FiniteFloat = Field(description="Added temperature inside the band, °C.")
+
+
+class SpotField(_TimedField, _SpotShape):
+    """Added temperature inside a disc in the x-y plane moving at ``velocity``."""
+
+    kind: Literal["spot"] = "spot"
+    amplitude: FiniteFloat = Field(description="Added temperature inside the disc, °C.")
 
 
 class ArrayField(_TimedField):
@@ -454,6 +506,105 @@ TemperatureFieldConfig = tagged_union(
     "kind",
     None,
 )
+
+
+# ---------------------------------------------------------------------------------------------
+# Light (gelbots.stimuli.light, gelbots.physics.light)
+
+
+class _LightSource(_TimedField):
+    name: Name | None = Field(
+        None, description="Source name, for protocol steps' light; unset = 'source<i>'."
+    )
+    intensity: NonNegativeFloat = Field(
+        1.0, description="Intensity (1 = full) until a protocol step sets it."
+    )
+
+
+class UniformLight(_LightSource):
+    """The same intensity over the whole plane."""
+
+    kind: Literal["uniform"] = "uniform"
+
+
+class MaskLight(_LightSource):
+    """A photomask: a greyscale PNG or a 2-D NPY array stretched over a rectangle."""
+
+    kind: Literal["mask"] = "mask"
+    file: str = Field(
+        min_length=1,
+        description="A greyscale .png (black = opaque) or a 2-D .npy of values in [0, 1]; "
+        "row 0 at the top (largest second plane coordinate); relative to the scenario file.",
+    )
+    lower: Vector2 = Field(description="Corner of the rectangle, plane coordinates, Δ0.")
+    upper: Vector2 = Field(description="Opposite corner (each > lower), Δ0.")
+
+    @model_validator(mode="after")
+    def _rectangle(self) -> MaskLight:
+        rule(
+            all(u > lo for u, lo in zip(self.upper, self.lower, strict=True)),
+            f"upper = {self.upper} must exceed lower = {self.lower} in both coordinates",
+        )
+        return self
+
+
+class BandLight(_LightSource, _BandShape):
+    """A lit band normal to ``axis`` in the plane, moving at ``speed`` (rastering)."""
+
+    kind: Literal["band"] = "band"
+
+
+class SpotLight(_LightSource, _SpotShape):
+    """A lit disc moving at ``velocity``."""
+
+    kind: Literal["spot"] = "spot"
+
+
+class RegionLight(_LightSource):
+    """A beam aimed at the elements of some regions (it follows them as they move)."""
+
+    kind: Literal["regions"] = "regions"
+    regions: list[Name] = Field(min_length=1, description="The lit regions.")
+
+
+LightSourceConfig = tagged_union(
+    {
+        "uniform": UniformLight,
+        "mask": MaskLight,
+        "band": BandLight,
+        "spot": SpotLight,
+        "regions": RegionLight,
+    },
+    "kind",
+    None,
+)
+
+
+class LightConfig(StrictModel):
+    """Light on SP photo-gels from one side (defaults: docs/light.md)."""
+
+    k_light: PositiveFloat = Field(K_LIGHT, description="Photo-conversion rate at I = 1, 1/τ0.")
+    k_dark: PositiveFloat = Field(K_DARK, description="Dark relaxation rate, 1/τ0.")
+    chi_sp: FiniteFloat = Field(CHI_SP, description="chi_SP: chi0 rises by chi_SP Z.")
+    absorbance: NonNegativeFloat = Field(
+        ABSORBANCE, description="Beer-Lambert alpha, per Δ0 of undeformed gel."
+    )
+    attenuation: bool = Field(True, description="Attenuate the light through the gel.")
+    direction: Vector3 = Field(
+        [0.0, 0.0, -1.0], description="Direction of travel (default from above)."
+    )
+    sources: list[LightSourceConfig] = Field(min_length=1, description="The light sources.")
+
+    @model_validator(mode="after")
+    def _checks(self) -> LightConfig:
+        rule(any(v != 0.0 for v in self.direction), "direction = [0, 0, 0] must be non-zero")
+        names = self.source_names()
+        rule(len(set(names)) == len(names), f"source names {names} must be unique")
+        return self
+
+    def source_names(self) -> list[str]:
+        """Every source's name (unset: ``source<i>``)."""
+        return [s.name or f"source{i}" for i, s in enumerate(self.sources)]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -525,6 +676,9 @@ class StepConfig(StrictModel):
         {}, description="Target °C per region; regions not named keep their temperature."
     )
     temperature: Temperature | None = Field(None, description="Target °C of every region.")
+    light: dict[Name, NonNegativeFloat] = Field(
+        {}, description="Intensity per [light] source; sources not named keep theirs."
+    )
     duration: PositiveFloat | None = Field(None, description="Fixed duration, τ0.")
     until_rest: UntilRest | None = Field(None, description="Or run until rest (tol, cap).")
     ramp: NonNegativeFloat = Field(0.0, description="Linear ramp time, τ0 (0 = jump).")
@@ -552,10 +706,13 @@ class StepConfig(StrictModel):
         else:
             temperatures = dict(self.temperatures)
         if self.until_rest is None:
-            return ProtocolStep(self.name or label, temperatures, self.duration, ramp=self.ramp)
+            return ProtocolStep(
+                self.name or label, temperatures, self.duration, ramp=self.ramp, light=self.light
+            )
         return ProtocolStep(
             self.name or label,
             temperatures,
+            light=self.light,
             until_rest=True,
             speed_tol=self.until_rest.tol,
             t_cap=self.until_rest.cap,
@@ -583,6 +740,15 @@ class StepsProtocol(StrictModel):
             for where, steps in (("steps", self.steps), ("cycle", self.cycle))
             for i, step in enumerate(steps)
             for region in step.temperatures
+        ]
+
+    def light_references(self) -> list[tuple[str, str]]:
+        """(key path, source) of every light source named by a step."""
+        return [
+            (f"protocol.{where}.{i}.light.{source}", source)
+            for where, steps in (("steps", self.steps), ("cycle", self.cycle))
+            for i, step in enumerate(steps)
+            for source in step.light
         ]
 
     def to_protocol(self, regions: Sequence[str]):
@@ -622,6 +788,13 @@ class WalkingProtocol(GaitTemperatures):
         None, description="Duration of the first (hot) step; unset = step_time."
     )
     reverse: bool = Field(False, description="Walk the other way (L <-> R mirrored gait).")
+    driver: Literal["temperature", "light"] = Field(
+        "temperature",
+        description="What switches the blocks: temperature (cold/hot), or light at one "
+        "temperature (light = hot, dark = cold; needs [light] sources named L, M, R).",
+    )
+    temperature: Temperature = Field(20.0, description="Temperature of a light-driven gait, °C.")
+    intensity: PositiveFloat = Field(1.0, description="Intensity of a lit block (light gait).")
 
     @model_validator(mode="after")
     def _ramp_within_step(self) -> WalkingProtocol:
@@ -631,6 +804,12 @@ class WalkingProtocol(GaitTemperatures):
     def region_references(self) -> list[tuple[str, str]]:
         """(key path, region) of the gait's regions."""
         return [("protocol.gait", r) for r in ("L", "M", "R")]
+
+    def light_references(self) -> list[tuple[str, str]]:
+        """(key path, source) of the light sources a light-driven gait switches."""
+        if self.driver != "light":
+            return []
+        return [("protocol.driver", r) for r in ("L", "M", "R")]
 
     def to_protocol(self, regions: Sequence[str]):
         """The library ``Protocol`` (``protocol.walking_gait``, mirrored when reversed)."""
@@ -645,6 +824,9 @@ class WalkingProtocol(GaitTemperatures):
             speed_tol=self.speed_tol,
             ramp=self.ramp,
             equilibrate_time=self.equilibrate_time,
+            driver=self.driver,
+            temperature=self.temperature,
+            intensity=self.intensity,
         )
         return gait.mirrored() if self.reverse else gait
 

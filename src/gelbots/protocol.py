@@ -1,9 +1,10 @@
 """Stimulus protocols: temperature schedules per region, and the walking gait (docs/model.md §8.2).
 
 A :class:`Protocol` is a list of initial steps followed by a cycle of steps repeated N times.
-Each :class:`ProtocolStep` sets the temperature of some regions (the others keep theirs), for a
+Each :class:`ProtocolStep` sets the temperature of some regions (the others keep theirs), and the
+intensity of some light sources (:mod:`gelbots.stimuli.light`; the others keep theirs), for a
 fixed time or until the gel comes to rest, optionally with a linear ramp from the previous
-temperatures. Two ways to run one:
+temperatures (light switches at the step's start). Two ways to run one:
 
 * all steps of fixed duration (and one ramp time): :func:`temperature_schedule` gives the whole
   protocol as one :class:`gelbots.stimuli.schedule.TemperatureSchedule` (a JAX pytree,
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from numbers import Real
 from types import MappingProxyType
 
@@ -58,6 +59,9 @@ class ProtocolStep:
     ramp : float
         Duration of the linear ramp from the previous temperatures, τ0, in [0, duration]; 0 is
         a jump.
+    light : mapping of str to float
+        Intensity (>= 0, 1 = full) per light source name from the step's start on; sources
+        not named keep their previous intensity (at first, their own).
     """
 
     name: str
@@ -67,11 +71,20 @@ class ProtocolStep:
     speed_tol: float = 1e-6
     t_cap: float | None = None
     ramp: float = 0.0
+    light: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise GelbotsInputError(f"step name = {self.name!r} must be a non-empty string")
         object.__setattr__(self, "temperatures", MappingProxyType(dict(self.temperatures)))
+        object.__setattr__(self, "light", MappingProxyType(dict(self.light)))
+        for source, value in self.light.items():
+            self._require(
+                _is_number(value) and value >= 0.0,
+                f"light[{source!r}]",
+                value,
+                "must be an intensity >= 0",
+            )
         for region, value in self.temperatures.items():
             self._require(
                 _is_number(value) and T_MIN <= value <= T_MAX,
@@ -123,6 +136,8 @@ class ScheduledStep:
     start_temperatures, temperatures : tuple of float
         Temperature of every region at the start of the step and its target, °C (regions the
         step does not name keep their previous temperature).
+    light : mapping of str to float
+        Intensity of every light source set by this step or an earlier one.
     """
 
     cycle: int
@@ -131,6 +146,7 @@ class ScheduledStep:
     regions: tuple[str, ...]
     start_temperatures: tuple[float, ...]
     temperatures: tuple[float, ...]
+    light: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -219,9 +235,11 @@ class Protocol:
         """The flattened schedule: initial steps (cycle INITIAL), then each repetition of the
         cycle, with temperatures resolved (unnamed regions carried over)."""
         current: dict[str, float] = {}
+        light: dict[str, float] = {}
         for cycle, index, step in self._placed():
             start = tuple(current.get(r, step.temperatures.get(r)) for r in self.regions)
             current.update(step.temperatures)
+            light.update(step.light)
             yield ScheduledStep(
                 cycle=cycle,
                 index=index,
@@ -229,6 +247,7 @@ class Protocol:
                 regions=self.regions,
                 start_temperatures=start,
                 temperatures=tuple(current[r] for r in self.regions),
+                light=MappingProxyType(dict(light)),
             )
 
     def to_dict(self) -> dict:
@@ -236,7 +255,8 @@ class Protocol:
 
         def step_dict(step: ProtocolStep) -> dict:
             return {f.name: getattr(step, f.name) for f in fields(step)} | {
-                "temperatures": dict(step.temperatures)
+                "temperatures": dict(step.temperatures),
+                "light": dict(step.light),
             }
 
         return {
@@ -274,6 +294,7 @@ class Protocol:
             return ProtocolStep(
                 name=" ".join(swap.get(word, word) for word in step.name.split(" ")),
                 temperatures={swap.get(r, r): v for r, v in step.temperatures.items()},
+                light={swap.get(r, r): v for r, v in step.light.items()},
                 duration=step.duration,
                 until_rest=step.until_rest,
                 speed_tol=step.speed_tol,
@@ -393,6 +414,9 @@ def walking_gait(
     speed_tol: float = 1e-6,
     ramp: float = 0.0,
     equilibrate_time: float | None = None,
+    driver: str = "temperature",
+    temperature: float = 20.0,
+    intensity: float = 1.0,
 ) -> Protocol:
     """The report's 6-step walking gait for a three-block bot (docs/model.md §8.2).
 
@@ -400,6 +424,11 @@ def walking_gait(
     5b, 6): "cool M", "cool R", "heat L", "heat M", "cool L", "heat R"; the state after step 6
     equals the state after step 1, so the cycle repeats. Each step names only the block it
     switches.
+
+    With ``driver = "light"`` the bot stays at ``temperature`` and light does the switching
+    (a lit SP gel is a hot one): "heat X" = "light X" sets the light source named X to
+    ``intensity``, "cool X" = "darken X" sets it to 0 (sources L, M, R aimed at the blocks,
+    :class:`gelbots.stimuli.light.RegionPattern`).
 
     Parameters
     ----------
@@ -418,6 +447,12 @@ def walking_gait(
         Ramp time of every switch after the first step, τ0.
     equilibrate_time : float or None
         Duration (or cap) of step 0; None = ``step_time``.
+    driver : {"temperature", "light"}
+        What switches the blocks.
+    temperature : float
+        The constant temperature of a light-driven gait, °C.
+    intensity : float
+        The intensity of a lit block (light-driven gait), > 0.
 
     Returns
     -------
@@ -426,24 +461,44 @@ def walking_gait(
     """
     if not (_is_number(cold) and _is_number(hot) and cold < hot):
         raise GelbotsInputError(f"cold = {cold!r} must be < hot = {hot!r}")
+    if driver not in ("temperature", "light"):
+        raise GelbotsInputError(f"driver = {driver!r} is not one of temperature, light")
+    if driver == "light" and not (_is_number(intensity) and intensity > 0.0):
+        raise GelbotsInputError(f"intensity = {intensity!r} must be > 0")
+    by_light = driver == "light"
+    words = {"cool": "darken", "heat": "light"} if by_light else {}
 
-    def step(name: str, temperatures, time: float, step_ramp: float) -> ProtocolStep:
+    def step(name: str, temperatures, time: float, step_ramp: float, light=None) -> ProtocolStep:
+        light = light or {}
         if until_rest:
             return ProtocolStep(
-                name, temperatures, until_rest=True, speed_tol=speed_tol, t_cap=time, ramp=step_ramp
+                name,
+                temperatures,
+                until_rest=True,
+                speed_tol=speed_tol,
+                t_cap=time,
+                ramp=step_ramp,
+                light=light,
             )
-        return ProtocolStep(name, temperatures, duration=time, ramp=step_ramp)
+        return ProtocolStep(name, temperatures, duration=time, ramp=step_ramp, light=light)
 
     def switch(action: str, block: str) -> ProtocolStep:
-        value = cold if action == "cool" else hot
-        return step(f"{action} {block}", {block: value}, step_time, ramp)
+        name = f"{words.get(action, action)} {block}"
+        if by_light:
+            return step(name, {}, step_time, 0.0, {block: 0.0 if action == "cool" else intensity})
+        return step(name, {block: cold if action == "cool" else hot}, step_time, ramp)
 
-    first = step(
-        "equilibrate",
-        {"L": hot, "M": hot, "R": hot},
-        step_time if equilibrate_time is None else equilibrate_time,
-        0.0,
-    )
+    equilibrate = step_time if equilibrate_time is None else equilibrate_time
+    if by_light:
+        first = step(
+            "equilibrate",
+            dict.fromkeys(("L", "M", "R"), temperature),
+            equilibrate,
+            0.0,
+            dict.fromkeys(("L", "M", "R"), intensity),
+        )
+    else:
+        first = step("equilibrate", {"L": hot, "M": hot, "R": hot}, equilibrate, 0.0)
     return Protocol(
         regions=("L", "M", "R"),
         initial=(first, switch("cool", "L")),

@@ -64,6 +64,10 @@ def examples(
         copy.mkdir(parents=True, exist_ok=True)
         for name, text in found.items():
             (copy / name).write_text(text, encoding="utf-8")
+        masks = resources.files("gelbots") / "examples" / "masks"  # the light examples' masks
+        (copy / "masks").mkdir(exist_ok=True)
+        for mask in (f for f in masks.iterdir() if f.is_file()):
+            (copy / "masks" / mask.name).write_bytes(mask.read_bytes())
     except OSError as error:
         raise GelbotsInputError(f"--copy {copy}: {error.strerror or error}") from None
     typer.echo(f"copied {len(found)} example files into {copy}")

@@ -41,6 +41,7 @@ from gelbots.errors import GelbotsInputError
 from gelbots.lattice import World
 from gelbots.protocol import INITIAL, SETTLE_TIME, Protocol, ScheduledStep, step_schedule
 from gelbots.run.signals import RunInterrupted
+from gelbots.stimuli.light import LIGHT
 
 #: Time stepping of :func:`advance_to` and :func:`advance_to_rest` when none is given.
 DEFAULT_NUMERICS = Numerics()
@@ -654,8 +655,9 @@ def protocol_phases(
     """Turn a protocol into the phases of the run program, one per step.
 
     Every phase's world carries the two-row schedule of
-    :func:`gelbots.protocol.step_schedule` (the same shapes for every step: switching steps
-    does not recompile). An until-rest step checks its rest criterion only after
+    :func:`gelbots.protocol.step_schedule` and the light intensities the steps have set so far
+    (:meth:`gelbots.stimuli.light.Light.with_intensities`); the same shapes for every step:
+    switching steps does not recompile. An until-rest step checks its rest criterion only after
     ``min(max(ramp, settle_time), cap)``. A ramp needs the step's start time in advance, so a
     ramped step may not follow an until-rest step (a jump may: its schedule holds the targets
     from any earlier time).
@@ -702,7 +704,7 @@ def protocol_phases(
         phases.append(
             Phase(
                 placed.name,
-                world.with_schedule(step_schedule(placed, 0.0 if start is None else start)),
+                _step_world(world, placed, 0.0 if start is None else start),
                 placed.max_duration,
                 observe_every,
                 rest_speed=placed.speed_tol,
@@ -716,6 +718,20 @@ def protocol_phases(
         else:
             start = None
     return ProtocolPhases(tuple(phases), steps)
+
+
+def _step_world(world: World, placed: ScheduledStep, start: float) -> World:
+    """The world of one step: its temperature schedule and, where the step or an earlier one
+    set light intensities, the light stimulus with them (same shapes: no recompilation)."""
+    stepped = world.with_schedule(step_schedule(placed, start))
+    if not placed.light:
+        return stepped
+    if LIGHT not in world.stimuli:
+        raise GelbotsInputError(
+            f"protocol step {placed.name!r} sets light {dict(placed.light)} but the world has "
+            "no light stimulus"
+        )
+    return stepped.with_stimulus(LIGHT, world.stimuli[LIGHT].with_intensities(placed.light))
 
 
 __all__ = [

@@ -24,12 +24,17 @@ import numpy as np
 
 from gelbots.config import (
     BandField,
+    BandLight,
     ClampBoundary,
     GradientField,
+    MaskLight,
     OutputsConfig,
+    RegionLight,
     SpotField,
+    SpotLight,
     StepsProtocol,
     StrictModel,
+    UniformLight,
     WalkingProtocol,
     WallBoundary,
     rule,
@@ -268,14 +273,16 @@ def apply_boundaries(world, boundaries: Sequence[Any]):
 
 
 def anchor_field_files(data: dict, base: Path) -> dict:
-    """Raw scenario data with the relative ``file`` of every ``[[temperature_fields]]`` entry
-    made absolute against ``base`` (the scenario file's folder), so that a run directory's
+    """Raw scenario data with the relative ``file`` of every ``[[temperature_fields]]`` and
+    ``[[light.sources]]`` entry made absolute against ``base`` (the scenario file's folder), so that a run directory's
     resolved configuration finds them from anywhere."""
-    fields = data.get("temperature_fields")
-    if isinstance(fields, list):
-        for entry in fields:
-            if isinstance(entry, dict) and isinstance(entry.get("file"), str):
-                entry["file"] = str((base / entry["file"]).resolve())
+    light = data.get("light")
+    sources = light.get("sources") if isinstance(light, dict) else None
+    for entries in (data.get("temperature_fields"), sources):
+        if isinstance(entries, list):
+            for entry in entries:
+                if isinstance(entry, dict) and isinstance(entry.get("file"), str):
+                    entry["file"] = str((base / entry["file"]).resolve())
     return data
 
 
@@ -327,6 +334,106 @@ def apply_temperature_fields(world, fields: Sequence[Any]):
     return world.with_stimulus(
         "temperature", temperature.with_profiles((*temperature.profiles, *built))
     )
+
+
+def check_light(config: ScenarioConfig) -> None:
+    """Cross-checks of the ``[light]`` table: the sources protocol steps set exist, region
+    sources name regions, and patterns lie in the plane the light crosses."""
+    light = config.light
+    names = light.source_names() if light is not None else []
+    for path, source in config.resolved_protocol().light_references():
+        rule(light is not None, f"{path}: the file has no [light] table with sources")
+        rule(
+            source in names,
+            f"{path}: unknown light source {source!r}; sources are " + ", ".join(names),
+        )
+    if light is None:
+        return
+    regions = config.region_names()
+    beam = int(np.argmax(np.abs(light.direction)))
+    for i, source in enumerate(light.sources):
+        where = f"light.sources.{i}"
+        if isinstance(source, RegionLight):
+            for region in source.regions:
+                rule(
+                    region in regions,
+                    f"{where}.regions: unknown region {region!r}; regions are "
+                    + ", ".join(regions),
+                )
+        elif isinstance(source, BandLight):
+            rule(
+                "xyz".index(source.axis) != beam,
+                f"{where}.axis = {source.axis!r} runs along the light; use an axis of the "
+                "plane it crosses",
+            )
+        elif isinstance(source, SpotLight):
+            rule(beam == 2, f"{where}: a light spot moves in the x-y plane: light along z only")
+
+
+def apply_light(world, light):
+    """The world with the ``[light]`` table's light stimulus (unchanged without one).
+
+    Parameters
+    ----------
+    world : gelbots.lattice.World
+    light : config.LightConfig or None
+
+    Returns
+    -------
+    gelbots.lattice.World
+
+    Raises
+    ------
+    GelbotsInputError
+        If a photomask file is missing, unreadable or not 2-D.
+    """
+    from gelbots.physics.light import PhotoParameters
+    from gelbots.stimuli import profiles
+    from gelbots.stimuli.light import (
+        LIGHT,
+        RegionPattern,
+        Uniform,
+        beam_axis,
+        light_stimulus,
+        load_photomask,
+        photomask,
+    )
+
+    if light is None:
+        return world
+    _, beam, _ = beam_axis(light.direction)
+    plane = tuple(a for a in range(3) if a != beam)
+    built = []
+    for name, entry in zip(light.source_names(), light.sources, strict=True):
+        if isinstance(entry, UniformLight):
+            pattern = Uniform()
+        elif isinstance(entry, MaskLight):
+            image = load_photomask(entry.file)
+            pattern = photomask(image, entry.lower, entry.upper, plane)
+        elif isinstance(entry, BandLight):
+            bounds = None if entry.bounds is None else tuple(entry.bounds)
+            pattern = profiles.band(
+                entry.axis,
+                entry.position,
+                entry.speed,
+                entry.width,
+                1.0,
+                entry.edge,
+                bounds,
+                entry.motion,
+            )
+        elif isinstance(entry, SpotLight):
+            bounds = None if entry.bounds is None else tuple(entry.bounds)
+            pattern = profiles.spot(
+                entry.centre, entry.velocity, entry.radius, 1.0, entry.edge, bounds, entry.motion
+            )
+        else:
+            pattern = RegionPattern(tuple(world.region_names.index(r) for r in entry.regions))
+        timed = profiles.timed(pattern, entry.start, entry.ramp, entry.stop)
+        built.append((name, timed, entry.intensity))
+    parameters = PhotoParameters(light.k_light, light.k_dark, light.chi_sp, light.absorbance)
+    stimulus = light_stimulus(built, parameters, light.direction, light.attenuation)
+    return world.with_stimulus(LIGHT, stimulus)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -419,7 +526,9 @@ def field_figure(config: ScenarioConfig, built: Built, data: RunData, frames: in
 
 __all__ = [
     "anchor_field_files",
+    "apply_light",
     "apply_temperature_fields",
+    "check_light",
     "field_figure",
     "Built",
     "RunData",

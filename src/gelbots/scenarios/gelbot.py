@@ -41,12 +41,14 @@ from gelbots.config import (
     SpecModel,
     StrandModel,
     StrictModel,
+    Temperature,
     WalkingProtocol,
     rule,
 )
 from gelbots.contact import Plates, make_plate_hooks
 from gelbots.equilibrium import free_swelling_stretch
 from gelbots.io import read_frames
+from gelbots.physics.light import PhotoParameters
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import SETTLE_TIME, Protocol, step_schedule, walking_gait
 from gelbots.run.directory import run_in_directory
@@ -159,6 +161,11 @@ class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
         Regularising speed of the Coulomb law, Δ0/τ0.
     bottom_plate, top_plate : bool
         Which plates exist. Without a top plate the bot rests on the bottom plate.
+    light_temperature : float or None
+        A light-driven gait (docs/light.md): the one temperature, °C; then "hot" is a lit
+        block and "cold" a dark one at this temperature. None: a temperature gait.
+    light_chi_shift : float
+        chi_SP Z_ss of a lit block (light eq. 2), with ``light_temperature``.
     """
 
     strand_model: StrandModel = "shared-end-to-end"
@@ -168,6 +175,8 @@ class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
     coulomb_v_eps: PositiveFloat = 1e-4
     bottom_plate: bool = True
     top_plate: bool = True
+    light_temperature: Temperature | None = None
+    light_chi_shift: float = 0.0
 
     @property
     def has_loops(self) -> bool:
@@ -264,11 +273,20 @@ def gap_rule(design: GelBotDesign, stretch_hot: float, stretch_cold: float) -> f
 
 
 def _stretches(design: GelBotDesign) -> tuple[dict, dict]:
+    """Collapsed ("hot": hot, or lit) and swollen ("cold": cold, or dark) free stretch of
+    every block."""
     hot, cold = {}, {}
+    lit = design.light_temperature
     for block in BLOCKS:
         material = design.material(block)
-        hot[block] = free_swelling_stretch(material, design.hot, branch="collapsed")
-        cold[block] = free_swelling_stretch(material, design.cold, branch="swollen")
+        if lit is None:
+            hot[block] = free_swelling_stretch(material, design.hot, branch="collapsed")
+            cold[block] = free_swelling_stretch(material, design.cold, branch="swollen")
+        else:
+            hot[block] = free_swelling_stretch(
+                material, lit, branch="collapsed", chi_shift=design.light_chi_shift
+            )
+            cold[block] = free_swelling_stretch(material, lit, branch="swollen")
     return hot, cold
 
 
@@ -437,11 +455,17 @@ class GelBotScenario(GelBotBody, ScenarioTable):
         return "generated bot"
 
     def design(
-        self, gait: GaitTemperatures, plates: PlatesConfig, strand_model: str
+        self, gait: GaitTemperatures, plates: PlatesConfig, strand_model: str, light=None
     ) -> GelBotDesign:
         """The :class:`GelBotDesign` of this table, the gait's temperatures and the plates
-        (all validated already, so the design is assembled without validating again)."""
+        (all validated already, so the design is assembled without validating again); a
+        light-driven gait takes its lit chi shift from ``light`` (config.LightConfig)."""
         top = plates.top_z()
+        by_light = getattr(gait, "driver", "temperature") == "light"
+        shift = 0.0
+        if by_light:
+            parameters = PhotoParameters(light.k_light, light.k_dark, light.chi_sp, 0.0)
+            shift = float(parameters.steady_chi_shift(gait.intensity))
         return GelBotDesign.model_construct(
             **self.model_dump(exclude={"kind"}),
             strand_model=strand_model,
@@ -453,12 +477,16 @@ class GelBotScenario(GelBotBody, ScenarioTable):
             coulomb_v_eps=plates.v_eps,
             bottom_plate=True,
             top_plate=plates.gap is not None or plates.top is not None,
+            light_temperature=gait.temperature if by_light else None,
+            light_chi_shift=shift,
         )
 
 
 def build_file_bot(config: ScenarioConfig, protocol: Protocol) -> WorldParts:
     """World, start positions, plates and :class:`GelBotInfo` of a gelbot scenario file."""
-    design = config.scenario.design(config.resolved_protocol(), config.plates, config.model.strand)
+    design = config.scenario.design(
+        config.resolved_protocol(), config.plates, config.model.strand, config.light
+    )
     world, plates, info = build_gelbot(design)
     return WorldParts(world, [info.initial_positions], plates, info)
 

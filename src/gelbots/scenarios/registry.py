@@ -27,6 +27,7 @@ from gelbots import config
 from gelbots.config import (
     BoundaryConfig,
     GelConfig,
+    LightConfig,
     MaterialConfig,
     ModelChoices,
     Name,
@@ -42,22 +43,32 @@ from gelbots.config import (
     rule,
 )
 from gelbots.errors import GelbotsInputError
-from gelbots.scenarios import custom, free_swelling, gelbot, pattern
+from gelbots.scenarios import custom, free_swelling, gelbot, light, pattern
 from gelbots.scenarios.base import (
     Built,
     RunData,
     ScenarioPlugin,
     anchor_field_files,
     apply_boundaries,
+    apply_light,
     apply_temperature_fields,
     check_boundaries,
+    check_light,
     read_series,
     region_stretch,
 )
 
 #: Every scenario kind by name; the first is the default of ``[scenario] kind``.
 PLUGINS: dict[str, ScenarioPlugin] = {
-    p.kind: p for p in (custom.PLUGIN, free_swelling.PLUGIN, pattern.PLUGIN, gelbot.PLUGIN)
+    p.kind: p
+    for p in (
+        custom.PLUGIN,
+        free_swelling.PLUGIN,
+        pattern.PLUGIN,
+        gelbot.PLUGIN,
+        light.PHOTOMASK,
+        light.RASTER,
+    )
 }
 
 ScenarioKind = config.tagged_union(
@@ -83,6 +94,7 @@ class ScenarioConfig(StrictModel):
     temperature_fields: list[TemperatureFieldConfig] = Field(
         [], description="Spatial temperature fields added to the region temperatures."
     )
+    light: LightConfig | None = Field(None, description="Light on SP photo-gels; unset = dark.")
     plates: PlatesConfig | None = Field(None, description="Plates; unset = none.")
     repulsion: RepulsionConfig = Field(RepulsionConfig(), description="Gel-gel repulsion.")
     protocol: ProtocolConfig | None = Field(
@@ -95,6 +107,7 @@ class ScenarioConfig(StrictModel):
     def _cross_checks(self) -> ScenarioConfig:
         self.scenario.check(self)
         self._check_regions()
+        check_light(self)
         check_boundaries(self)
         return self
 
@@ -196,6 +209,7 @@ def build(cfg: ScenarioConfig) -> Built:
     world = apply_temperature_fields(
         apply_boundaries(parts.world, cfg.boundaries), cfg.temperature_fields
     )
+    world = apply_light(world, cfg.light)
     numerics = cfg.numerics.to_numerics()
     state = engine.init_state(world, numerics, positions=parts.positions)
     return Built(world, state, protocol, numerics, cfg.outputs, parts.plates, parts.info)

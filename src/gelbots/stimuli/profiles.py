@@ -13,10 +13,14 @@ Formulas (c = element centre, t = time):
 
 * :func:`gradient`:  value = g . (c - origin)
 * :func:`band`:  a slab of ``width`` normal to ``axis`` whose centre moves as
-  s(t) = position + speed t (or back and forth between two bounds, a triangle wave):
-  value = amplitude S(width/2 - |c_axis - s(t)|), S the edge profile below;
-* :func:`spot`:  a disc of ``radius`` in the x-y plane whose centre moves as p0 + v t:
-  value = amplitude S(radius - |c_xy - p(t)|);
+  s(t) = path(position + speed t): value = amplitude S(width/2 - |c_axis - s(t)|), S the edge
+  profile below;
+* :func:`spot`:  a disc of ``radius`` in the x-y plane whose centre moves as
+  p0 + v_hat path(|v| t) along its velocity v: value = amplitude S(radius - |c_xy - p(t)|);
+* the path of a moving band or spot (:func:`sweep_path`) between two bounds [lower, upper]:
+  ``"once"`` s (no bounds), ``"back-and-forth"`` a triangle wave between the bounds,
+  ``"repeat"`` a sawtooth (the bounds swept again and again in the direction of motion:
+  rastering);
 * :func:`element_array`:  value = the array's entry of the element (one array per gel);
 * edge profile S(d) = 1/2 (1 + tanh(2 d / edge)) for edge > 0 (10 % to 90 % over ``edge``),
   the step d >= 0 for edge = 0.
@@ -39,6 +43,8 @@ from gelbots.errors import GelbotsInputError
 from gelbots.stimuli.base import ElementSite
 
 AXES = ("x", "y", "z")
+#: How a band or spot moves: straight on, back and forth between bounds, or swept repeatedly.
+MOTIONS = ("once", "back-and-forth", "repeat")
 
 
 class Profile:
@@ -54,6 +60,21 @@ def _edge(distance, edge):
     smooth = edge > 0.0
     width = jnp.where(smooth, edge, 1.0)
     return jnp.where(smooth, 0.5 * (1.0 + jnp.tanh(2.0 * distance / width)), distance >= 0.0)
+
+
+def sweep_path(travelled, lower, upper, motion: str):
+    """Position on the path of a moving pattern after travelling ``travelled`` (Delta0).
+
+    ``"once"``: ``travelled``; ``"back-and-forth"``: a triangle wave between ``lower`` and
+    ``upper``; ``"repeat"``: a sawtooth, lower + ((travelled - lower) mod (upper - lower)).
+    """
+    if motion == "once":
+        return travelled
+    span = upper - lower
+    if motion == "repeat":
+        return lower + jnp.mod(travelled - lower, span)
+    phase = jnp.mod(travelled - lower, 2.0 * span)
+    return lower + jnp.where(phase <= span, phase, 2.0 * span - phase)
 
 
 @jax.tree_util.register_dataclass
@@ -83,16 +104,11 @@ class MovingBand(Profile):
     lower: jax.Array
     upper: jax.Array
     axis: int = field(default=0, metadata={"static": True})
-    back_and_forth: bool = field(default=False, metadata={"static": True})
+    motion: str = field(default="once", metadata={"static": True})
 
     def centre(self, t):
         """Band centre s(t) along the axis, Delta0."""
-        travelled = self.position + self.speed * t
-        if not self.back_and_forth:
-            return travelled
-        span = self.upper - self.lower
-        phase = jnp.mod(travelled - self.lower, 2.0 * span)
-        return self.lower + jnp.where(phase <= span, phase, 2.0 * span - phase)
+        return sweep_path(self.position + self.speed * t, self.lower, self.upper, self.motion)
 
     def values(self, t, site: ElementSite) -> jax.Array:
         distance = 0.5 * self.width - jnp.abs(site.centroids[self.axis] - self.centre(t))
@@ -102,16 +118,25 @@ class MovingBand(Profile):
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class MovingSpot(Profile):
-    """A disc in the x-y plane moving at constant velocity; see :func:`spot`."""
+    """A disc in the x-y plane moving along its velocity; see :func:`spot`."""
 
     centre0: jax.Array
     velocity: jax.Array
     radius: jax.Array
     amplitude: jax.Array
     edge: jax.Array
+    lower: jax.Array
+    upper: jax.Array
+    motion: str = field(default="once", metadata={"static": True})
+
+    def centre(self, t):
+        """Disc centre p(t) in the x-y plane, Delta0, shape (2,)."""
+        speed = jnp.sqrt(jnp.sum(self.velocity**2))
+        heading = self.velocity / jnp.where(speed > 0.0, speed, 1.0)
+        return self.centre0 + heading * sweep_path(speed * t, self.lower, self.upper, self.motion)
 
     def values(self, t, site: ElementSite) -> jax.Array:
-        centre = self.centre0 + self.velocity * t
+        centre = self.centre(t)
         dx = site.centroids[0] - centre[0]
         dy = site.centroids[1] - centre[1]
         distance = self.radius - jnp.sqrt(dx * dx + dy * dy)
@@ -203,8 +228,9 @@ def band(
     amplitude: float = 1.0,
     edge: float = 0.0,
     bounds: tuple[float, float] | None = None,
+    motion: str | None = None,
 ) -> MovingBand:
-    """A band of ``width`` normal to ``axis`` whose centre moves as position + speed t.
+    """A band of ``width`` normal to ``axis`` whose centre moves as path(position + speed t).
 
     Parameters
     ----------
@@ -220,14 +246,13 @@ def band(
     edge : float
         10-90 % width of the smooth edges, Delta0, >= 0 (0: sharp).
     bounds : (float, float), optional
-        (lower, upper): the centre travels back and forth between them (rastering).
+        (lower, upper) of the path (:func:`sweep_path`).
+    motion : {"once", "back-and-forth", "repeat"} or None
+        How the centre moves; None: "back-and-forth" with bounds, "once" without.
     """
     if axis not in AXES:
         raise GelbotsInputError(f"axis = {axis!r} is not one of {', '.join(AXES)}")
-    lower, upper = (0.0, 1.0) if bounds is None else bounds
-    lower, upper = _number("bounds[0]", lower), _number("bounds[1]", upper)
-    if bounds is not None and not upper > lower:
-        raise GelbotsInputError(f"bounds = {tuple(bounds)!r} must be (lower, upper), upper > lower")
+    motion, lower, upper = _path(bounds, motion)
     return MovingBand(
         position=_number("position", position),
         speed=_number("speed", speed),
@@ -237,8 +262,25 @@ def band(
         lower=lower,
         upper=upper,
         axis=AXES.index(axis),
-        back_and_forth=bounds is not None,
+        motion=motion,
     )
+
+
+def _path(bounds, motion) -> tuple[str, np.ndarray, np.ndarray]:
+    """Validated (motion, lower, upper) of a moving pattern."""
+    if motion is None:
+        motion = "once" if bounds is None else "back-and-forth"
+    if motion not in MOTIONS:
+        raise GelbotsInputError(f"motion = {motion!r} is not one of {', '.join(MOTIONS)}")
+    if (motion == "once") != (bounds is None):
+        raise GelbotsInputError(
+            f"motion = {motion!r} " + ("takes no bounds" if motion == "once" else "needs bounds")
+        )
+    lower, upper = (0.0, 1.0) if bounds is None else bounds
+    lower, upper = _number("bounds[0]", lower), _number("bounds[1]", upper)
+    if bounds is not None and not upper > lower:
+        raise GelbotsInputError(f"bounds = {tuple(bounds)!r} must be (lower, upper), upper > lower")
+    return motion, lower, upper
 
 
 def spot(
@@ -247,8 +289,11 @@ def spot(
     radius: float = 1.0,
     amplitude: float = 1.0,
     edge: float = 0.0,
+    bounds: tuple[float, float] | None = None,
+    motion: str | None = None,
 ) -> MovingSpot:
-    """A disc of ``radius`` in the x-y plane whose centre moves as centre + velocity t.
+    """A disc of ``radius`` in the x-y plane whose centre moves as
+    centre + v_hat path(|v| t) (without bounds: centre + velocity t).
 
     Parameters
     ----------
@@ -258,13 +303,19 @@ def spot(
         Delta0, > 0.
     amplitude, edge : float
         As for :func:`band`.
+    bounds, motion
+        As for :func:`band`; the bounds are distances along the velocity from ``centre``.
     """
+    motion, lower, upper = _path(bounds, motion)
     return MovingSpot(
         centre0=_vector("centre", centre, 2),
         velocity=_vector("velocity", velocity, 2),
         radius=_number("radius", radius, lambda v: v > 0.0, "must be > 0 and finite"),
         amplitude=_number("amplitude", amplitude),
         edge=_non_negative("edge", edge),
+        lower=lower,
+        upper=upper,
+        motion=motion,
     )
 
 
@@ -346,6 +397,7 @@ def timed(profile: Profile, start: float = 0.0, ramp: float = 0.0, stop: float =
 
 __all__ = [
     "AXES",
+    "MOTIONS",
     "ElementArray",
     "LinearGradient",
     "MovingBand",
@@ -357,5 +409,6 @@ __all__ = [
     "gradient",
     "load_element_arrays",
     "spot",
+    "sweep_path",
     "timed",
 ]
