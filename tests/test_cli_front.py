@@ -14,7 +14,7 @@ from pathlib import Path
 from cli_helpers import invoke_cli
 
 import gelbots
-from gelbots.cli.examples import headline, packaged_examples
+from gelbots.cli.examples import headline, packaged_examples, photomasks
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGED = ROOT / "src" / "gelbots" / "examples"
@@ -86,7 +86,8 @@ def test_every_example_file_is_package_data_and_examples_links_to_them():
     files = sorted(p.relative_to(PACKAGED.parent).as_posix() for p in PACKAGED.iterdir())
     assert files and all(any(fnmatch(f, pattern) for pattern in patterns) for f in files)
     assert (ROOT / "examples").resolve() == PACKAGED.resolve()
-    assert sorted(packaged_examples()) == sorted(Path(f).name for f in files)
+    scenarios = [f for f in files if f.endswith(".toml")]
+    assert sorted(packaged_examples()) == sorted(Path(f).name for f in scenarios)
 
 
 def test_examples_lists_and_copies(tmp_path, monkeypatch, capsys):
@@ -97,7 +98,8 @@ def test_examples_lists_and_copies(tmp_path, monkeypatch, capsys):
     target = tmp_path / "mine"
     code, out, err = invoke_cli(monkeypatch, capsys, "examples", "--copy", str(target))
     assert code == 0, err
-    assert sorted(p.name for p in target.iterdir()) == sorted(packaged_examples())
+    copied = sorted(p.name for p in target.iterdir())
+    assert copied == sorted([*packaged_examples(), *(m.name for m in photomasks())])
     assert (target / "free_cube.toml").read_text() == (PACKAGED / "free_cube.toml").read_text()
     (target / "free_cube.toml").write_text("# edited\n")
     code, out, err = invoke_cli(monkeypatch, capsys, "examples", "--copy", str(target))

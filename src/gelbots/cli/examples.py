@@ -26,6 +26,12 @@ def packaged_examples() -> dict[str, str]:
     return {f.name: f.read_text(encoding="utf-8") for f in sorted(files, key=lambda f: f.name)}
 
 
+def photomasks() -> list:
+    """The packaged photomask images of the light examples (``gelbots/examples/*.png``)."""
+    folder = resources.files("gelbots") / "examples"
+    return sorted((f for f in folder.iterdir() if f.name.endswith(".png")), key=lambda f: f.name)
+
+
 def headline(text: str) -> str:
     """The first comment line of an example (its header, what it shows), without ``#``."""
     for line in text.splitlines():
@@ -64,10 +70,8 @@ def examples(
         copy.mkdir(parents=True, exist_ok=True)
         for name, text in found.items():
             (copy / name).write_text(text, encoding="utf-8")
-        masks = resources.files("gelbots") / "examples" / "masks"  # the light examples' masks
-        (copy / "masks").mkdir(exist_ok=True)
-        for mask in (f for f in masks.iterdir() if f.is_file()):
-            (copy / "masks" / mask.name).write_bytes(mask.read_bytes())
+        for mask in photomasks():
+            (copy / mask.name).write_bytes(mask.read_bytes())
     except OSError as error:
         raise GelbotsInputError(f"--copy {copy}: {error.strerror or error}") from None
-    typer.echo(f"copied {len(found)} example files into {copy}")
+    typer.echo(f"copied {len(found)} example files (and their photomasks) into {copy}")
