@@ -1,11 +1,15 @@
-"""Run helpers shared by the 3D scenario commands (``gelbots swell-cube``, ``gelbots pattern``):
-a progress line, clean SIGINT/SIGTERM and failure handling, ``--resume`` from ``meta.json``,
-and the run-directory options."""
+"""Run helpers of the commands that run simulations (``gelbots run``, ``walk``, ``swell-cube``,
+``pattern``): where progress goes (:func:`progress_output`: a bar on a terminal, log lines
+otherwise), clean SIGINT/SIGTERM and failure handling (:func:`guarded_run`), ``--resume``
+from ``meta.json``, and the run-directory options."""
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Callable
+import logging
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -20,27 +24,115 @@ OverwriteOption = Annotated[bool, typer.Option(help="Replace a previous run in -
 ResumeOption = Annotated[
     bool, typer.Option(help="Continue the run in --out (parameters from its meta.json).")
 ]
-QuietOption = Annotated[bool, typer.Option(help="No progress bar.")]
+QuietOption = Annotated[bool, typer.Option(help="No progress bar or progress lines.")]
+
+
+@contextlib.contextmanager
+def progress_output(quiet: bool) -> Iterator[bool]:
+    """Where the progress of the runs in the block goes.
+
+    On a terminal the command draws a progress bar; otherwise (a file, a pipe: CI, nohup)
+    the runs' progress lines (:mod:`gelbots.run.progress`: time reached, fraction done,
+    ETA, every few seconds) are printed on stderr for the duration of the block.
+
+    Parameters
+    ----------
+    quiet : bool
+        Neither bar nor lines.
+
+    Yields
+    ------
+    bool
+        Whether to draw a bar.
+    """
+    from gelbots.run.progress import PROGRESS_LOGGER
+
+    bar = not quiet and sys.stderr.isatty()
+    if quiet or bar:
+        yield bar
+        return
+    logger = logging.getLogger(PROGRESS_LOGGER)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(message)s", "%H:%M:%S"))
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        yield False
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
+@contextlib.contextmanager
+def guarded_run(resume_hint: str) -> Iterator[Callable[[], bool]]:
+    """SIGINT/SIGTERM stop the runs of the block cleanly; stops and failures end in one line.
+
+    Parameters
+    ----------
+    resume_hint : str
+        The command that continues the run, e.g. ``gelbots walk --resume --out DIR``.
+
+    Yields
+    ------
+    callable
+        The stop flag to pass to the runs (:func:`gelbots.run.signals.interrupt_on_signals`).
+
+    Raises
+    ------
+    typer.Exit
+        After one line on stderr: on an interrupt (code 128 + signal: 130, 143; the line
+        names the checkpoint kept and ``resume_hint``) or a numerical failure (code 1; a
+        checkpoint of the last good state has been written).
+    """
+    from gelbots.engine import StepFailure
+    from gelbots.run.signals import RunInterrupted, interrupt_on_signals
+
+    with interrupt_on_signals() as stop:
+        try:
+            yield stop
+        except RunInterrupted as interrupted:
+            typer.echo(f"stopped: {interrupted}; continue with {resume_hint}", err=True)
+            raise typer.Exit(interrupted.exit_code) from None
+        except StepFailure as failure:
+            typer.echo(f"simulation failed: {failure} (checkpoint written)", err=True)
+            raise typer.Exit(FAILURE_EXIT_CODE) from None
 
 
 class ProgressSink:
-    """A rich progress line showing the simulated time; call it as a sink.
+    """A rich progress bar over the simulated time (t, hours, max node speed, elapsed, ETA);
+    a context manager and a sink.
 
     Parameters
     ----------
     t_total : float
         Longest simulated time of the run (tau0), the bar's total.
-    tau0_seconds : float
-        Seconds per tau0 (the line also shows hours).
-    rest_speed : float
-        Rest criterion shown beside the current max node speed (Delta0/tau0).
     enabled : bool
-        False draws nothing (``--quiet``).
+        False draws nothing (``--quiet``, or output that is not a terminal).
+    start : float
+        Simulated time the run starts from (later than 0 on a resume), tau0.
+    tau0_seconds : float, optional
+        Seconds per tau0 (the line then also shows hours).
+    rest_speed : float, optional
+        Rest criterion shown beside the current max node speed (Delta0/tau0).
     """
 
-    def __init__(self, t_total: float, tau0_seconds: float, rest_speed: float, enabled: bool):
+    def __init__(
+        self,
+        t_total: float,
+        enabled: bool,
+        start: float = 0.0,
+        tau0_seconds: float | None = None,
+        rest_speed: float | None = None,
+    ):
         from rich.console import Console
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+        from rich.progress import (
+            BarColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self.tau0_seconds = tau0_seconds
         self.rest_speed = rest_speed
@@ -49,10 +141,12 @@ class ProgressSink:
             BarColumn(),
             TextColumn("{task.fields[status]}"),
             TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
             console=Console(stderr=True),
             disable=not enabled,
         )
-        self.task = self.progress.add_task("simulating", total=t_total, status="")
+        self.task = self.progress.add_task("simulating", total=t_total, completed=start, status="")
 
     def __enter__(self) -> ProgressSink:
         self.progress.start()
@@ -62,11 +156,12 @@ class ProgressSink:
         self.progress.stop()
 
     def __call__(self, t: float, state, observables) -> None:
-        hours = t * self.tau0_seconds / 3600.0
-        status = (
-            f"t = {t:.0f} τ0 ({hours:.2f} h), max|v| = {observables['max_speed']:.1e} "
-            f"(rest < {self.rest_speed:.0e})"
-        )
+        status = f"t = {t:.0f} τ0"
+        if self.tau0_seconds is not None:
+            status += f" ({t * self.tau0_seconds / 3600.0:.2f} h)"
+        status += f", max|v| = {observables['max_speed']:.1e}"
+        if self.rest_speed is not None:
+            status += f" (rest < {self.rest_speed:.0e})"
         self.progress.update(self.task, completed=t, status=status)
 
 
@@ -76,42 +171,30 @@ def run_with_progress(
     tau0_seconds: float,
     rest_speed: float,
     quiet: bool,
+    resume_hint: str,
 ) -> dict[str, Any]:
-    """Run a scenario with a progress line and clean SIGINT/SIGTERM handling.
+    """Run a scenario with its progress shown (:func:`progress_output`) inside
+    :func:`guarded_run`.
 
     Parameters
     ----------
     run : callable
         ``run(sinks, stop) -> summary``, e.g. a scenario's ``run`` with its arguments bound.
     t_total, tau0_seconds, rest_speed : float
-        For the progress line (:class:`ProgressSink`).
+        For the progress bar (:class:`ProgressSink`).
     quiet : bool
-        No progress line.
+        No progress.
+    resume_hint : str
+        The command that continues an interrupted run.
 
     Returns
     -------
     dict
         The summary.
-
-    Raises
-    ------
-    typer.Exit
-        After one message line: on an interrupt (code 128 + signal: 130, 143) or a numerical
-        failure (code 1); a checkpoint has been written in both cases.
     """
-    from gelbots.engine import StepFailure
-    from gelbots.run.signals import RunInterrupted, interrupt_on_signals
-
-    with interrupt_on_signals() as stop:
-        try:
-            with ProgressSink(t_total, tau0_seconds, rest_speed, not quiet) as progress:
-                return run([progress], stop)
-        except RunInterrupted as interrupted:
-            typer.echo(f"{interrupted}; continue with --resume", err=True)
-            raise typer.Exit(interrupted.exit_code) from None
-        except StepFailure as failure:
-            typer.echo(f"numerical failure: {failure} (checkpoint written)", err=True)
-            raise typer.Exit(FAILURE_EXIT_CODE) from None
+    with progress_output(quiet) as bar, guarded_run(resume_hint) as stop:
+        with ProgressSink(t_total, bar, 0.0, tau0_seconds, rest_speed) as progress:
+            return run([progress], stop)
 
 
 def recorded_parameters(out: Path, scenario: str) -> dict[str, Any]:
@@ -143,10 +226,18 @@ def scenario_spec(scenario, out: Path, resume: bool, make: Callable[[], Any]):
 
 
 def run_scenario(
-    scenario, spec, out: Path, t_total: float, resume: bool, overwrite: bool, quiet: bool
+    command: str,
+    scenario,
+    spec,
+    out: Path,
+    t_total: float,
+    resume: bool,
+    overwrite: bool,
+    quiet: bool,
 ) -> dict[str, Any]:
-    """``scenario.run(spec, out, ...)`` through :func:`run_with_progress` (bar total
-    ``t_total`` tau0; the spec gives tau0 in seconds and the rest speed)."""
+    """``scenario.run(spec, out, ...)`` of ``gelbots <command>`` through
+    :func:`run_with_progress` (bar total ``t_total`` tau0; the spec gives tau0 in seconds
+    and the rest speed)."""
     return run_with_progress(
         lambda sinks, stop: scenario.run(
             spec, out, sinks=sinks, stop=stop, resume=resume, overwrite=overwrite
@@ -155,4 +246,5 @@ def run_scenario(
         spec.tau0_seconds,
         spec.rest_speed,
         quiet,
+        f"gelbots {command} --resume --out {out}",
     )

@@ -107,5 +107,5 @@ def pattern_command(
         ),
     )
     t_total = spec.t_equilibrate + spec.t_end
-    summary = run_scenario(pattern, spec, out, t_total, resume, overwrite, quiet)
+    summary = run_scenario("pattern", pattern, spec, out, t_total, resume, overwrite, quiet)
     _print_summary(summary, out)

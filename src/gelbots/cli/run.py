@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
-import sys
-import time
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from gelbots.cli import app
+from gelbots.cli._progress import ProgressSink, guarded_run, progress_output
 from gelbots.errors import GelbotsInputError
 
 DEFAULT_OUT = Path("gelbots-out")
@@ -43,83 +43,26 @@ def describe(cfg) -> str:
     )
 
 
-class ProgressSink:
-    """Rich progress bar over simulated time, with steps/s; ``sink(t, state, observables)``."""
+def execute(start, quiet: bool, resume_hint: str):
+    """Run ``start(sinks, stop, on_start)`` with its progress shown and signals handled.
 
-    def __init__(self, progress, total: float, start: float = 0.0) -> None:
-        self.progress = progress
-        self.task = progress.add_task("simulating", total=total, completed=start, rate="")
-        self.started = time.perf_counter()
-        self.first_steps: int | None = None
-
-    def __call__(self, t, state, observables) -> None:
-        steps = int(state.steps)
-        if self.first_steps is None:
-            self.first_steps = steps
-        rate = (steps - self.first_steps) / max(time.perf_counter() - self.started, 1e-9)
-        self.progress.update(self.task, completed=t, rate=f"{rate:.0f} steps/s")
-
-
-def _progress_columns():
-    from rich.progress import (
-        BarColumn,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    return (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("t = {task.completed:.4g} / {task.total:.4g} τ0"),
-        TextColumn("{task.fields[rate]}"),
-        TimeElapsedColumn(),
-        TextColumn("ETA"),
-        TimeRemainingColumn(),
-    )
-
-
-def execute(start, quiet: bool):
-    """Run ``start(sinks, stop, on_start)`` with signal handling and an optional progress bar.
-
-    ``on_start`` adds the progress sink to ``sinks`` and starts the bar once the world is
-    built (the bar needs the protocol's total time), before the run reads the list; input
-    errors before it print nothing but their one line.
-
-    Interrupts and numerical failures print one line on stderr and exit non-zero (128 +
-    signal number, or 1 for a failure).
+    ``on_start`` adds a progress bar to ``sinks`` once the world is built (the bar needs the
+    protocol's total time), before the run reads the list; without a terminal the run's
+    progress lines go to stderr instead (:func:`gelbots.cli._progress.progress_output`).
+    Interrupts and numerical failures print one line on stderr and exit non-zero
+    (:func:`gelbots.cli._progress.guarded_run`).
     """
-    from rich.progress import Progress
-
-    from gelbots import engine
-    from gelbots.run.signals import RunInterrupted, interrupt_on_signals
-
-    with interrupt_on_signals() as stop:
-        progress = None if quiet else Progress(*_progress_columns(), transient=False)
+    with contextlib.ExitStack() as stack:
+        bar = stack.enter_context(progress_output(quiet))
+        stop = stack.enter_context(guarded_run(resume_hint))
         sinks: list = []
 
         def on_start(plan, built) -> None:
-            if progress is not None:
-                sinks.append(ProgressSink(progress, plan.total_time, float(built.state.t)))
-                progress.start()
+            if bar:
+                progress = ProgressSink(plan.total_time, True, start=float(built.state.t))
+                sinks.append(stack.enter_context(progress))
 
-        try:
-            return start(sinks, stop, on_start)
-        except RunInterrupted as stopped:
-            _stop_progress(progress)
-            typer.echo(f"stopped: {stopped}; continue with gelbots run --resume", err=True)
-            sys.exit(stopped.exit_code)
-        except engine.StepFailure as failure:
-            _stop_progress(progress)
-            typer.echo(f"simulation failed: {failure}", err=True)
-            sys.exit(1)
-        finally:
-            _stop_progress(progress)
-
-
-def _stop_progress(progress) -> None:
-    if progress is not None and progress.live.is_started:
-        progress.stop()
+        return start(sinks, stop, on_start)
 
 
 @app.command()
@@ -154,6 +97,7 @@ def run(
                 resume, sinks, stop, on_start
             ),
             quiet,
+            f"gelbots run --resume {resume}",
         )
     else:
         if file is None:
@@ -165,6 +109,7 @@ def run(
                 cfg, run_dir, overwrite, sinks, stop, on_start
             ),
             quiet,
+            f"gelbots run --resume {run_dir}",
         )
     summary = result.summary
     typer.echo(f"{result.run_dir}: {summary['headline_metric']} = {summary['headline']:.6g}")

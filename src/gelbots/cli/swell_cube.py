@@ -99,5 +99,7 @@ def swell_cube(
             **({} if rest_speed is None else {"rest_speed": rest_speed}),
         ),
     )
-    summary = run_scenario(free_swelling, spec, out, spec.t_end, resume, overwrite, quiet)
+    summary = run_scenario(
+        "swell-cube", free_swelling, spec, out, spec.t_end, resume, overwrite, quiet
+    )
     _print_summary(summary, out)

@@ -37,6 +37,7 @@ import numpy as np
 import typer
 
 from gelbots.cli import app
+from gelbots.cli._progress import guarded_run, progress_output
 from gelbots.cli._types import (
     Animation,
     FrictionLaw,
@@ -374,9 +375,7 @@ def walk(
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from gelbots import engine
     from gelbots.io import create_run_dir, write_json, write_meta
-    from gelbots.run.signals import RunInterrupted, interrupt_on_signals
     from gelbots.scenarios.gelbot import default_protocol
     from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
@@ -428,29 +427,21 @@ def walk(
 
     console = Console(quiet=quiet)
     results, summary_runs = {}, {}
-    progress = Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} steps"),
-        TimeElapsedColumn(),
-        console=console,
-        disable=quiet,
-    )
-    with interrupt_on_signals() as stop, progress:
-        try:
+    hint = f"gelbots walk --resume --out {out} (finished runs are kept)"
+    with progress_output(quiet) as bar, guarded_run(hint) as stop:
+        progress = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed}/{task.total} steps"),
+            TimeElapsedColumn(),
+            console=console,
+            disable=not bar,
+        )
+        with progress:
             for name, design in designs.items():
                 results[name], summary_runs[name] = _run_one(
                     name, design, protocols[name], out / name, settings, progress, stop
                 )
-        except RunInterrupted as stopped:
-            progress.stop()
-            hint = f"continue with gelbots walk --resume --out {out}"
-            typer.echo(f"stopped: {stopped}; {hint}", err=True)
-            raise typer.Exit(stopped.exit_code) from None
-        except engine.StepFailure as failure:
-            progress.stop()
-            typer.echo(f"simulation failed: {failure} (checkpoint written)", err=True)
-            raise typer.Exit(1) from None
     summary = {
         "length_unit_um": MICRONS_PER_UNIT,
         "seconds_per_tau0": TAU0_SECONDS,

@@ -18,6 +18,10 @@ holds everything the step needs (positions, velocities, p_U, dt, step counters),
 observation grid depends only on the phase start stored with the checkpoint. Resuming a
 complete run runs nothing and returns its outcome again.
 
+Every run also logs progress lines (time reached, fraction done, ETA) on the logger
+``gelbots.progress`` at INFO (:mod:`gelbots.run.progress`; shown by the command line when its
+output is not a terminal, opt-in in Python with ``logging.basicConfig(level=logging.INFO)``).
+
 Times are in tau0.
 """
 
@@ -36,6 +40,7 @@ from gelbots.errors import GelbotsInputError
 from gelbots.io import create_run_dir, latest_checkpoint, load_checkpoint, read_times, write_meta
 from gelbots.io.run_dir import META_FILE
 from gelbots.run.loop import ChunkRequest, Phase, StepRecord, drive, phases_program
+from gelbots.run.progress import ProgressLog
 from gelbots.run.sinks import (
     SERIES_FILE,
     CheckpointSink,
@@ -155,8 +160,26 @@ def directory_program(
         )
         if not resume:
             series.record(float(state.t), state, engine.observe(phases[0].world, state))
+        where = progress or {"phase": 0, "phase_start": float(state.t)}
+        progress_log = ProgressLog(
+            str(run_dir), [p.duration for p in phases], where["phase"], where["phase_start"]
+        )
+
+        def step_end(record: StepRecord, state: State) -> None:
+            progress_log.step_end(record, state)
+            if on_step_end is not None:
+                on_step_end(record, state)
+
         state, records = yield from phases_program(
-            phases, state, numerics, sinks, series, checkpoints, stop, progress, on_step_end
+            phases,
+            state,
+            numerics,
+            (*sinks, progress_log),
+            series,
+            checkpoints,
+            stop,
+            progress,
+            step_end,
         )
     return RunOutcome(state, records, run_dir, writer.path, resumed_from)
 
