@@ -55,6 +55,7 @@ def test_sweep_records_failures_and_resumes(tmp_path, capsys):
     assert code == 0, stderr
     assert "3 points: 2 ok, 1 failed, 0 skipped" in stdout
     assert "point 2 failed: StepFailure" in stderr
+    assert "sweep: 3/3 points done (1 failed)" in stderr  # the progress line of the last task
     table = pd.read_csv(out / "results.csv")
     assert list(table["status"]) == ["ok", "ok", "failed"]
     assert list(table["materials.gel.phi0"]) == [0.1, 0.15, 0.1]

@@ -43,6 +43,7 @@ import copy
 import hashlib
 import itertools
 import json
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -357,6 +358,36 @@ def plan_batches(points: Sequence[Point], batch_size: int, slots: int) -> list[l
     return [list(points[a:b]) for a, b in itertools.pairwise(bounds)]
 
 
+def _collect(futures, rows: dict, todo: int, skipped: int) -> None:
+    """Put the rows of every finished task into ``rows``, logging a progress line per task
+    (points done of ``todo``, how many failed, elapsed, ETA) on ``gelbots.progress`` at INFO."""
+    import time
+
+    from dask.distributed import as_completed
+
+    from gelbots.run.progress import PROGRESS_LOGGER, format_duration
+
+    logger = logging.getLogger(PROGRESS_LOGGER)
+    logger.info(
+        "sweep: %d points to run in %d tasks (%d already done)", todo, len(futures), skipped
+    )
+    started, done, failed = time.monotonic(), 0, 0
+    for future in as_completed(futures):
+        for row in future.result():
+            rows[row["point"]] = row
+            done += 1
+            failed += row["status"] == "failed"
+        elapsed = time.monotonic() - started
+        logger.info(
+            "sweep: %d/%d points done (%d failed), %s elapsed, ETA %s",
+            done,
+            todo,
+            failed,
+            format_duration(elapsed),
+            format_duration(elapsed * (todo - done) / done),
+        )
+
+
 def run_sweep(
     sweep: Sweep,
     scheduler: str | None = None,
@@ -381,6 +412,11 @@ def run_sweep(
     -------
     pandas.DataFrame
         One row per point, in point order.
+
+    Notes
+    -----
+    A progress line per finished task (points done, ETA) goes to the logger
+    ``gelbots.progress`` at INFO (:mod:`gelbots.run.progress`).
     """
     if workers < 1:
         raise GelbotsInputError(f"--workers = {workers} must be >= 1")
@@ -402,8 +438,7 @@ def run_sweep(
                 [sweep.metric] * len(batches),
                 pure=False,
             )
-            for row in itertools.chain.from_iterable(client.gather(futures)):
-                rows[row["point"]] = row
+            _collect(futures, rows, len(todo), len(sweep.points) - len(todo))
         finally:
             client.close()
             if cluster is not None:

@@ -28,17 +28,20 @@ QuietOption = Annotated[bool, typer.Option(help="No progress bar or progress lin
 
 
 @contextlib.contextmanager
-def progress_output(quiet: bool) -> Iterator[bool]:
+def progress_output(quiet: bool, bar: bool = True) -> Iterator[bool]:
     """Where the progress of the runs in the block goes.
 
-    On a terminal the command draws a progress bar; otherwise (a file, a pipe: CI, nohup)
-    the runs' progress lines (:mod:`gelbots.run.progress`: time reached, fraction done,
-    ETA, every few seconds) are printed on stderr for the duration of the block.
+    On a terminal the command draws a progress bar; otherwise (a file, a pipe: CI, nohup),
+    or when it has no bar, the runs' progress lines (:mod:`gelbots.run.progress`: time
+    reached, fraction done, ETA, every few seconds) are printed on stderr for the duration
+    of the block.
 
     Parameters
     ----------
     quiet : bool
         Neither bar nor lines.
+    bar : bool
+        Whether the command can draw a bar (``gelbots sweep`` cannot: lines only).
 
     Yields
     ------
@@ -47,7 +50,7 @@ def progress_output(quiet: bool) -> Iterator[bool]:
     """
     from gelbots.run.progress import PROGRESS_LOGGER
 
-    bar = not quiet and sys.stderr.isatty()
+    bar = bar and not quiet and sys.stderr.isatty()
     if quiet or bar:
         yield bar
         return

@@ -15,6 +15,7 @@ from urllib.parse import urlsplit
 import typer
 
 from gelbots.cli import app
+from gelbots.cli._progress import progress_output
 from gelbots.errors import GelbotsInputError
 
 #: Modules of the ``cluster`` extra that a sweep imports.
@@ -99,12 +100,16 @@ def sweep(
             "as one vmapped batch. 1 = every point on its own.",
         ),
     ] = None,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", help="No progress lines (points done, ETA).")
+    ] = False,
 ) -> None:
     """Run every point of a sweep (one run directory each) and write results.csv,
     results.parquet and sweep.png. Points with a complete run of the same resolved scenario
     are skipped, so an interrupted sweep continues where it stopped; points whose scenario
     changed since (values, overrides, base) run again, and are named; failed points are
-    recorded, not fatal. Needs the cluster extra: pip install "gelbots[cluster]"."""
+    recorded, not fatal. A progress line (points done, ETA) follows every finished task.
+    Needs the cluster extra: pip install "gelbots[cluster]"."""
     require_cluster_extra()
     if scheduler is not None:
         check_scheduler(scheduler)
@@ -128,7 +133,8 @@ def sweep(
     if changed:
         indices = ", ".join(str(p.index) for p in changed)
         typer.echo(f"{len(changed)} point(s) changed since the last sweep run again: {indices}")
-    table = run_sweep(spec, scheduler, workers, batch_size or DEFAULT_BATCH_SIZE)
+    with progress_output(quiet, bar=False):
+        table = run_sweep(spec, scheduler, workers, batch_size or DEFAULT_BATCH_SIZE)
     counts = table["status"].value_counts().to_dict()
     summary = ", ".join(f"{counts.get(s, 0)} {s}" for s in ("ok", "failed", "skipped"))
     typer.echo(f"{len(table)} points: {summary}; results in {spec.out / RESULTS_CSV}")
