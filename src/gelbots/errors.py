@@ -11,6 +11,23 @@ class GelbotsInputError(ValueError):
     """Bad user input: the message names the offending parameter and the allowed range."""
 
 
+class RunDirectoryNotEmpty(GelbotsInputError):
+    """A new run was asked to write into a directory that holds files (a previous run).
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The directory.
+    """
+
+    def __init__(self, path) -> None:
+        super().__init__(
+            f"run directory {path} exists and is not empty; choose another directory or "
+            "overwrite the previous run"
+        )
+        self.path = path
+
+
 class SimulationError(RuntimeError):
     """A numerical failure during a run (NaN, inverted element, phi >= 0.99, ...)."""
 

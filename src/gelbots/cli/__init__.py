@@ -24,7 +24,7 @@ try:  # recent typer versions ship their own copy of click
 except ImportError:  # older ones run on click itself
     from click import exceptions as parse_errors
 
-from gelbots.errors import GelbotsInputError, did_you_mean
+from gelbots.errors import GelbotsInputError, RunDirectoryNotEmpty, did_you_mean
 
 #: Exit code of bad input (files, flags, output places, resume directories, sweeps).
 INPUT_ERROR_EXIT_CODE = 2
@@ -101,6 +101,11 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     try:
         code = app(args=argv, prog_name="gelbots", standalone_mode=False)
+    except RunDirectoryNotEmpty as error:  # the API's "overwrite" in the CLI's words
+        _fail(
+            f"{error.path} is not empty; choose another --out, or add --overwrite to replace "
+            "the previous run there"
+        )
     except GelbotsInputError as error:
         _fail(str(error))
     except parse_errors.NoArgsIsHelpError as error:

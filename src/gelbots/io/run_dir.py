@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import gelbots
-from gelbots.errors import GelbotsInputError
+from gelbots.errors import GelbotsInputError, RunDirectoryNotEmpty
 from gelbots.io.atomic import atomic_write_json
 
 META_FILE = "meta.json"
@@ -55,10 +55,7 @@ def create_run_dir(path: str | os.PathLike[str], overwrite: bool = False) -> Pat
         raise GelbotsInputError(f"run directory {path} exists and is not a directory")
     if path.is_dir() and any(path.iterdir()):
         if not overwrite:
-            raise GelbotsInputError(
-                f"run directory {path} exists and is not empty; choose another directory or "
-                "pass overwrite=True (CLI: --overwrite) to replace the previous run"
-            )
+            raise RunDirectoryNotEmpty(path)
         if not (path / META_FILE).is_file():
             raise GelbotsInputError(
                 f"run directory {path} is not empty and has no {META_FILE}, so it is not a "
