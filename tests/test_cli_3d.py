@@ -42,13 +42,7 @@ def final_positions(run_dir):
 @pytest.fixture(scope="module")
 def cube_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("cli") / "cube"
-    with pytest.MonkeyPatch.context() as monkeypatch:
-        monkeypatch.setattr(
-            sys, "argv", ["gelbots", "swell-cube", "--size", "2", "--out", str(out), "--quiet"]
-        )
-        with pytest.raises(SystemExit) as exit_:
-            main()
-    assert not exit_.value.code
+    main(["swell-cube", "--size", "2", "--out", str(out), "--quiet"])  # returns on success
     return out
 
 

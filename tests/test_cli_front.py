@@ -138,3 +138,11 @@ def test_a_dead_scheduler_is_one_error_line(tmp_path, monkeypatch, capsys):
     assert f"127.0.0.1:{port}" in line and "no dask scheduler" in line
     code, _, err = invoke_cli(monkeypatch, capsys, "sweep", sweep, "--scheduler", "http://x:1")
     assert code == 2 and "tcp://host:8786" in _one_error_line(err)
+
+
+def test_validate_and_show_name_a_sweep_file_and_the_command_for_it(monkeypatch, capsys):
+    sweep = str(PACKAGED / "sweep_gelbot.toml")
+    for command in ("validate", "show"):
+        code, _, err = invoke_cli(monkeypatch, capsys, command, sweep)
+        line = _one_error_line(err)
+        assert code == 2 and "is a sweep file" in line and f"gelbots sweep {sweep}" in line

@@ -24,6 +24,25 @@ SetOption = Annotated[
 ]
 
 
+def load_scenario_file(file: Path, overrides):
+    """:func:`gelbots.scenarios.registry.load_scenario`; a sweep file given instead of a
+    scenario is named as such, with the command that runs it."""
+    from gelbots import config
+    from gelbots.scenarios import registry
+
+    try:
+        return registry.load_scenario(file, overrides)
+    except GelbotsInputError:
+        data = config.read_toml(file)
+        if "base" in data and ("grid" in data or "points" in data):
+            raise GelbotsInputError(
+                f"{file} is a sweep file (a base scenario with [grid] or [[points]]), not a "
+                f"scenario file: run it with gelbots sweep {file}, or give its base scenario "
+                f"({data['base'] if isinstance(data['base'], str) else 'the [base] table'})"
+            ) from None
+        raise
+
+
 def describe(cfg) -> str:
     """One-line summary of a scenario: kind, gels, regions, protocol steps."""
     from gelbots.config import WalkingProtocol
@@ -87,7 +106,6 @@ def run(
     the run cleanly after the current interval with a checkpoint; --resume continues it.
     """
     from gelbots import scenario_run
-    from gelbots.scenarios import registry
 
     if resume is not None:
         if file is not None or set_:
@@ -102,7 +120,7 @@ def run(
     else:
         if file is None:
             raise GelbotsInputError("give a scenario file (gelbots run FILE.toml) or --resume DIR")
-        cfg = registry.load_scenario(file, set_ or ())
+        cfg = load_scenario_file(file, set_ or ())
         run_dir = out if out is not None else DEFAULT_OUT / file.stem
         result = execute(
             lambda sinks, stop, on_start: scenario_run.run_scenario(
@@ -121,9 +139,7 @@ def validate(
     set_: SetOption = None,
 ) -> None:
     """Check a scenario file: prints "ok: <summary>", or one error line and exits 2."""
-    from gelbots.scenarios import registry
-
-    cfg = registry.load_scenario(file, set_ or ())
+    cfg = load_scenario_file(file, set_ or ())
     typer.echo(f"ok: {describe(cfg)}")
 
 
@@ -137,5 +153,5 @@ def show(
     from gelbots import config
     from gelbots.scenarios import registry
 
-    data = registry.config_dict(registry.load_scenario(file, set_ or ()))
+    data = registry.config_dict(load_scenario_file(file, set_ or ()))
     typer.echo(json.dumps(data, indent=2) if json_ else config.to_toml(data), nl=False)
