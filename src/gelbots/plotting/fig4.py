@@ -19,7 +19,9 @@ from matplotlib.lines import Line2D  # isort: skip
 
 
 def swelling_figure(
-    curves: Sequence[tuple[float, SwellingBranches]], title: str | None = None
+    curves: Sequence[tuple[float, SwellingBranches]],
+    title: str | None = None,
+    labels: Sequence[str] | None = None,
 ) -> Figure:
     """Build the Fig. 4 figure.
 
@@ -30,6 +32,8 @@ def swelling_figure(
         :func:`gelbots.equilibrium.swelling_branches`.
     title : str or None
         Figure title.
+    labels : sequence of str, optional
+        Legend label of every curve (default ``l = <l>``), e.g. with the light intensity.
 
     Returns
     -------
@@ -40,7 +44,9 @@ def swelling_figure(
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     colors = [f"C{k % 10}" for k in range(len(curves))]
-    for (l, result), color in zip(curves, colors, strict=True):
+    if labels is None:
+        labels = [f"l = {l:g}" for l, _ in curves]
+    for (_, result), color, label in zip(curves, colors, labels, strict=True):
         first = True
         for branch_id in range(result.n_branches):
             t, lam, stable = result.branch(branch_id)
@@ -50,7 +56,7 @@ def swelling_figure(
                 linestyle="-" if stable else "--",
                 linewidth=1.8 if stable else 1.2,
                 color=color,
-                label=f"l = {l:g}" if (stable and first) else None,
+                label=label if (stable and first) else None,
             )
             first = first and not stable
         for jumps, side in ((result.cooling_jumps, -1), (result.heating_jumps, 1)):
@@ -107,6 +113,7 @@ def write_swelling_figure(
     curves: Sequence[tuple[float, SwellingBranches]],
     path: str | os.PathLike,
     title: str | None = None,
+    labels: Sequence[str] | None = None,
 ) -> Path:
     """Draw Fig. 4 and write it as PNG atomically (a temporary file renamed into place).
 
@@ -118,6 +125,8 @@ def write_swelling_figure(
         Output file (.png).
     title : str or None
         Figure title.
+    labels : sequence of str, optional
+        Legend labels (:func:`swelling_figure`).
 
     Returns
     -------
@@ -125,7 +134,7 @@ def write_swelling_figure(
         The written file.
     """
     path = Path(path)
-    fig = swelling_figure(curves, title)
+    fig = swelling_figure(curves, title, labels)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with open(tmp, "wb") as handle:
