@@ -26,6 +26,7 @@ def members():
     return template, worlds
 
 
+@pytest.mark.slow
 def test_batch_equals_individual_runs(members):
     template, worlds = members
     assert batch.can_batch(worlds)
@@ -60,6 +61,7 @@ def test_worlds_of_other_shapes_or_models_do_not_batch(members):
         batch.member(template, materials=[[NEO, NEO]])
 
 
+@pytest.mark.slow
 def test_implicit_batch_equals_individual_implicit_runs(members):
     template, worlds = members
     numerics = engine.Numerics(dt=0.5, dt_max=100.0, chunk_steps=16, integrator="implicit")

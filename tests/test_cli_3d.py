@@ -46,6 +46,7 @@ def cube_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_swell_cube_writes_the_documented_files(cube_run, capsys):
     out = cube_run
     for name in ("meta.json", "series.h5", "series.xdmf", "stretch.png", "summary.json"):
@@ -68,6 +69,7 @@ def test_swell_cube_refuses_to_reuse_a_directory(cube_run, monkeypatch, capsys):
     assert code == 2 and "--overwrite" in err
 
 
+@pytest.mark.slow
 def test_pattern_writes_the_documented_files(tmp_path, monkeypatch, capsys):
     out = tmp_path / "pattern"
     code, stdout, err = run(
@@ -132,6 +134,7 @@ main()
 """
 
 
+@pytest.mark.slow
 def test_sigterm_checkpoints_and_resume_equals_uninterrupted(
     cube_run, tmp_path, monkeypatch, capsys
 ):

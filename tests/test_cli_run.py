@@ -77,6 +77,7 @@ def test_every_example_has_a_short_form():
 
 
 @pytest.mark.parametrize("name", sorted(SHORT))
+@pytest.mark.slow
 def test_example_runs_shortened(name, tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["run", str(EXAMPLES / name), "--out", str(out), "--quiet"]
@@ -106,6 +107,7 @@ def test_free_cube_reaches_equilibrium(tmp_path):
     assert abs(summary["relative_difference"]) < 1e-3
 
 
+@pytest.mark.slow
 def test_implicit_integrator_reaches_the_explicit_equilibrium(tmp_path):
     """The free cube run with ``numerics.integrator = "implicit"`` from the scenario file.
 
@@ -182,6 +184,7 @@ def long_scenario(tmp_path_factory):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+@pytest.mark.slow
 def test_interrupted_run_resumes_exactly(long_scenario, tmp_path, sig):
     scenario, reference, reference_times = long_scenario
     out, cache = tmp_path / "run", tmp_path.parent / "jax-cache"

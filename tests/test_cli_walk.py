@@ -35,6 +35,7 @@ def run(monkeypatch, capsys, *args):
     return invoke_cli(monkeypatch, capsys, "walk", *args)
 
 
+@pytest.mark.slow
 def test_walk_writes_the_run_directory(monkeypatch, capsys, tmp_path):
     out = tmp_path / "walk"
     code, stdout, stderr = run(monkeypatch, capsys, *TINY, "--out", str(out))
@@ -157,6 +158,7 @@ def reference(tmp_path_factory):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+@pytest.mark.slow
 def test_interrupted_walk_resumes_exactly(reference, tmp_path, sig):
     entry, positions, times = reference
     out, cache = tmp_path / "out", tmp_path.parent / "jax-cache"

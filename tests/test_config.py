@@ -238,6 +238,7 @@ def test_bad_integrator_settings_stop_run_with_exit_2(tmp_path, capsys, case, te
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_bad_file_in_a_subprocess_has_no_traceback(tmp_path):
     path = write(tmp_path, CUBE.replace("phi0 = 0.1", "phi0 = -0.1"))
     result = subprocess.run(

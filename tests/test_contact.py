@@ -310,6 +310,7 @@ def facing_cubes_energy(gap, params):
 
 
 @pytest.mark.parametrize("params", [RepulsionParams(), RepulsionParams(cutoff=0.8, strength=2.0)])
+@pytest.mark.slow
 def test_cube_repulsion_zero_far_and_matches_face_to_face_law(params):
     assert facing_cubes_energy(params.cutoff, params) == 0.0
     assert facing_cubes_energy(3.0, params) == 0.0
@@ -389,6 +390,7 @@ def test_pushed_cube_stops_outside_the_other():
     assert np.all(hull.find_simplex(np.asarray(block).reshape(3, -1).T) < 0)
 
 
+@pytest.mark.slow
 def test_plate_hooks_in_the_engine_anchor_a_squeezed_gel():
     """A gel swelling (15 °C) between plates closer than its swollen height bulges: the loaded
     faces stick (friction) while its mid-plane spreads, and the plates are not penetrated."""

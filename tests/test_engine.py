@@ -44,6 +44,7 @@ def _mass(observables, world):
     ]
 
 
+@pytest.mark.slow
 def test_free_cubes_relax_to_flory_rehner_root_with_decreasing_energy(cubes):
     records = []
     state = engine.init_state(cubes, NUMERICS)
@@ -77,6 +78,7 @@ def test_free_cubes_relax_to_flory_rehner_root_with_decreasing_energy(cubes):
 @pytest.mark.parametrize(
     ("material", "expected"), [(FJC, LAMBDA_FJC4_15C), (LOOPS, None)], ids=["fjc", "loops"]
 )
+@pytest.mark.slow
 def test_fjc_and_loop_cubes_relax_to_equilibrium(material, expected):
     world = lattice.make_world(lattice.box((2, 2, 2), material), temperature=15.0)
     state = engine.init_state(world, NUMERICS)
@@ -127,6 +129,7 @@ def bar():
     return lattice.make_world(lattice.box((3, 1, 1), NEO), temperature=15.0)
 
 
+@pytest.mark.slow
 def test_inverting_step_raises_with_element_and_last_good_state(bar):
     numerics = engine.Numerics(dt=5.0, dt_min=4.0, dt_max=5.0, safety=None)
     x = np.array(bar.gels[0].reference_positions)
@@ -198,6 +201,7 @@ def test_schedule_step_change_and_regions_inside_the_run():
         np.testing.assert_array_equal(temperatures, [30.0 if t < 4.0 else 15.0, 20.0])
 
 
+@pytest.mark.slow
 def test_kinetic_unfolding_lags_and_reaches_the_steady_equilibrium():
     """Slow bonds (k_r0 = 1e-5/tau0, kappa = 1e4: total rate <~ 1e-2/tau0) lag the swelling;
     the rest state is the steady-state equilibrium (report eqs. 1 and 6)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from test_cli_run import EXAMPLES
 from test_config import cli
 
@@ -18,6 +19,7 @@ def _run(name, out, capsys):
     return out / "series.h5"
 
 
+@pytest.mark.slow
 def test_gradient_gel_follows_the_local_free_swelling_root(tmp_path, capsys):
     """Every element of the bar ends near the free-swelling stretch of its own temperature."""
     series = _run("gradient_gel.toml", tmp_path / "gradient", capsys)
@@ -31,6 +33,7 @@ def test_gradient_gel_follows_the_local_free_swelling_root(tmp_path, capsys):
     assert stretch.max() > 1.15 and stretch.min() < 1.0  # a wedge: swollen cold, shrunk warm
 
 
+@pytest.mark.slow
 def test_warm_band_collapses_the_blocks_one_after_the_other(tmp_path, capsys):
     series = _run("warm_band_bot.toml", tmp_path / "band", capsys)
     times = read_times(series)[0]

@@ -68,6 +68,7 @@ def test_the_mirrored_gait_walks_backwards_by_the_same_stride(forward, backward)
     np.testing.assert_allclose(backward.strides, -forward.strides, rtol=0.1)
 
 
+@pytest.mark.slow
 def test_without_friction_or_plates_the_bot_barely_moves(runs, forward):
     # nothing anchors the bot; what is left is the small net drift of a shape cycle through
     # the solvent (phi-dependent drag), far below the anchored stride
@@ -218,6 +219,7 @@ def test_default_protocol_is_the_until_rest_gait():
     assert all(placed.until_rest for placed in protocol.steps())
 
 
+@pytest.mark.slow
 def test_implicit_integrator_walks_the_same_stride_without_rejection_cycles(runs, forward):
     """Default implicit options (multigrid, newton_tol 1e-6). The pressed nodes keep their
     height exactly; before, the Newton error walked them out of the contact band and nearly

@@ -143,6 +143,7 @@ def test_auto_runs_the_integrator_the_rule_picks(cube):
     )
 
 
+@pytest.mark.slow
 def test_block_between_plates_stays_between_them_and_presses_on_them():
     height, gap = 3, 3.3  # free height at 15 °C: 3 x 1.25 = 3.75 > gap
     plates = Plates(bottom_z=0.0, top_z=gap, friction=1e3)

@@ -187,6 +187,7 @@ def test_walsh_transform_round_trip_and_assembly():
 # --- forces -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_spring_form_corner_forces_match_walsh_basis_and_volume_gradient():
     gel = lattice.box((2, 3, 2), NEO)
     x = _distorted(gel, 1.3, 0.2)
@@ -204,6 +205,7 @@ def test_spring_form_corner_forces_match_walsh_basis_and_volume_gradient():
     np.testing.assert_allclose(volume, grad, atol=1e-13)
 
 
+@pytest.mark.slow
 def test_patch_test_affine_map_gives_zero_interior_forces(shapes_world):
     a = np.array([[1.3, 0.1, 0.0], [0.05, 1.2, 0.15], [0.0, -0.1, 1.25]])
     xs = tuple(
@@ -242,6 +244,7 @@ def test_free_gel_forces_have_no_net_force_or_torque(shapes_world):
         np.testing.assert_allclose(torque, 0.0, atol=1e-12 * scale)
 
 
+@pytest.mark.slow
 def test_autodiff_forces_equal_finite_differences_of_energy(mixed_world):
     gel = mixed_world.gels[0]
     x = np.asarray(_distorted(gel, 1.15, 0.06))
@@ -260,6 +263,7 @@ def test_autodiff_forces_equal_finite_differences_of_energy(mixed_world):
 
 
 @pytest.mark.parametrize("which", ["mixed_world", "literal_world"])
+@pytest.mark.slow
 def test_analytic_forces_equal_autodiff(which, request):
     world = request.getfixturevalue(which)
     xs = (_distorted(world.gels[0], 1.6, 0.1),)
@@ -285,6 +289,7 @@ _stiffness_jit = jax.jit(_stiffness_and_zeta0, static_argnums=0)
     "materials",
     [[(FJC, 0.0), (LOOPS, 0.3), (LOOPS_PLAIN, 0.7), (NEO, 0.0)], [(LOOPS_LITERAL, 0.3)]],
 )
+@pytest.mark.slow
 def test_strand_stiffness_matches_effective_zeta(materials):
     """dW_s/dI1 = (c0/2) zeta_eff and the ln J factor = zeta0_eff (report eq. 11, §6.9),
     against the independent stress module; closed form = autodiff of the energy."""
@@ -318,6 +323,7 @@ def test_shared_end_to_end_unfolded_strand_is_softer():
     assert float(stiffness[0, 0, 0]) == pytest.approx(expected, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_forces_vanish_at_free_swelling_root(shapes_world):
     """Affine dilation to the Flory-Rehner root (docs/model.md §9.1: 1.24965 at 15 °C) is a rest state."""
     refs = [jnp.asarray(g.reference_positions) for g in shapes_world.gels]

@@ -32,6 +32,7 @@ def _operator(matrix):
 
 
 @pytest.mark.parametrize("restart, max_restarts", [(N, 1), (8, 40)])
+@pytest.mark.slow
 def test_solution_equals_the_dense_solve(system, restart, max_restarts):
     matrix, rhs = system
     result = jax.jit(
@@ -45,6 +46,7 @@ def test_solution_equals_the_dense_solve(system, restart, max_restarts):
     np.testing.assert_allclose(float(result.residual_norm), true_residual, rtol=1e-3, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_tolerance_bounds_the_true_residual_and_stops_early(system):
     matrix, rhs = system
     for tol in (1e-1, 1e-3, 1e-6):
@@ -81,6 +83,7 @@ def test_float32_directions_keep_the_solve_exact(system):
     np.testing.assert_allclose(float(result.residual_norm), true_residual, rtol=1e-2, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_a_good_right_preconditioner_cuts_the_iterations(system):
     matrix, rhs = system
     rng = np.random.default_rng(4)

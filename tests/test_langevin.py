@@ -70,6 +70,7 @@ def test_langevin_series_and_closed_form_meet():
         )
 
 
+@pytest.mark.slow
 def test_inverse_langevin_derivative_by_autodiff():
     ys = jnp.array([1e-6, 0.2, 0.6, 0.95, 0.9999])
     grad = jax.vmap(jax.grad(lv.inverse_langevin))(ys)

@@ -56,6 +56,7 @@ def _element(material: GelMaterial):
 
 
 @pytest.mark.parametrize("name", list(MATERIALS))
+@pytest.mark.slow
 def test_element_stress_equals_the_0d_principal_stress(name):
     material = MATERIALS[name]
     gel, model = _element(material)
@@ -89,6 +90,7 @@ def test_element_stress_equals_the_0d_principal_stress(name):
 
 
 @pytest.mark.parametrize("name", [n for n, m in MATERIALS.items() if m.has_loops])
+@pytest.mark.slow
 def test_lattice_steady_unfolded_fraction_equals_the_0d_one(name):
     material = MATERIALS[name]
     gel, model = _element(material)

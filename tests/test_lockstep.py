@@ -65,6 +65,7 @@ def runs(tmp_path_factory):
     return together, alone, sizes
 
 
+@pytest.mark.slow
 def test_members_that_share_a_shape_run_as_one_padded_batch(runs):
     _, _, sizes = runs
     # soft, stiff and failing (padded to 4) until the failure, then soft and stiff; "taller"

@@ -49,6 +49,7 @@ _fine_operator = jax.jit(multigrid.fine_operator)
 _element_matvec = jax.jit(multigrid._element_matvec)
 
 
+@pytest.mark.slow
 def test_element_hessian_equals_the_force_jacobian_without_the_prestress_term():
     world, gel, x, p_u, environment = _perturbed((3, 4, 5), FJC)
     model = frc.elastic_model(world)
@@ -70,6 +71,7 @@ def test_element_hessian_equals_the_force_jacobian_without_the_prestress_term():
 
 
 @pytest.mark.parametrize("shape", [(5, 7, 3), (1, 3, 2)])
+@pytest.mark.slow
 def test_coarse_operators_are_exactly_galerkin(shape):
     world, gel, x, p_u, environment = _perturbed(shape, NEO)
     h = _hierarchy(world, gel, x, p_u, environment, dt=10.0)
@@ -88,6 +90,7 @@ def test_coarse_operators_are_exactly_galerkin(shape):
         fine_nodes = coarse_nodes
 
 
+@pytest.mark.slow
 def test_prolongation_interpolates_linear_fields_and_restriction_is_its_transpose():
     axes, fine_nodes, coarse_nodes = (True, False, True), (6, 3, 5), (4, 3, 3)
     grid = np.indices(coarse_nodes).astype(float)
@@ -121,6 +124,7 @@ def _pcg_iterations(h, b, tol):
     return 60
 
 
+@pytest.mark.slow
 def test_preconditioned_iterations_do_not_grow_with_the_gel_size():
     """The swelling state of the time-to-equilibrium benchmark (collapsed at 30 °C, now 15 °C)."""
     hot = free_swelling_stretch(NEO, 30.0)
@@ -136,6 +140,7 @@ def test_preconditioned_iterations_do_not_grow_with_the_gel_size():
         assert counts[16, dt] <= 16, counts
 
 
+@pytest.mark.slow
 def test_dirichlet_components_are_returned_unchanged_and_never_corrected():
     world, gel, x, p_u, environment = _perturbed((4, 3, 3), NEO)
     fixed = np.zeros(x.shape, bool)
@@ -153,6 +158,7 @@ def test_dirichlet_components_are_returned_unchanged_and_never_corrected():
     np.testing.assert_allclose(out[~fixed], 0.0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_one_element_gel_is_solved_exactly():
     world, gel, x, p_u, environment = _perturbed((1, 1, 1), NEO)
     h = _hierarchy(world, gel, x, p_u, environment, dt=1.0)
@@ -163,6 +169,7 @@ def test_one_element_gel_is_solved_exactly():
 
 
 @pytest.mark.parametrize("preconditioner", ["multigrid", "block-jacobi"])
+@pytest.mark.slow
 def test_implicit_swelling_reaches_the_root_with_either_preconditioner(preconditioner):
     hot, cold = free_swelling_stretch(NEO, 30.0), free_swelling_stretch(NEO, 15.0)
     world = lattice.make_world(lattice.box((4, 4, 2), NEO), temperature=15.0)

@@ -98,6 +98,7 @@ def test_plot_strides_writes_a_png_with_reference_lines(tmp_path):
     assert_png(plot_strides(tmp_path / "strides.png", runs, references=REPORT_STRIDES))
 
 
+@pytest.mark.slow
 def test_plot_gait_one_and_two_columns(tmp_path):
     layout, times, positions, steps, p_u = walking_series()
     plain = gait_snapshots(times, positions, layout, steps, bottom_z=-0.5, top_z=4.5)

@@ -50,6 +50,7 @@ def world():
     return two_block_world()
 
 
+@pytest.mark.slow
 def test_records_follow_the_protocol_clock_and_temperatures(world):
     protocol = fixed_protocol()
     seen = []

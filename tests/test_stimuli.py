@@ -162,6 +162,7 @@ def test_bad_profiles_are_refused_with_a_message(tmp_path):
         profiles.timed(profiles.gradient([0, 0, 0]), start=5.0, stop=5.0)
 
 
+@pytest.mark.slow
 def test_a_gradient_makes_the_cold_end_swell_more():
     """The physics reads the field: along a 15-30 °C gradient the cold end swells most."""
     world = _with_profiles(
@@ -192,6 +193,7 @@ class Dose(Stimulus):
         return self.intensity + (state - self.intensity) * jnp.exp(-self.rate * dt)
 
 
+@pytest.mark.slow
 def test_a_stimulus_state_advances_is_observed_and_checkpointed():
     world = _world(shape=(2, 2, 2)).with_stimulus("dose", Dose(jnp.asarray(2.0), jnp.asarray(0.05)))
     state = engine.init_state(world)
@@ -219,6 +221,7 @@ def test_two_stimuli_may_not_set_the_same_field():
         engine.environment(world.with_stimulus("hot", Hot()), positions, 0.0, {})
 
 
+@pytest.mark.slow
 def test_changing_a_stimulus_between_steps_does_not_recompile():
     world = _world(shape=(3, 2, 2))
     first = _with_profiles(world, profiles.band(speed=0.1, width=2.0, amplitude=5.0))

@@ -208,6 +208,7 @@ def test_energy_requires_p_u_with_loops():
         energy_density(STRETCHES, LOOPS, 15.0)
 
 
+@pytest.mark.slow
 def test_jax_in_jax_out_jit_and_derivative():
     # one jitted function (one compilation keeps the test fast)
     m, fjc = LOOPS, GelMaterial(n=4)

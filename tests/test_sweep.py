@@ -47,6 +47,7 @@ set = ["outputs.figures=false", "protocol.steps.0.duration=8", 'numerics.safety=
 """
 
 
+@pytest.mark.slow
 def test_sweep_records_failures_and_resumes(tmp_path, capsys):
     write(tmp_path, CUBE, "cube.toml")
     path = write(tmp_path, SWEEP, "sweep.toml")
@@ -74,6 +75,7 @@ def test_sweep_records_failures_and_resumes(tmp_path, capsys):
     ]
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_points(tmp_path, capsys):
     write(tmp_path, CUBE, "cube.toml")
     path = write(tmp_path, SWEEP.split("# forward")[0], "sweep.toml")
@@ -105,6 +107,7 @@ def test_bad_sweep_file_is_one_line(tmp_path, capsys, text, words):
         load_sweep(path)
 
 
+@pytest.mark.slow
 def test_batched_sweep_equals_separate_runs_and_keeps_a_failing_point(tmp_path, capsys):
     write(tmp_path, CUBE, "cube.toml")
     path = write(tmp_path, BATCHED, "sweep.toml")

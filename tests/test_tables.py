@@ -43,6 +43,7 @@ def test_zeta_table_matches_direct_evaluation():
         (4.0, 4.0, 1.0, 1e4, "exact", "exact"),
     ],
 )
+@pytest.mark.slow
 def test_unfolded_fraction_table_matches_direct_evaluation(
     n, l, gamma_over_b, kappa, density_model, closure_model
 ):
@@ -66,6 +67,7 @@ def test_unfolded_fraction_table_matches_direct_evaluation(
     assert table[-1] == direct[-1]  # x = 0 is a node
 
 
+@pytest.mark.slow
 def test_tabulated_forces_match_direct_forces_to_round_off():
     other = LOOPS.with_(n=6.0, kappa=1e3, loop_fraction=0.7)
     gel = lattice.blocks(

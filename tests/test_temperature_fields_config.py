@@ -16,6 +16,7 @@ def _field(text: str) -> str:
     return CUBE + "[[temperature_fields]]\n" + text
 
 
+@pytest.mark.slow
 def test_file_fields_equal_the_python_profiles(tmp_path):
     values = np.arange(8.0).reshape(2, 2, 2)
     np.save(tmp_path / "offsets.npy", values)
