@@ -96,6 +96,21 @@ BAD_FILES = [
     ("mobility negative", cube_with("[numerics]\nmobility = -1\n")),
     ("unknown scenario kind", cube_with('[scenario]\nkind = "teleport"\n')),
     ("temperature as text", cube_with("", "{ cube = 15 }", '{ cube = "cold" }')),
+    ("size of 10000 cubed", cube_with("", "size = [2, 2, 2]", "size = [10000, 10000, 10000]")),
+    ("size beyond int64", cube_with("", "size = [2, 2, 2]", "size = [2, 2, 99999999999999999999]")),
+    ("size beyond memory", cube_with("", "size = [2, 2, 2]", "size = [400, 400, 400]")),
+    (
+        "pattern of huge sections",
+        'title = "p"\n[scenario]\nkind = "pattern"\n[materials.a]\nphi0 = 0.1\n'
+        '[[gels]]\nkind = "pattern"\nname = "bar"\nsections = 2000\n'
+        "section_size = [2000, 20, 20]\n"
+        'loop_material = "a"\nplain_material = "a"\n'
+        "[protocol]\n[[protocol.steps]]\ntemperature = 15\nduration = 1\n",
+    ),
+    (
+        "gelbot of 20x10000x10000",
+        '[scenario]\nkind = "gelbot"\nend_size = [20, 10000, 10000]\nmiddle_size = [12, 4, 4]\n',
+    ),
     (
         "duplicate gel names",
         cube_with('[[gels]]\nname = "cube"\nsize = [1, 1, 1]\nmaterial = "gel"\n'),
@@ -130,6 +145,11 @@ BAD_ARGV = [
     ("walk runs", ["walk", "--runs", "all"]),
     ("walk friction law", ["walk", "--friction-law", "glue"]),
     ("walk gap negative", ["walk", "--plate-gap", "-1"]),
+    ("swell-cube of 10000 cubed", ["swell-cube", "--size", "10000"]),
+    ("swell-cube beyond int64", ["swell-cube", "--size", "99999999999999999999"]),
+    ("swell-cube beyond memory", ["swell-cube", "--size", "400"]),
+    ("pattern of huge sections", ["pattern", "--sections", "2000", "--section-size", "2000"]),
+    ("walk bot of 20x10000x10000", ["walk", "--end-size", "20x10000x10000"]),
     ("walk resume and overwrite", ["walk", "--resume", "--overwrite", "--out", "{p}/x"]),
     # scenario files that cannot be read
     ("missing file", ["run", "{p}/nope.toml", "--out", "{p}/out_missing"]),
@@ -264,3 +284,71 @@ def test_hostile_input_in_a_subprocess_has_no_traceback(places):
     )
     assert_one_error_line(result.returncode, result.stdout, result.stderr)
     assert "--size" in result.stderr
+
+
+OVERLAPPING_BLOCKS = """
+[materials.gel]
+phi0 = 0.1
+[[gels]]
+kind = "blocks"
+name = "g"
+[[gels.blocks]]
+name = "a"
+size = [2, 2, 2]
+material = "gel"
+[[gels.blocks]]
+name = "b"
+size = [2, 2, 2]
+offset = [1, 0, 0]
+material = "gel"
+[protocol]
+[[protocol.steps]]
+temperatures = { a = 15, b = 15 }
+duration = 1
+"""
+
+BOT_TOO_TALL = """
+[scenario]
+kind = "gelbot"
+end_size = [2, 2, 4]
+middle_size = [2, 2, 2]
+[plates]
+gap = 1.0
+[protocol]
+gait = "walking"
+cycles = 1
+"""
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [(OVERLAPPING_BLOCKS, ["overlap"]), (BOT_TOO_TALL, ["initial configuration is invalid"])],
+    ids=["overlapping blocks", "bot taller than its plate gap"],
+)
+def test_validate_refuses_what_run_refuses(tmp_path, monkeypatch, capsys, text, words):
+    path = tmp_path / "scenario.toml"
+    path.write_text(text, encoding="utf-8")
+    line = assert_one_error_line(*invoke_cli(monkeypatch, capsys, "validate", str(path)))
+    assert str(path) in line and all(word in line for word in words), line
+    argv = ["run", str(path), "--quiet", "--out", str(tmp_path / "run")]
+    code, _, err = invoke_cli(monkeypatch, capsys, *argv)
+    assert code != 0 and all(word in err for word in words), err
+
+
+def test_a_size_beyond_memory_names_the_estimate_and_the_available_memory(monkeypatch, capsys):
+    line = assert_one_error_line(*invoke_cli(monkeypatch, capsys, "swell-cube", "--size", "400"))
+    assert "64000000 elements need about" in line and "available" in line
+
+
+def test_the_implicit_solver_counts_in_the_estimate(tmp_path, monkeypatch, capsys):
+    from gelbots import memory
+
+    explicit = memory.estimate_bytes([(40, 40, 40)])
+    monkeypatch.setattr(memory, "available_bytes", lambda: explicit)
+    path = tmp_path / "cube.toml"
+    path.write_text(cube_with("", "size = [2, 2, 2]", "size = [40, 40, 40]"), encoding="utf-8")
+    code, _, err = invoke_cli(monkeypatch, capsys, "show", str(path))
+    assert code == 0, err
+    argv = ["show", str(path), "--set", 'numerics.integrator="implicit"']
+    line = assert_one_error_line(*invoke_cli(monkeypatch, capsys, *argv))
+    assert "with the implicit solver" in line

@@ -32,9 +32,7 @@ def test_fraction_and_eta_over_phases(caplog):
     with caplog.at_level(logging.INFO, logger=PROGRESS_LOGGER):
         log(50.0, None, {})
     # 25 % in 10 s: 75 % left takes 30 s
-    assert caplog.messages == [
-        "run: t = 50 tau0, step 1/2, 25 % done, 10 s elapsed, ETA 30 s"
-    ]
+    assert caplog.messages == ["run: t = 50 tau0, step 1/2, 25 % done, 10 s elapsed, ETA 30 s"]
     log.step_end(SimpleNamespace(index=0, t_end=60.0), None)  # phase 1 ended early at rest
     assert log.fraction(60.0) == pytest.approx(0.5)
     assert log.fraction(210.0) == pytest.approx(0.75)  # half of the 300 tau0 of phase 2

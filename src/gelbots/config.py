@@ -253,6 +253,10 @@ class BoxGel(_GelBase):
         """Elements along z."""
         return self.size[2]
 
+    def grid_shape(self) -> tuple[int, int, int]:
+        """Elements (x, y, z) of the gel's grid."""
+        return tuple(self.size)
+
 
 class BlockSpec(StrictModel):
     """One block of a ``blocks`` gel (``lattice.Block``); its name is its region."""
@@ -279,8 +283,14 @@ class BlocksGel(_GelBase):
 
     def height(self) -> int:
         """Elements along z of the block grid."""
-        return max(b.offset[2] + b.size[2] for b in self.blocks) - min(
-            b.offset[2] for b in self.blocks
+        return self.grid_shape()[2]
+
+    def grid_shape(self) -> tuple[int, int, int]:
+        """Elements (x, y, z) of the grid that holds every block."""
+        return tuple(
+            max(b.offset[a] + b.size[a] for b in self.blocks)
+            - min(b.offset[a] for b in self.blocks)
+            for a in range(3)
         )
 
 
@@ -305,6 +315,11 @@ class PatternGel(_GelBase):
     def height(self) -> int:
         """Elements along z."""
         return self.section_size[2]
+
+    def grid_shape(self) -> tuple[int, int, int]:
+        """Elements (x, y, z) of the bar of sections."""
+        x, y, z = self.section_size
+        return self.sections * x, y, z
 
 
 GelConfig = tagged_union({"box": BoxGel, "blocks": BlocksGel, "pattern": PatternGel}, "kind", "box")

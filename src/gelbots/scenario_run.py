@@ -55,13 +55,37 @@ class ScenarioRun:
     outcome: RunOutcome
 
 
-def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
-    """Program (:class:`gelbots.run.loop.ChunkRequest`) of a new or resumed run; returns a
-    :class:`ScenarioRun`."""
+def prepare(cfg: registry.ScenarioConfig):
+    """Build a validated scenario up to its first step: every check a run makes before it
+    steps (``gelbots validate`` runs exactly these).
+
+    Returns
+    -------
+    built : gelbots.scenarios.base.Built
+        The world, its evaluated initial state (the guards of the initial configuration:
+        overlapping or inverted elements, a bot that does not fit between its plates),
+        protocol and numerics.
+    plan : gelbots.run.loop.ProtocolPhases
+        The phases of the protocol.
+
+    Raises
+    ------
+    GelbotsInputError
+        On a scenario the builders reject (e.g. overlapping blocks).
+    gelbots.engine.StepFailure
+        On an initial configuration that violates a guard.
+    """
     built = registry.build(cfg)
     plan = protocol_phases(
         built.world, built.protocol, cfg.outputs.series_every, cfg.numerics.settle_time
     )
+    return built, plan
+
+
+def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
+    """Program (:class:`gelbots.run.loop.ChunkRequest`) of a new or resumed run; returns a
+    :class:`ScenarioRun`."""
+    built, plan = prepare(cfg)
     if on_start is not None:
         on_start(plan, built)
     with run_log(run_dir) as logger:
@@ -200,6 +224,7 @@ __all__ = [
     "ScenarioRun",
     "is_complete",
     "load_run_config",
+    "prepare",
     "resume_scenario",
     "run_scenario",
     "scenario_program",

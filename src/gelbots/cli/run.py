@@ -138,8 +138,19 @@ def validate(
     file: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
     set_: SetOption = None,
 ) -> None:
-    """Check a scenario file: prints "ok: <summary>", or one error line and exits 2."""
+    """Check a scenario file: prints "ok: <summary>", or one error line and exits 2.
+
+    Runs every check that ``gelbots run`` makes before its first step: the file's
+    validation (keys, values, memory estimate), the world's construction (overlapping
+    blocks, ...) and the guards of the initial configuration (e.g. a bot that does not fit
+    between its plates)."""
+    from gelbots import engine, scenario_run
+
     cfg = load_scenario_file(file, set_ or ())
+    try:
+        scenario_run.prepare(cfg)
+    except (GelbotsInputError, engine.StepFailure) as error:
+        raise GelbotsInputError(f"{file}: {error}") from None
     typer.echo(f"ok: {describe(cfg)}")
 
 

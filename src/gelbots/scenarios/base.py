@@ -72,6 +72,11 @@ class ScenarioTable(StrictModel):
         rule(len(set(names)) == len(names), f"gels: names must be unique, got {names}")
         self._check_plates(config)
 
+    def gel_grids(self, config: ScenarioConfig) -> list[tuple[int, int, int]]:
+        """Element grid (x, y, z) of every gel the kind builds (for the memory estimate,
+        :mod:`gelbots.memory`, before anything is built)."""
+        return [gel.grid_shape() for gel in config.gels]
+
     def _check_plates(self, config: ScenarioConfig) -> None:
         plates = config.plates
         if plates is None:

@@ -54,6 +54,7 @@ from gelbots.engine import Numerics, State
 from gelbots.equilibrium import free_swelling_roots
 from gelbots.errors import GelbotsInputError, SimulationError, require
 from gelbots.io import read_frame, read_times
+from gelbots.memory import memory_problem
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.timeseries import plot_stretch_history
 from gelbots.run.directory import RunOutcome
@@ -202,6 +203,8 @@ class FreeSwellingSpec(MaterialOverrides, SpecModel):
 
     @model_validator(mode="after")
     def _valid_material(self) -> FreeSwellingSpec:
+        problem = memory_problem([(self.size,) * 3])
+        rule(problem is None, f"size: {problem}")
         valid_material(self, self.loops)
         return self
 

@@ -48,6 +48,7 @@ from gelbots.config import (
 from gelbots.contact import Plates, make_plate_hooks
 from gelbots.equilibrium import free_swelling_stretch
 from gelbots.io import read_frames
+from gelbots.memory import memory_problem
 from gelbots.physics.light import PhotoParameters
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import SETTLE_TIME, Protocol, step_schedule, walking_gait
@@ -112,7 +113,14 @@ class GelBotBody(StrictModel):
             len(set(self.loop_blocks)) == len(self.loop_blocks),
             f"loop_blocks = {self.loop_blocks} names a block twice",
         )
+        problem = memory_problem([self.grid_shape()])
+        rule(problem is None, f"end_size, middle_size: {problem}")
         return self
+
+    def grid_shape(self) -> tuple[int, int, int]:
+        """Elements (x, y, z) of the bot's grid: L, M and R side by side along x."""
+        (ex, ey, ez), mx = self.end_size, self.middle_size[0]
+        return 2 * ex + mx, ey, ez
 
 
 class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
@@ -453,6 +461,10 @@ class GelBotScenario(GelBotBody, ScenarioTable):
     def describe_gels(self, config: ScenarioConfig) -> str:
         """The bot is generated."""
         return "generated bot"
+
+    def gel_grids(self, config: ScenarioConfig) -> list[tuple[int, int, int]]:
+        """The one generated gel."""
+        return [self.grid_shape()]
 
     def design(
         self, gait: GaitTemperatures, plates: PlatesConfig, strand_model: str, light=None

@@ -37,6 +37,7 @@ from gelbots import engine, lattice
 from gelbots.config import PositiveFloat, Size3, SpecModel, Temperature, rule
 from gelbots.engine import Numerics, State
 from gelbots.io import read_frame, read_times
+from gelbots.memory import memory_problem
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.shapes3d import Gel3DPanel, gel_3d_figure
 from gelbots.plotting.timeseries import plot_stretch_history, save_stacked
@@ -114,6 +115,9 @@ class PatternSpec(MaterialOverrides, SpecModel):
 
     @model_validator(mode="after")
     def _valid_material(self) -> PatternSpec:
+        (x, y, z) = self.section_size
+        problem = memory_problem([(self.sections * x, y, z)])
+        rule(problem is None, f"sections, section_size: {problem}")
         valid_material(self, self.loops)
         return self
 

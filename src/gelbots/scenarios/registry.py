@@ -43,6 +43,7 @@ from gelbots.config import (
     rule,
 )
 from gelbots.errors import GelbotsInputError
+from gelbots.memory import memory_problem
 from gelbots.scenarios import custom, free_swelling, gelbot, light, pattern
 from gelbots.scenarios.base import (
     Built,
@@ -105,6 +106,11 @@ class ScenarioConfig(StrictModel):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> ScenarioConfig:
+        # first: no other check may build a list as long as a gel too large to allocate
+        problem = memory_problem(
+            self.scenario.gel_grids(self), implicit=self.numerics.integrator != "explicit"
+        )
+        rule(problem is None, f"gels: {problem}")
         self.scenario.check(self)
         self._check_regions()
         check_light(self)
