@@ -112,6 +112,7 @@ def test_bad_arguments_exit_2_with_one_line(args, tmp_path, monkeypatch, capsys)
     code, stdout, err = run(monkeypatch, capsys, *args, "--out", str(tmp_path / "x"), "--quiet")
     assert code == 2
     assert err.startswith("error: ") and err.count("\n") == 1
+    assert args[1] in err  # the option, in the command line's words
     assert not (tmp_path / "x").exists()
 
 

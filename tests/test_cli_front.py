@@ -146,3 +146,20 @@ def test_validate_and_show_name_a_sweep_file_and_the_command_for_it(monkeypatch,
         code, _, err = invoke_cli(monkeypatch, capsys, command, sweep)
         line = _one_error_line(err)
         assert code == 2 and "is a sweep file" in line and f"gelbots sweep {sweep}" in line
+
+
+def test_spec_errors_name_the_options():
+    from gelbots.cli._progress import in_option_words
+    from gelbots.errors import GelbotsInputError
+
+    fields = ("t0_c", "middle_size", "end_size", "size")
+    renames = {"t0_c": "--T0"}
+    for message, worded in (
+        ("t0_c: Input should be <= 100 (got 120.0)", "--T0: Input should be <= 100 (got 120.0)"),
+        (
+            "middle_size = [12, 8, 4] must not be wider than end_size = [4, 4, 8]",
+            "--middle-size = [12, 8, 4] must not be wider than --end-size = [4, 4, 8]",
+        ),
+        ("the size of a block: here size is a word", "the size of a block: here size is a word"),
+    ):
+        assert str(in_option_words(GelbotsInputError(message), fields, renames)) == worded

@@ -8,9 +8,11 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import re
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Annotated, Any
 
 import typer
@@ -220,12 +222,46 @@ def recorded_parameters(out: Path, scenario: str) -> dict[str, Any]:
     return meta["parameters"]
 
 
-def scenario_spec(scenario, out: Path, resume: bool, make: Callable[[], Any]):
+def in_option_words(
+    error: GelbotsInputError,
+    fields: Iterable[str],
+    renames: Mapping[str, str] = MappingProxyType({}),
+) -> GelbotsInputError:
+    """The error of a spec model with its fields named by the options that set them.
+
+    Every field name of ``fields`` that the message uses as a name (followed by ``:`` or
+    `` =``, as in ``"size: Input should be ..."`` or ``"middle_size = [12, 8, 4] must ..."``)
+    becomes ``renames[field]``, else ``--field-name``.
+    """
+    names = "|".join(sorted(map(re.escape, fields), key=len, reverse=True))
+    if not names:
+        return error
+    message = re.sub(
+        rf"\b({names})\b(?=:| =)",
+        lambda m: renames.get(m[1], "--" + m[1].replace("_", "-")),
+        str(error),
+    )
+    return GelbotsInputError(message)
+
+
+def scenario_spec(
+    scenario,
+    out: Path,
+    resume: bool,
+    spec_class,
+    values: Mapping[str, Any],
+    renames: Mapping[str, str] = MappingProxyType({}),
+):
     """The spec of a scenario command: recorded in ``<out>/meta.json`` with ``resume``
-    (:func:`recorded_parameters`, ``scenario.spec_from_mapping``), else ``make()``."""
+    (:func:`recorded_parameters`, ``scenario.spec_from_mapping``), else
+    ``spec_class(**values)``, whose errors name the options (:func:`in_option_words` with
+    ``renames``)."""
     if resume:
         return scenario.spec_from_mapping(recorded_parameters(out, scenario.SCENARIO))
-    return make()
+    try:
+        return spec_class(**values)
+    except GelbotsInputError as error:
+        raise in_option_words(error, spec_class.model_fields, renames) from None
 
 
 def run_scenario(

@@ -27,25 +27,25 @@ from gelbots.cli._progress import (
     run_scenario,
     scenario_spec,
 )
-from gelbots.errors import GelbotsInputError
+from gelbots.cli._types import Size3
 
 DEFAULT_OUT = Path("gelbots-out/pattern")
 
 
-def parse_section_size(text: str) -> tuple[int, int, int]:
-    """``"3"`` (a cube) or ``"4,3,3"`` (x, y, z) elements per section."""
+def parse_section_size(text: str) -> Size3:
+    """``"3"`` (a cube) or ``"4,3,3"`` (x, y, z) elements per section, each >= 1."""
     parts = [p.strip() for p in str(text).split(",")]
     try:
         values = [int(p) for p in parts]
     except ValueError:
-        raise GelbotsInputError(
-            f"--section-size = {text!r} must be one integer or three (x,y,z), e.g. 3 or 4,3,3"
+        raise typer.BadParameter(
+            f"{text!r} must be one integer or three (x,y,z), e.g. 3 or 4,3,3"
         ) from None
     if len(values) == 1:
         values *= 3
     if len(values) != 3 or min(values) < 1:
-        raise GelbotsInputError(f"--section-size = {text!r} must be 1 or 3 integers >= 1")
-    return tuple(values)
+        raise typer.BadParameter(f"{text!r} must be 1 or 3 integers >= 1")
+    return Size3(tuple(values))
 
 
 def _print_summary(summary: dict[str, Any], out: Path) -> None:
@@ -77,7 +77,12 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
 def pattern_command(
     sections: Annotated[int, typer.Option(help="Sections along x (report Fig. 1: 8).")] = 8,
     section_size: Annotated[
-        str, typer.Option(help="Elements per section: n (cube) or x,y,z.")
+        Size3,
+        typer.Option(
+            parser=parse_section_size,
+            metavar="N|NX,NY,NZ",
+            help="Elements per section: n (a cube) or x,y,z.",
+        ),
     ] = "3",
     t0: Annotated[float, typer.Option("--T0", help="Equilibration temperature, °C.")] = 30.0,
     t1: Annotated[float, typer.Option("--T1", help="Temperature after cooling, °C.")] = 15.0,
@@ -97,14 +102,16 @@ def pattern_command(
         pattern,
         out,
         resume,
-        lambda: pattern.PatternSpec(
-            sections=sections,
-            section_size=parse_section_size(section_size),
-            t0_c=t0,
-            t1_c=t1,
-            loops=loops,
-            t_end=t_end,
-        ),
+        pattern.PatternSpec,
+        {
+            "sections": sections,
+            "section_size": section_size,
+            "t0_c": t0,
+            "t1_c": t1,
+            "loops": loops,
+            "t_end": t_end,
+        },
+        {"t0_c": "--T0", "t1_c": "--T1"},
     )
     t_total = spec.t_equilibrate + spec.t_end
     summary = run_scenario("pattern", pattern, spec, out, t_total, resume, overwrite, quiet)

@@ -85,19 +85,21 @@ def swell_cube(
         free_swelling,
         out,
         resume,
-        lambda: free_swelling.FreeSwellingSpec(
-            size=size,
-            t0_c=t0,
-            t1_c=t1,
-            loops=loops,
-            phi0=phi0,
-            c0=c0,
-            n=n,
-            gamma_over_b=gamma,
-            kappa=kappa,
-            t_end=t_end,
+        free_swelling.FreeSwellingSpec,
+        {
+            "size": size,
+            "t0_c": t0,
+            "t1_c": t1,
+            "loops": loops,
+            "phi0": phi0,
+            "c0": c0,
+            "n": n,
+            "gamma_over_b": gamma,
+            "kappa": kappa,
+            "t_end": t_end,
             **({} if rest_speed is None else {"rest_speed": rest_speed}),
-        ),
+        },
+        {"t0_c": "--T0", "t1_c": "--T1", "gamma_over_b": "--gamma"},
     )
     summary = run_scenario(
         "swell-cube", free_swelling, spec, out, spec.t_end, resume, overwrite, quiet

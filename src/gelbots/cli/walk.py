@@ -37,7 +37,7 @@ import numpy as np
 import typer
 
 from gelbots.cli import app
-from gelbots.cli._progress import guarded_run, progress_output
+from gelbots.cli._progress import guarded_run, in_option_words, progress_output
 from gelbots.cli._types import (
     Animation,
     FrictionLaw,
@@ -80,7 +80,9 @@ def _designs(options: dict) -> dict:
             top_plate=options["plates"] and options["top_plate"],
         )
     except GelbotsInputError as error:
-        raise GelbotsInputError(f"bad bot design: {error}") from None
+        raise in_option_words(
+            error, GelBotDesign.model_fields, {"bottom_plate": "--plates"}
+        ) from None
     return {name: base if name == "loops" else base.with_(loop_blocks=()) for name in runs}
 
 
