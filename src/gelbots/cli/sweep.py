@@ -24,6 +24,7 @@ CLUSTER_INSTALL = 'pip install "gelbots[cluster]"'
 #: Seconds to wait for a TCP connection to ``--scheduler``.
 SCHEDULER_CONNECT_TIMEOUT = 3.0
 DEFAULT_SCHEDULER_PORT = 8786
+INTERRUPT_EXIT_CODE = 130  # 128 + SIGINT
 
 
 def require_cluster_extra() -> None:
@@ -133,8 +134,16 @@ def sweep(
     if changed:
         indices = ", ".join(str(p.index) for p in changed)
         typer.echo(f"{len(changed)} point(s) changed since the last sweep run again: {indices}")
-    with progress_output(quiet, bar=False):
-        table = run_sweep(spec, scheduler, workers, batch_size or DEFAULT_BATCH_SIZE)
+    try:
+        with progress_output(quiet, bar=False):
+            table = run_sweep(spec, scheduler, workers, batch_size or DEFAULT_BATCH_SIZE)
+    except KeyboardInterrupt:
+        typer.echo(
+            f"stopped: interrupted; the finished points are kept in {spec.out}: the same "
+            "gelbots sweep command continues with the others",
+            err=True,
+        )
+        raise typer.Exit(INTERRUPT_EXIT_CODE) from None
     counts = table["status"].value_counts().to_dict()
     summary = ", ".join(f"{counts.get(s, 0)} {s}" for s in ("ok", "failed", "skipped"))
     typer.echo(f"{len(table)} points: {summary}; results in {spec.out / RESULTS_CSV}")
