@@ -163,3 +163,17 @@ def test_spec_errors_name_the_options():
         ("the size of a block: here size is a word", "the size of a block: here size is a word"),
     ):
         assert str(in_option_words(GelbotsInputError(message), fields, renames)) == worded
+
+
+def test_ctrl_c_in_a_sweep_says_what_is_kept(tmp_path, monkeypatch, capsys):
+    import gelbots.sweep
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(gelbots.sweep, "run_sweep", interrupted)
+    out = tmp_path / "sw"
+    argv = ["sweep", str(PACKAGED / "sweep_gelbot.toml"), "--out", str(out)]
+    code, _, err = invoke_cli(monkeypatch, capsys, *argv)
+    assert code == 130
+    assert f"the finished points are kept in {out}" in err and "gelbots sweep" in err
