@@ -70,7 +70,7 @@ def half_unfolding_stretch(lam_bar, p_u, p_of_lambda) -> float | None:
     )
 
 
-@app.command()
+@app.command(short_help="Report Fig. 3: unfolded fraction p_U of loop chains.")
 def chains(
     n: Annotated[
         float, typer.Option("--n", help="Kuhn segments of the load-bearing (folded) chain, > 1.")

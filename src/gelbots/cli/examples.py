@@ -40,7 +40,7 @@ def headline(text: str) -> str:
     return ""
 
 
-@app.command()
+@app.command(short_help="List the packaged example scenario files, or copy them.")
 def examples(
     copy: Annotated[
         Path | None,

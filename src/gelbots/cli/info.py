@@ -7,7 +7,7 @@ import typer
 from gelbots.cli import app
 
 
-@app.command()
+@app.command(short_help="Version, JAX backend and devices.")
 def info() -> None:
     """Print the gelbots version and the JAX backend and devices."""
     import jax

@@ -73,7 +73,7 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
     )
 
 
-@app.command("pattern")
+@app.command("pattern", short_help="Report Fig. 1: a patterned gel, loop sections swell more.")
 def pattern_command(
     sections: Annotated[int, typer.Option(help="Sections along x (report Fig. 1: 8).")] = 8,
     section_size: Annotated[

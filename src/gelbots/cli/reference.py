@@ -8,7 +8,7 @@ import typer
 from gelbots.cli import app
 
 
-@app.command()
+@app.command(short_help="Print every key of a scenario file (Markdown).")
 def reference() -> None:
     """Print the scenario file reference (Markdown): every key, its type, default and rule."""
     from gelbots.scenarios.reference import reference_markdown

@@ -84,7 +84,7 @@ def execute(start, quiet: bool, resume_hint: str):
         return start(sinks, stop, on_start)
 
 
-@app.command()
+@app.command(short_help="Run a scenario file into a run directory (or --resume one).")
 def run(
     file: Annotated[Path | None, typer.Argument(help="Scenario TOML file.")] = None,
     set_: SetOption = None,
@@ -133,7 +133,7 @@ def run(
     typer.echo(f"{result.run_dir}: {summary['headline_metric']} = {summary['headline']:.6g}")
 
 
-@app.command()
+@app.command(short_help="Check a scenario file.")
 def validate(
     file: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
     set_: SetOption = None,
@@ -154,7 +154,7 @@ def validate(
     typer.echo(f"ok: {describe(cfg)}")
 
 
-@app.command()
+@app.command(short_help="Print a scenario file with every default filled in.")
 def show(
     file: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
     set_: SetOption = None,

@@ -79,7 +79,7 @@ def check_scheduler(address: str) -> None:
         ) from None
 
 
-@app.command()
+@app.command(short_help="Run a parameter sweep of a scenario file on dask.")
 def sweep(
     file: Annotated[Path, typer.Argument(help="Sweep TOML file (base scenario + axes).")],
     scheduler: Annotated[

@@ -49,7 +49,9 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
     typer.echo(f"wrote {out}: series.h5/.xdmf, stretch.png, summary.json, meta.json, checkpoints/")
 
 
-@app.command("swell-cube")
+@app.command(
+    "swell-cube", short_help="Free gel cube after a temperature jump, against the equilibrium."
+)
 def swell_cube(
     size: Annotated[int, typer.Option(help="Elements per cube edge (size³ elements).")] = 8,
     t0: Annotated[float, typer.Option("--T0", help="Initial temperature, °C.")] = 30.0,

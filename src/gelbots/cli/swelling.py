@@ -156,7 +156,7 @@ def chi0_slope(temperature_c: float) -> float:
     return abs(float(chi0(temperature_c + 0.5) - chi0(temperature_c - 0.5)))
 
 
-@app.command()
+@app.command(short_help="Report Fig. 4: equilibrium swelling curves with loops.")
 def swelling(
     n: Annotated[
         float,

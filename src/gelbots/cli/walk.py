@@ -293,7 +293,7 @@ def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, st
     return result, entry
 
 
-@app.command()
+@app.command(short_help="The main job: the gel bot walks, without and with loops.")
 def walk(
     cycles: Annotated[int, typer.Option(min=1, help="Gait cycles (report steps 2-6).")] = 4,
     loop_length: Annotated[
