@@ -15,6 +15,7 @@ from gelbots.io import (
     read_times,
     save_checkpoint,
 )
+from gelbots.run import loop
 from gelbots.run.directory import resume_state
 from gelbots.run.loop import advance_to, enter_world, run_phases
 from gelbots.run.signals import InterruptFlag, RunInterrupted, interrupt_on_signals
@@ -211,6 +212,49 @@ def test_stop_is_honoured_after_one_chunk_and_resumes_bit_identically(setup, tmp
         read_times(tmp_path / "cut" / "series.h5")[0],
         read_times(tmp_path / "full" / "series.h5")[0],
     )
+
+
+def test_stop_inside_a_chunk_resumes_that_chunk_bit_identically(setup, tmp_path, monkeypatch):
+    numerics = engine.Numerics(chunk_steps=64)  # rest checks every 64 attempts
+    (tmp_path / "full").mkdir()
+    (tmp_path / "cut").mkdir()
+    full, full_records = run(setup, tmp_path / "full", numerics=numerics)
+    # requests of 4 attempts whatever their wall time: the stop falls inside a chunk
+    monkeypatch.setattr(loop.ChunkPacer, "next_size", lambda self, steps: min(4, steps - self.done))
+    flag, sizes, original = InterruptFlag(), [], integrators.run_chunk
+
+    def counting(world, state, t_end, request_numerics):
+        sizes.append(request_numerics.chunk_steps)
+        if len(sizes) == 7:
+            flag.set(signal.SIGTERM)
+        return original(world, state, t_end, request_numerics)
+
+    monkeypatch.setattr(integrators, "run_chunk", counting)
+    with pytest.raises(RunInterrupted) as caught:
+        run(setup, tmp_path / "cut", stop=flag, numerics=numerics)
+    assert sizes == [4] * 7
+    state, metadata = resume_state(tmp_path / "cut", setup.initial_state)
+    assert 0 < metadata["progress"]["chunk_done"] < 64
+    assert float(state.t) == float(caught.value.state.t)
+    final, records = run(
+        setup, tmp_path / "cut", progress=metadata["progress"], state=state, numerics=numerics
+    )
+    assert bits(final) == bits(full) and records == full_records
+
+
+def test_chunk_pacer_sizes_requests_by_wall_time():
+    pacer = loop.ChunkPacer()
+    assert pacer.next_size(256) == loop.FIRST_REQUEST_STEPS
+    pacer.record(16, 4 * loop.REQUEST_SECONDS)  # 4x too slow: 4 attempts next
+    assert pacer.size == 4
+    pacer.record(4, 0.0)  # instant: grows 4x at most
+    assert pacer.size == 16
+    pacer.record(16, loop.REQUEST_SECONDS / 3)  # 48 wanted: a power of two below
+    assert pacer.size == 32
+    pacer.done = 250
+    assert pacer.next_size(256) == 6  # never past the chunk's end
+    pacer.record(1, 100.0)
+    assert pacer.size == 1
 
 
 def test_a_stability_cap_below_dt_min_fails_instead_of_crawling(setup):

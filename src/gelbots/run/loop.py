@@ -9,7 +9,8 @@ Every run of the package goes through the programs of this module:
   ``phase start + k * observe_every`` (steps land on it exactly) and ends at its cap, or at
   rest: max node speed < ``rest_speed``, checked after every compiled chunk once the settle
   time is over. After every interval the sinks get ``sink(t, state, observables)``
-  (:func:`gelbots.engine.observe`); the stop flag is checked after every compiled chunk;
+  (:func:`gelbots.engine.observe`); the stop flag is checked after every request of a chunk
+  (:class:`ChunkPacer`: chunks run as requests of about half a second of wall time);
 * at a phase change the state enters the next world re-evaluated (:func:`enter_world`): the
   cached velocities of the old temperatures are recomputed, so a gel at rest before a switch
   does not count as at rest after it;
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -248,26 +250,83 @@ def _observe_into(world: World, state: State, sinks: Sequence[Callable]) -> None
             sink(float(state.t), state, observables)
 
 
-def _interval_program(world, state, target: float, numerics: Numerics, rest_speed, stop):
+#: Wall time one chunk request should take, s: a stop request waits for at most about this.
+REQUEST_SECONDS = 0.5
+#: Step attempts of the first request of a run (before its wall time is known).
+FIRST_REQUEST_STEPS = 16
+
+
+@dataclass
+class ChunkPacer:
+    """How a run splits its compiled chunks into requests short in wall time.
+
+    A *chunk* is ``numerics.chunk_steps`` step attempts (fewer at an interval end): the rest
+    criterion is checked after every chunk, so chunks fix the results. Each chunk runs as one
+    or more requests of ``size`` attempts, sized to take about :data:`REQUEST_SECONDS` of wall
+    time (a power of two, at most 4 times the last one), and the stop flag is checked after
+    every request: a stop is honoured within about that time even where a whole chunk takes
+    much longer. How a chunk is split never changes the steps it takes.
+
+    Attributes
+    ----------
+    size : int
+        Attempts of the next request.
+    done : int
+        Attempts already made in the current chunk (after a stop inside a chunk it is stored
+        with the checkpoint's progress as ``chunk_done``, so that a resumed run completes that
+        chunk first, as the uninterrupted run did).
+    """
+
+    size: int = FIRST_REQUEST_STEPS
+    done: int = 0
+
+    def next_size(self, chunk_steps: int) -> int:
+        """Attempts of the next request inside a chunk of ``chunk_steps`` attempts."""
+        return max(1, min(self.size, chunk_steps - self.done))
+
+    def record(self, attempts: int, seconds: float) -> None:
+        """Adapt the request size to the wall time of the last request of ``attempts``."""
+        wanted = 4 * attempts if seconds <= 0 else attempts * REQUEST_SECONDS / seconds
+        wanted = min(wanted, 4 * attempts)
+        self.size = 2 ** max(0, math.floor(math.log2(max(wanted, 1.0))))
+
+
+def _attempts(state: State) -> int:
+    return int(state.steps) + int(state.rejections)
+
+
+def _interval_program(
+    world, state, target: float, numerics: Numerics, rest_speed, stop, pacer: ChunkPacer
+):
     """Program: chunks until ``target``, or until rest (max node speed < ``rest_speed``,
     checked after every chunk; None: no check), or until the stop flag is set (checked after
-    every chunk, so that a stop request is honoured within one compiled chunk). The
+    every request of the :class:`ChunkPacer`, so within about :data:`REQUEST_SECONDS`). The
     integrator is chosen once for the interval; a failed chunk raises :class:`StepFailure`.
 
-    Returns ``(state, stopped)``: ``stopped`` when the flag ended the interval early. A stop
-    falls on a chunk boundary, where a resumed run starts its next chunk too, so the resumed
-    run takes the same steps and rest checks as an uninterrupted one.
+    Returns ``(state, stopped)``: ``stopped`` when the flag ended the interval early (then
+    ``pacer.done`` tells how far the current chunk had got).
     """
     chosen = integrators.resolve_integrator(numerics, state, target - float(state.t))
     while float(state.t) < target:
-        state = yield ChunkRequest(world, state, target, chosen)
+        size = pacer.next_size(chosen.chunk_steps)
+        before, started = _attempts(state), time.perf_counter()
+        request = dataclasses.replace(chosen, chunk_steps=size)
+        state = yield ChunkRequest(world, state, target, request)
         if int(state.status) != 0:
             raise engine.step_failure(
                 world, state, f"time step fell below dt_min = {chosen.dt_min:g}"
             )
+        pacer.record(size, time.perf_counter() - started)
+        pacer.done += _attempts(state) - before
+        stopping = float(state.t) < target and stop is not None and stop()
+        if pacer.done < chosen.chunk_steps and float(state.t) < target:
+            if stopping:
+                return state, True
+            continue  # the chunk goes on
+        pacer.done = 0
         if rest_speed is not None and engine.max_node_speed(state) < rest_speed:
             break
-        if float(state.t) < target and stop is not None and stop():
+        if stopping:
             return state, True
     return state, False
 
@@ -283,6 +342,7 @@ def advance_program(
     rest_after: float = -math.inf,
     sinks: Sequence[Callable] = (),
     stop: Callable[[], bool] | None = None,
+    pacer: ChunkPacer | None = None,
 ) -> Generator[ChunkRequest, State, tuple[State, bool, bool]]:
     """Program: advance to ``t_end`` or to rest, observing on a grid.
 
@@ -310,7 +370,10 @@ def advance_program(
     sinks : sequence of callables
         ``sink(t, state, observables)``.
     stop : callable, optional
-        ``stop() -> bool``; when True the run stops after the current compiled chunk.
+        ``stop() -> bool``; when True the run stops after the current chunk request (within
+        about :data:`REQUEST_SECONDS` of wall time).
+    pacer : ChunkPacer, optional
+        How chunks are split into requests (a run's phases share one; default: a new one).
 
     Returns
     -------
@@ -326,6 +389,7 @@ def advance_program(
         From the engine, with the last good state.
     """
     origin = float(state.t) if origin is None else float(origin)
+    pacer = ChunkPacer() if pacer is None else pacer
 
     def at_rest(s: State) -> bool:
         checked = rest_speed is not None and float(s.t) >= rest_after
@@ -342,7 +406,9 @@ def advance_program(
         if t < rest_after:
             target = min(target, rest_after)
         check = rest_speed if t >= rest_after else None
-        state, stopped = yield from _interval_program(world, state, target, numerics, check, stop)
+        state, stopped = yield from _interval_program(
+            world, state, target, numerics, check, stop, pacer
+        )
         if stopped:
             return state, False, True
         rested = at_rest(state)
@@ -499,6 +565,7 @@ def phases_program(
     records = [StepRecord.from_dict(r) for r in progress["finished"]]
     all_sinks = [s for s in (series, *sinks, checkpoints) if s is not None]
     index, start = int(progress["phase"]), float(progress["phase_start"])
+    pacer = ChunkPacer(done=int(progress.get("chunk_done", 0)))
     try:
         while index < len(phases):
             phase = phases[index]
@@ -514,8 +581,11 @@ def phases_program(
                 rest_after=start + phase.settle,
                 sinks=all_sinks,
                 stop=stop,
+                pacer=pacer,
             )
             if stopped:
+                if checkpoints is not None:
+                    checkpoints.progress = {**checkpoints.progress, "chunk_done": pacer.done}
                 path = _finish(series, checkpoints, state, "interrupted")
                 raise RunInterrupted(state, getattr(stop, "signum", None), path)
             if series is not None:
@@ -576,7 +646,7 @@ def run_phases(
         Called last; also writes a checkpoint at the end, on interrupt and on failure.
     stop : callable, optional
         ``stop() -> bool`` (e.g. a :class:`gelbots.run.signals.InterruptFlag`), checked
-        after every compiled chunk.
+        after every chunk request (:class:`ChunkPacer`).
     progress : mapping, optional
         Where to resume (from checkpoint metadata); default: the start of phase 0 at
         ``state.t``.
@@ -736,6 +806,7 @@ def _step_world(world: World, placed: ScheduledStep, start: float) -> World:
 
 __all__ = [
     "DEFAULT_NUMERICS",
+    "ChunkPacer",
     "ChunkRequest",
     "Phase",
     "ProtocolPhases",
