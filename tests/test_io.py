@@ -685,3 +685,18 @@ def test_write_meta_without_git(tmp_path: Path, monkeypatch):
     monkeypatch.setenv("PATH", str(tmp_path / "empty-bin"))
     meta = json.loads(write_meta(tmp_path).read_text())
     assert meta["git_commit"] is None
+
+
+def test_remove_stale_temporaries_in_a_directory(tmp_path):
+    from gelbots.io import remove_stale_temporaries_in
+
+    stale = [tmp_path / ".meta.json.0123456789ab.tmp", tmp_path / ".series.h5.a1b2c3d4e5f6.tmp"]
+    kept = [tmp_path / ".hidden", tmp_path / "x.tmp", tmp_path / ".a.tmp", tmp_path / "meta.json"]
+    for path in stale + kept:
+        path.write_text("x", encoding="utf-8")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / ".c.json.0123456789ab.tmp").write_text("x", encoding="utf-8")
+    assert sorted(remove_stale_temporaries_in(tmp_path)) == sorted(stale)
+    assert all(p.exists() for p in kept) and not any(p.exists() for p in stale)
+    assert (tmp_path / "sub" / ".c.json.0123456789ab.tmp").exists()
+    assert remove_stale_temporaries_in(tmp_path / "missing") == []

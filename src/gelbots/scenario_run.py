@@ -27,7 +27,7 @@ from gelbots.io.run_dir import META_FILE
 from gelbots.run.directory import RunOutcome, directory_program
 from gelbots.run.loop import ChunkRequest, drive, protocol_phases
 from gelbots.run.signals import RunInterrupted
-from gelbots.run.sinks import LogSink, run_log
+from gelbots.run.sinks import LogSink, StabilitySink, run_log
 from gelbots.scenarios import registry
 
 RESOLVED_FILE = "config.resolved.toml"
@@ -88,6 +88,7 @@ def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
     built, plan = prepare(cfg)
     if on_start is not None:
         on_start(plan, built)
+    stability = StabilitySink(built.numerics)
     with run_log(run_dir) as logger:
         try:
             outcome = yield from directory_program(
@@ -97,7 +98,7 @@ def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
                 plan.phases,
                 built.state,
                 built.numerics,
-                sinks=(LogSink(logger), *sinks),
+                sinks=(LogSink(logger), stability, *sinks),
                 stop=stop,
                 resume=resume,
                 checkpoint_every=cfg.outputs.checkpoint_every,
@@ -106,6 +107,9 @@ def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
             )
             data = registry.run_data(outcome)
             summary = registry.summarize(cfg, built, data, outcome)
+            summary["stability"] = stability.summary()
+            if stability.warning() is not None:
+                logger.warning("%s", stability.warning())
             if cfg.outputs.figures:
                 registry.write_figures(cfg, built, data, summary)
             write_json(run_dir / SUMMARY_FILE, summary)

@@ -130,6 +130,9 @@ def run(
             f"gelbots run --resume {run_dir}",
         )
     summary = result.summary
+    warning = summary.get("stability", {}).get("warning")
+    if warning is not None:
+        typer.echo(f"warning: {warning}", err=True)
     typer.echo(f"{result.run_dir}: {summary['headline_metric']} = {summary['headline']:.6g}")
 
 

@@ -377,7 +377,7 @@ def walk(
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from gelbots.io import create_run_dir, write_json, write_meta
+    from gelbots.io import create_run_dir, remove_stale_temporaries_in, write_json, write_meta
     from gelbots.scenarios.gelbot import default_protocol
     from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
@@ -422,7 +422,9 @@ def walk(
     }
     if compile_cache:
         _enable_compile_cache()
-    if not resume:
+    if resume:
+        remove_stale_temporaries_in(out)
+    else:
         create_run_dir(out, overwrite=overwrite)
         designs_meta = {name: d.to_dict() for name, d in designs.items()}
         write_meta(out, {"command": "gelbots walk", "designs": designs_meta, **settings})
@@ -458,8 +460,8 @@ def walk(
         base = summary_runs["noloops"]["stride_mean"]
         if base and math.isfinite(base):
             summary["ratio_loops_to_noloops"] = summary_runs["loops"]["stride_mean"] / base
-    write_json(out / "summary.json", summary)
     written = _write_figures(out, results, Animation(animation).value)
+    write_json(out / "summary.json", summary)  # last: its presence marks a complete walk
     wall_total = time.perf_counter() - started
     _print_table(console, summary, wall_total)
     for path in [out / "summary.json", *written]:

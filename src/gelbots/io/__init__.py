@@ -14,6 +14,7 @@ from gelbots.io.atomic import (
     atomic_write_json,
     atomic_write_text,
     remove_stale_temporaries,
+    remove_stale_temporaries_in,
 )
 from gelbots.io.checkpoint import (
     CHECKPOINT_SCHEMA_VERSION,
@@ -70,6 +71,7 @@ __all__ = [
     "read_frames",
     "read_times",
     "remove_stale_temporaries",
+    "remove_stale_temporaries_in",
     "require_writable",
     "run_metadata",
     "save_checkpoint",

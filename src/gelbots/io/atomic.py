@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import secrets
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,11 +30,14 @@ from typing import IO, Any
 from gelbots.io._json import to_jsonable
 
 _TMP_SUFFIX = ".tmp"
+_TOKEN_BYTES = 6
+#: The name of a temporary file of :func:`_temporary_name`.
+_STALE_NAME = re.compile(rf"\..+\.[0-9a-f]{{{2 * _TOKEN_BYTES}}}{re.escape(_TMP_SUFFIX)}")
 
 
 def _temporary_name(target: Path) -> Path:
     """Return a fresh temporary path beside ``target`` (hidden, random, ``.tmp`` suffix)."""
-    return target.with_name(f".{target.name}.{secrets.token_hex(6)}{_TMP_SUFFIX}")
+    return target.with_name(f".{target.name}.{secrets.token_hex(_TOKEN_BYTES)}{_TMP_SUFFIX}")
 
 
 def _create_empty(path: Path) -> None:
@@ -178,6 +182,27 @@ def atomic_write_json(target: str | os.PathLike[str], obj: Any, indent: int | No
     """
     text = json.dumps(to_jsonable(obj), indent=indent, allow_nan=True)
     atomic_write_text(target, text + "\n")
+
+
+def remove_stale_temporaries_in(directory: str | os.PathLike[str]) -> list[Path]:
+    """Delete every temporary file a killed atomic write left in ``directory`` (not in its
+    subdirectories): names ``.<name>.<12 hex digits>.tmp``. Do not call this while another
+    process may be writing there (e.g. when resuming a run).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The removed files.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    removed = []
+    for entry in directory.iterdir():
+        if _STALE_NAME.fullmatch(entry.name) and entry.is_file():
+            _remove_quietly(entry)
+            removed.append(entry)
+    return removed
 
 
 def remove_stale_temporaries(target: str | os.PathLike[str]) -> list[Path]:

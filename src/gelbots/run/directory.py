@@ -16,7 +16,9 @@ Resuming (``resume=True``, :func:`resume_state`) from the newest checkpoint cont
 bit-identically to an uninterrupted run on the same machine, also after a ``kill -9``: the state
 holds everything the step needs (positions, velocities, p_U, dt, step counters), and the
 observation grid depends only on the phase start stored with the checkpoint. Resuming a
-complete run runs nothing and returns its outcome again.
+complete run runs nothing and returns its outcome again. Resuming first removes the hidden
+temporary files (``.<name>.<random>.tmp``) that a killed atomic write may have left in the
+directory and its checkpoints.
 
 Every run also logs progress lines (time reached, fraction done, ETA) on the logger
 ``gelbots.progress`` at INFO (:mod:`gelbots.run.progress`; shown by the command line when its
@@ -37,7 +39,14 @@ from typing import Any
 from gelbots import engine
 from gelbots.engine import Numerics, State
 from gelbots.errors import GelbotsInputError
-from gelbots.io import create_run_dir, latest_checkpoint, load_checkpoint, read_times, write_meta
+from gelbots.io import (
+    create_run_dir,
+    latest_checkpoint,
+    load_checkpoint,
+    read_times,
+    remove_stale_temporaries_in,
+    write_meta,
+)
 from gelbots.io.run_dir import META_FILE
 from gelbots.run.loop import ChunkRequest, Phase, StepRecord, drive, phases_program
 from gelbots.run.progress import ProgressLog
@@ -132,6 +141,8 @@ def directory_program(
     if resume:
         if not (run_dir / META_FILE).is_file():
             raise GelbotsInputError(f"{run_dir} is not a run directory (no {META_FILE})")
+        for directory in (run_dir, run_dir / CHECKPOINT_DIR):  # what a kill left behind
+            remove_stale_temporaries_in(directory)
         state, metadata = resume_state(run_dir, initial_state)
         progress, resumed_from = metadata["progress"], metadata["path"]
         writer = open_series(run_dir / SERIES_FILE, phases[0].world, resume_time=float(state.t))

@@ -415,6 +415,58 @@ class LogSink:
         )
 
 
+class StabilitySink:
+    """Sink that counts observations at which the next step exceeds the stability estimate.
+
+    The step about to be taken is ``min(dt, dt_max)``, capped at ``safety * dt_stable`` when
+    the safety is on (docs/model.md §4.6); with ``safety = "off"`` (or a safety above 1) it
+    can exceed the estimate ``dt_stable``, and forward Euler may then oscillate or drift
+    without any guard noticing. Such a trajectory is kept, with a warning (:meth:`summary`).
+
+    Parameters
+    ----------
+    numerics : Numerics
+        The run's time stepping (``dt_max``, ``safety``).
+    """
+
+    def __init__(self, numerics) -> None:
+        self.numerics = numerics
+        self.observations = 0
+        self.over = 0
+        self.worst = 0.0
+
+    def __call__(self, t: float, state: State, observables: Mapping[str, Any]) -> None:
+        """Compare the next step with the stability estimate at this state."""
+        stable = float(state.dt_stable)
+        step = min(float(state.dt), self.numerics.dt_max)
+        if self.numerics.safety is not None:
+            step = min(step, self.numerics.safety * stable)
+        self.observations += 1
+        if step > stable:
+            self.over += 1
+            self.worst = max(self.worst, step / stable)
+
+    def warning(self) -> str | None:
+        """One line when steps exceeded the estimate, else None."""
+        if not self.over:
+            return None
+        return (
+            f"{self.over} of {self.observations} observed steps exceeded the stability estimate "
+            f"(up to {self.worst:.3g} x dt_stable, numerics.safety = "
+            f"{'off' if self.numerics.safety is None else self.numerics.safety}): the trajectory "
+            "may oscillate; set numerics.safety = 1 (the default) to keep steps stable"
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """``{"observations", "over_estimate", "max_ratio", "warning"}`` for summary.json."""
+        return {
+            "observations": self.observations,
+            "over_estimate": self.over,
+            "max_ratio": self.worst,
+            "warning": self.warning(),
+        }
+
+
 @contextlib.contextmanager
 def run_log(run_dir: str | Path) -> Iterator[logging.Logger]:
     """A logger that appends to ``<run_dir>/run.log`` for the duration of the block.
@@ -449,6 +501,7 @@ __all__ = [
     "CheckpointSink",
     "LogSink",
     "SeriesSink",
+    "StabilitySink",
     "open_series",
     "run_log",
     "state_from_arrays",
