@@ -103,7 +103,7 @@ def run(
 
     The directory gets meta.json, config.resolved.toml, run.log, series.h5 + series.xdmf
     (open the .xdmf in ParaView), checkpoints/, summary.json and figures. SIGINT/SIGTERM stop
-    the run cleanly after the current interval with a checkpoint; --resume continues it.
+    the run cleanly within about a second with a checkpoint; --resume continues it.
     """
     from gelbots import scenario_run
 

@@ -7,7 +7,7 @@ final stretch (mean V^1/3 and cube edge / size) against the homogeneous equilibr
 
 Run directory (``--out``): ``meta.json``, ``series.h5`` + ``series.xdmf`` (ParaView),
 ``checkpoints/``, ``stretch.png``, ``summary.json``. SIGINT/SIGTERM stop the run cleanly
-after the current interval (a checkpoint is written; exit code 130/143); ``--resume``
+within about a second (a checkpoint is written; exit code 130/143); ``--resume``
 continues it with the parameters recorded in ``meta.json``.
 """
 
