@@ -352,3 +352,14 @@ def test_the_implicit_solver_counts_in_the_estimate(tmp_path, monkeypatch, capsy
     argv = ["show", str(path), "--set", 'numerics.integrator="implicit"']
     line = assert_one_error_line(*invoke_cli(monkeypatch, capsys, *argv))
     assert "with the implicit solver" in line
+
+
+def test_a_run_that_could_only_crawl_fails_with_the_cause(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "stiff.toml"
+    path.write_text(cube_with("[numerics]\nmobility = 1e12\n"), encoding="utf-8")
+    argv = ["run", str(path), "--quiet", "--out", str(tmp_path / "run")]
+    code, out, err = invoke_cli(monkeypatch, capsys, *argv)
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1, err
+    assert lines[0].startswith("simulation failed: time step fell below dt_min = 1e-06 at t = 0")
+    assert "stability estimate dt_stable" in lines[0] and "numerics.mobility" in lines[0]
