@@ -5,7 +5,10 @@ stability estimate, forward Euler, adaptive-dt bookkeeping) is timed after a war
 (best of ``--repeats``); the compile time is that of :func:`gelbots.engine.init_state`, which
 compiles the chunk (and builds the p_U and zeta tables of :mod:`gelbots.tables` on first use).
 Models: ``neo`` (neo-Hookean, phi0 = 0.1, c0 = 1e-3) and ``loops`` (FJC with loops, n = l = 4,
-phi0 = 0.3, c0 = 5e-4, steady p_U, shared-end-to-end strands), 20 °C. The machine may be
+phi0 = 0.3, c0 = 5e-4, steady p_U, shared-end-to-end strands), 20 °C; ``<model>+light`` adds
+the light stimulus (:mod:`gelbots.stimuli.light`: uniform full light from above with
+Beer-Lambert attenuation through the current geometry, and the chromophore update), the cost
+of light on an explicit step (docs/light.md). The machine may be
 shared: the 1-minute load average is printed with the table; compare runs made back to back.
 
 Usage::
@@ -28,17 +31,29 @@ from _common import machine_info
 
 from gelbots import engine, lattice
 from gelbots.physics.material import GelMaterial
+from gelbots.stimuli.light import LIGHT, Uniform, light_stimulus
 
 MODELS = {
     "neo": GelMaterial(phi0=0.1, c0=1e-3, n=math.inf),
     "loops": GelMaterial(phi0=0.3, c0=5e-4, n=4.0, l=4.0, gamma_over_b=1.0, kappa=1e4),
 }
+LIT = "+light"
+CHOICES = (*MODELS, *(name + LIT for name in MODELS))
+
+
+def make_world(model: str, size: int):
+    """The size^3 free cube of ``model`` (a material of MODELS, optionally ``+light``)."""
+    material = MODELS[model.removesuffix(LIT)]
+    world = lattice.make_world(lattice.box((size, size, size), material), temperature=20.0)
+    if model.endswith(LIT):
+        world = world.with_stimulus(LIGHT, light_stimulus([("lamp", Uniform(), 1.0)]))
+    return world
 
 
 def measure(model: str, size: int, steps: int, repeats: int = 3) -> dict:
     """Compile and run one chunk of ``steps`` attempts on a size^3 cube; return timings
     (wall and CPU time: the best of ``repeats`` runs)."""
-    world = lattice.make_world(lattice.box((size, size, size), MODELS[model]), temperature=20.0)
+    world = make_world(model, size)
     numerics = engine.Numerics(dt=0.2, dt_max=0.2, chunk_steps=steps, grow_after=10**9)
     start = time.perf_counter()
     state = jax.block_until_ready(engine.init_state(world, numerics))  # compiles the chunk
@@ -71,12 +86,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 32, 64])
     parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--models", nargs="+", choices=sorted(MODELS), default=["neo", "loops"])
+    parser.add_argument(
+        "--models", nargs="+", choices=CHOICES, default=["neo", "loops", "neo" + LIT]
+    )
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     rows = [measure(m, s, args.steps, args.repeats) for m in args.models for s in args.sizes]
     header = (
-        f"{'model':<6} {'elements':>9} {'compile s':>9} {'ms/step':>9} "
+        f"{'model':<10} {'elements':>9} {'compile s':>9} {'ms/step':>9} "
         f"{'el-steps/s':>11} {'el-steps/cpu-s':>14}"
     )
     print(f"load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
@@ -84,7 +101,7 @@ def main() -> None:
     print("-" * len(header))
     for r in rows:
         print(
-            f"{r['model']:<6} {r['size']:>6}^3 {r['compile_s']:>9.2f} {r['ms_per_step']:>9.3f} "
+            f"{r['model']:<10} {r['size']:>6}^3 {r['compile_s']:>9.2f} {r['ms_per_step']:>9.3f} "
             f"{r['element_steps_per_s']:>11.3g} {r['element_steps_per_cpu_s']:>14.3g}"
         )
     info = machine_info(jax.devices()[0])

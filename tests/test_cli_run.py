@@ -48,6 +48,7 @@ SHORT = {
     ],
     "light_raster.toml": ["gels.0.size=[6, 2, 1]", "protocol.steps.1.duration=300"],
     "light_bot.toml": [*BOT, "protocol.step_time=4"],
+    "light_gradient.toml": ["gels.0.size=[4, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
     "two_gels_contact.toml": [
         "gels.0.size=[1, 1, 1]",
         "gels.1.size=[1, 1, 1]",
@@ -67,6 +68,7 @@ HEADLINES = {
     "light_photomask.toml": "lit_dark_ratio",
     "light_raster.toml": "displacement_per_sweep",
     "light_bot.toml": "stride_mean",
+    "light_gradient.toml": "mean_stretch",
     "warm_band_bot.toml": "mean_stretch",
 }
 

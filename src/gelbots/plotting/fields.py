@@ -2,7 +2,8 @@
 
 :func:`plot_field_profiles` draws, for a few frames of a run, the temperature of every active
 element (top) and its stretch V^(1/3) (bottom) against the element's current position along
-one axis: a gel in a temperature gradient, or a warm band travelling across a bot.
+one axis: a gel in a temperature gradient, or a warm band travelling across a bot. With light
+(:mod:`gelbots.stimuli.light`) a middle panel marks the lit elements: their local intensity.
 """
 
 from __future__ import annotations
@@ -32,12 +33,15 @@ class FieldProfile:
         Frame time, τ0.
     position, temperature, stretch : ndarray, shape (M,)
         One entry per active element.
+    light : ndarray, shape (M,), or None
+        Local light intensity of every element (None: no light).
     """
 
     t: float
     position: np.ndarray
     temperature: np.ndarray
     stretch: np.ndarray
+    light: np.ndarray | None = None
 
 
 def field_profiles_figure(
@@ -59,18 +63,24 @@ def field_profiles_figure(
     """
     if not profiles:
         raise GelbotsInputError("field_profiles_figure needs at least one frame")
-    fig = Figure(figsize=(6.8, 5.6), dpi=110, layout="constrained")
+    lit = any(frame.light is not None for frame in profiles)
+    fig = Figure(figsize=(6.8, 7.6 if lit else 5.6), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
-    top, bottom = fig.subplots(2, 1, sharex=True)
+    axes = fig.subplots(3 if lit else 2, 1, sharex=True)
+    top, bottom = axes[0], axes[-1]
     colours = [f"C{k % 10}" for k in range(len(profiles))]
     for colour, frame in zip(colours, profiles, strict=True):
         label = f"t = {frame.t:.4g} τ0"
         top.plot(frame.position, frame.temperature, ".", color=colour, ms=3, label=label)
         bottom.plot(frame.position, frame.stretch, ".", color=colour, ms=3, label=label)
+        if frame.light is not None:
+            axes[1].plot(frame.position, frame.light, ".", color=colour, ms=3, label=label)
     top.set_ylabel("element temperature (°C)")
+    if lit:
+        axes[1].set_ylabel("light intensity (lit elements)")
     bottom.set_ylabel(r"element stretch $V^{1/3}$")
     bottom.set_xlabel(f"element centre {axis} ($\\Delta_0$)")
-    for ax in (top, bottom):
+    for ax in axes:
         ax.grid(alpha=0.3)
     top.legend(fontsize=8, loc="best")
     if title:

@@ -111,7 +111,7 @@ def raster_figure(
     period : float
         Duration of one sweep, τ0.
     first_sweep : float
-        Time of the first sweep's start, τ0.
+        Time of a sweep's start, τ0 (the others are a period apart).
     axis : str
         Name of the sweep axis.
     per_sweep : float, optional
@@ -127,7 +127,8 @@ def raster_figure(
         label += f" ({per_sweep:+.3g} Δ0 per sweep along the sweep)"
     ax.plot(times, np.asarray(centroid) - centroid[0], color="#1f77b4", label=label)
     if np.isfinite(period) and period > 0:
-        for k, start in enumerate(np.arange(first_sweep, times[-1], period)):
+        starts = np.arange(first_sweep % period, times[-1], period)
+        for k, start in enumerate(starts[starts >= times[0]]):
             ax.axvline(
                 start, color="#ff7f0e", lw=0.6, alpha=0.6, label="sweep start" if k == 0 else None
             )

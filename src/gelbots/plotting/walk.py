@@ -161,7 +161,9 @@ class WalkRun:
 
 def _band_color(label: str) -> str:
     word = label.split(" ")[0].lower()
-    return {"cool": _COOL_BAND, "heat": _HEAT_BAND}.get(word, _OTHER_BAND)
+    # a light-driven gait darkens (swells, like cooling) and lights (collapses, like heating)
+    bands = {"cool": _COOL_BAND, "darken": _COOL_BAND, "heat": _HEAT_BAND, "light": _HEAT_BAND}
+    return bands.get(word, _OTHER_BAND)
 
 
 def _shade_steps(ax: Axes, steps, t_range: float) -> None:

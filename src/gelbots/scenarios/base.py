@@ -490,19 +490,22 @@ def stretch_figure(config: ScenarioConfig, built: Built, data: RunData, referenc
 
 
 def field_figure(config: ScenarioConfig, built: Built, data: RunData, frames: int = 5):
-    """``fields.png``: element temperature and stretch against position along the first
-    band's axis (else x), at ``frames`` times spread over the run; [] without temperature
-    fields."""
+    """``fields.png``: element temperature (and light intensity, with [light]) and stretch
+    against position along the first band's axis (else x), at ``frames`` times spread over the
+    run; [] without temperature fields or light."""
     from gelbots.plotting.fields import FieldProfile, plot_field_profiles
 
-    if not config.temperature_fields or not data.frames:
+    if not (config.temperature_fields or config.light) or not data.frames:
         return []
-    axis = next((f.axis for f in config.temperature_fields if isinstance(f, BandField)), "x")
+    bands = [f for f in config.temperature_fields if isinstance(f, BandField)]
+    if config.light is not None:
+        bands += [s for s in config.light.sources if isinstance(s, BandLight)]
+    axis = bands[0].axis if bands else "x"
     index = "xyz".index(axis)
     chosen = np.unique(np.linspace(0, len(data.frames) - 1, frames).round().astype(int))
     profiles = []
     for k in chosen:
-        position, temperature, stretch = [], [], []
+        position, temperature, stretch, light = [], [], [], []
         for frame in data.frames[k]:
             x = frame.positions[index]
             centre = (
@@ -517,12 +520,15 @@ def field_figure(config: ScenarioConfig, built: Built, data: RunData, frames: in
             position.append(centre[frame.mask])
             temperature.append(frame.element_fields["temperature"][frame.mask])
             stretch.append(np.cbrt(frame.element_fields["volume"][frame.mask]))
+            if "light" in frame.element_fields:
+                light.append(frame.element_fields["light"][frame.mask])
         profiles.append(
             FieldProfile(
                 float(data.times[k]),
                 np.concatenate(position),
                 np.concatenate(temperature),
                 np.concatenate(stretch),
+                np.concatenate(light) if light else None,
             )
         )
     path = data.run_dir / "fields.png"

@@ -140,21 +140,39 @@ def _centroid(frame_gels, axis: int) -> float:
 
 
 def raster_motion(config: ScenarioConfig, data: RunData) -> dict[str, Any]:
-    """Centroid history along the band's axis, sweeps and displacement per sweep."""
+    """Centroid history along the band's axis, the sweeps (period, first start, count from the
+    first lit frame to the end) and the frame the displacement is measured from."""
     band = _sweeping_band(config)
     axis = "xyz".index(band.axis)
+    centroid = np.array([_centroid(gels, axis) for gels in data.frames])
     lit = [
         k
         for k, gels in enumerate(data.frames)
         if any(np.nanmax(g.element_fields["light"]) > 0 for g in gels)
     ]
-    centroid = np.array([_centroid(gels, axis) for gels in data.frames])
+    span = band.bounds[1] - band.bounds[0]
+    period = span / abs(band.speed)
+    # the band jumps back to its first bound when its path wraps (profiles.sweep_path)
+    travelled = (band.position - band.bounds[0]) % span
+    wrap = (span - travelled if band.speed > 0 else travelled) / abs(band.speed)
+    first_start = wrap % period
     if not lit:
-        return {"centroid": centroid, "first_lit": None, "sweeps": 0.0, "period": np.nan}
-    period = (band.bounds[1] - band.bounds[0]) / abs(band.speed)
-    first = lit[0] - 1 if lit[0] > 0 else 0
+        return {
+            "centroid": centroid,
+            "first_lit": None,
+            "sweeps": 0.0,
+            "period": period,
+            "first_start": first_start,
+        }
+    first = max(lit[0] - 1, 0)
     sweeps = (data.times[-1] - data.times[first]) / period
-    return {"centroid": centroid, "first_lit": first, "sweeps": float(sweeps), "period": period}
+    return {
+        "centroid": centroid,
+        "first_lit": first,
+        "sweeps": float(sweeps),
+        "period": period,
+        "first_start": first_start,
+    }
 
 
 def raster_metrics(config: ScenarioConfig, built: Built, data: RunData) -> dict[str, Any]:
@@ -214,7 +232,7 @@ def raster_figures(config: ScenarioConfig, built: Built, data: RunData, summary)
         data.times,
         motion["centroid"],
         motion["period"],
-        float(data.times[motion["first_lit"] or 0]),
+        motion["first_start"],
         axis=band.axis,
         per_sweep=summary["displacement_per_sweep"],
         title=config.title,
