@@ -43,6 +43,7 @@ def _leaves_equal(a, b) -> None:
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+@pytest.mark.slow
 def test_clamped_slab_file_builds_the_python_world_and_reaches_the_constrained_stretch(tmp_path):
     """docs/model.md §9.2 from examples/clamped_slab.toml: bottom clamped, frictionless side
     walls, lambda_z = 1.3995 at 15 °C."""
@@ -74,6 +75,7 @@ def _uniaxial_state(traction: float, temperature: float):
     return state
 
 
+@pytest.mark.slow
 def test_traction_on_a_bar_gives_the_uniaxial_equilibrium(tmp_path):
     """examples/pulled_bar.toml: t = 2e-4 kT/v0 on the x faces; the bar reaches the
     homogeneous uniaxial equilibrium of docs/model.md §9.3 (lateral faces free)."""
@@ -92,6 +94,7 @@ def test_traction_on_a_bar_gives_the_uniaxial_equilibrium(tmp_path):
 
 
 @pytest.mark.parametrize("face", lattice.FACES)
+@pytest.mark.slow
 def test_traction_and_force_sum_to_the_face_load(tmp_path, face):
     """Sum of the nodal external forces = traction x reference area, or the given force."""
     text = SLAB + (

@@ -422,6 +422,7 @@ def _check_values_and_gradients(kernels):
         assert np.all(grads[k + 1 :] == 0.0)  # x_n is clamped at 1 - 1e-12
 
 
+@pytest.mark.slow
 def test_jax_saddle_steady_state_and_update_jit_grad():
     def steady(x):
         return unfolded_fraction_steady(x, 4, 4, 1.0, 1e4)

@@ -64,6 +64,7 @@ def test_swell_cube_writes_the_documented_files(cube_run, capsys):
     assert not list(out.rglob("*.tmp"))
 
 
+@pytest.mark.slow
 def test_swell_cube_refuses_to_reuse_a_directory(cube_run, monkeypatch, capsys):
     code, _, err = run(monkeypatch, capsys, "swell-cube", "--size", "2", "--out", str(cube_run))
     assert code == 2 and "--overwrite" in err

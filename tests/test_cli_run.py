@@ -101,6 +101,7 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     assert resolved == registry.load_scenario(EXAMPLES / name, [*SHORT[name], *QUICK])
 
 
+@pytest.mark.slow
 def test_free_cube_reaches_equilibrium(tmp_path):
     cfg = registry.load_scenario(
         EXAMPLES / "free_cube.toml", [*SHORT["free_cube.toml"][:2], "outputs.figures=false"]

@@ -322,6 +322,7 @@ def test_cube_repulsion_zero_far_and_matches_face_to_face_law(params):
     np.testing.assert_allclose(energies, expected, rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_repulsion_is_symmetric_and_gradient_pushes_apart():
     a = box_nodes((1, 1, 1))
     b = box_nodes((1, 1, 1), origin=(1.2, 0.3, -0.2))
@@ -341,6 +342,7 @@ def test_crossed_nodes_are_pushed_back_harder_the_deeper_they_go():
     assert push_back[0] > 0.0
 
 
+@pytest.mark.slow
 def test_make_repulsion_energy_sums_pairs_and_jits():
     gels = [box_nodes((1, 1, 1), origin=(1.3 * i, 0.0, 0.0)) for i in range(3)]
     extra_energy = jax.jit(make_repulsion_energy([CUBE] * 3))
@@ -358,6 +360,7 @@ def test_repulsion_params_validation():
         RepulsionParams(strength=-1.0)
 
 
+@pytest.mark.slow
 def test_pushed_cube_stops_outside_the_other():
     """Overdamped dynamics: a springy tilted cube pushed into a fixed one never crosses it."""
     block = box_nodes((1, 1, 1))

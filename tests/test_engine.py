@@ -93,6 +93,7 @@ def test_fjc_and_loop_cubes_relax_to_equilibrium(material, expected):
     assert np.all(np.abs(lam / root - 1) < 1e-9)
 
 
+@pytest.mark.slow
 def test_uniaxially_constrained_swelling(cubes):
     """Bottom clamped, frictionless side walls: lambda_z = 1.3995 at 15 °C (docs/model.md §9.2)."""
     world = cubes
@@ -152,6 +153,7 @@ def test_inverting_step_raises_with_element_and_last_good_state(bar):
     np.testing.assert_array_equal(np.asarray(again.positions[0]), np.asarray(good.positions[0]))
 
 
+@pytest.mark.slow
 def test_adaptive_dt_halves_on_instability_and_recovers(bar):
     """dt = 64 is far beyond the forward Euler limit (docs/model.md §4.6: unstable at 8)."""
     unstable = engine.Numerics(dt=64.0, dt_max=64.0, safety=None, grow_after=5)
@@ -168,6 +170,7 @@ def test_adaptive_dt_halves_on_instability_and_recovers(bar):
     np.testing.assert_allclose(lam, _root(NEO, 15.0), rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_invalid_initial_configuration_is_rejected(bar):
     x = np.array(bar.gels[0].reference_positions)
     x[0, 2] = 0.5  # element (1, 0, 0) turned inside out
@@ -175,6 +178,7 @@ def test_invalid_initial_configuration_is_rejected(bar):
         engine.init_state(bar, positions=[x])
 
 
+@pytest.mark.slow
 def test_schedule_step_change_and_regions_inside_the_run():
     gel = lattice.blocks(
         [
@@ -223,6 +227,7 @@ def test_kinetic_unfolding_lags_and_reaches_the_steady_equilibrium():
     np.testing.assert_allclose(lam, _root(LOOPS, 15.0), rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_hooks_extra_energy_projection_and_velocity():
     """A tether (extra energy) on node (0,0,0) to a point on a floor (projection + contact
     velocity hook): at rest the free gel exerts no net force, so the node sits on the point and

@@ -53,6 +53,7 @@ def backward(runs):
     return walk(runs, SMALL, reverse=True)
 
 
+@pytest.mark.slow
 def test_the_bot_walks_forward_every_cycle(forward):
     strides = forward.strides
     assert strides.shape == (2,)
@@ -63,6 +64,7 @@ def test_the_bot_walks_forward_every_cycle(forward):
     assert strides[1] == pytest.approx(strides[0], rel=0.1)
 
 
+@pytest.mark.slow
 def test_the_mirrored_gait_walks_backwards_by_the_same_stride(forward, backward):
     # the bot is mirror-symmetric (L = R, M centred), so L <-> R reverses the motion
     np.testing.assert_allclose(backward.strides, -forward.strides, rtol=0.1)
@@ -77,6 +79,7 @@ def test_without_friction_or_plates_the_bot_barely_moves(runs, forward):
         assert abs(strides[0]) < 0.2 * forward.strides[0]
 
 
+@pytest.mark.slow
 def test_swollen_end_blocks_anchor_and_shrunken_ones_let_go(forward):
     bottom, top = forward.block_contacts()
     for k, record in enumerate(forward.records):
@@ -92,12 +95,14 @@ def test_swollen_end_blocks_anchor_and_shrunken_ones_let_go(forward):
                 assert not (bottom[k, b] and top[k, b]), (record.name, block)
 
 
+@pytest.mark.slow
 def test_no_node_leaves_the_gap(forward):
     z = forward.positions[:, 2]
     assert z.min() >= forward.info.bottom_z - 1e-12
     assert z.max() <= forward.info.top_z + 1e-12
 
 
+@pytest.mark.slow
 def test_the_protocol_clock_and_temperatures(forward):
     plans = list(default_protocol(SMALL, cycles=2).steps())
     records = forward.records
@@ -116,6 +121,7 @@ def test_the_protocol_clock_and_temperatures(forward):
             assert np.all(forward.temperature[frame][in_block] == value)
 
 
+@pytest.mark.slow
 def test_walk_metrics(forward):
     metrics = forward.metrics(seconds_per_tau0=11.0)
     summary = metrics.to_dict()
@@ -130,6 +136,7 @@ def test_walk_metrics(forward):
     assert cool_m.block_dx["R"] > 0.5 * ESTIMATE
 
 
+@pytest.mark.slow
 def test_an_interrupted_walk_resumes_to_the_same_result(runs, forward):
     """The stop flag ends the run with a checkpoint; resume=True then gives the frames, the
     records and the final state of the uninterrupted run (the earlier frames from the series)."""

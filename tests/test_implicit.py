@@ -39,6 +39,7 @@ def cube():
     return world, hot
 
 
+@pytest.mark.slow
 def test_free_cube_equilibrium_equals_the_root_and_the_explicit_one(cube):
     world, hot = cube
     stretches = {}

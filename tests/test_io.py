@@ -528,6 +528,7 @@ def assert_trees_identical(got, expected):
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(arrays=_trees, metadata=st.dictionaries(st.text(max_size=5), _json_values, max_size=4))
+@pytest.mark.slow
 def test_checkpoint_exact_round_trip(arrays, metadata):
     with tempfile.TemporaryDirectory() as directory:
         path = Path(directory) / checkpoint_name(7)

@@ -162,6 +162,7 @@ def test_affine_maps_give_exact_invariants():
     )
 
 
+@pytest.mark.slow
 def test_volume_gradient_of_unit_cube_corner():
     gel = lattice.box((1, 1, 1), NEO)
     grad = jax.grad(lambda x: jnp.sum(kin.volume(x)))(jnp.asarray(gel.reference_positions))
@@ -171,6 +172,7 @@ def test_volume_gradient_of_unit_cube_corner():
     np.testing.assert_allclose(grad[:, 0, 0, 0], [-0.25, -0.25, -0.25], rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_walsh_transform_round_trip_and_assembly():
     gel = lattice.box((2, 3, 1), NEO)
     x = _distorted(gel, 1.0, 0.2)
@@ -219,6 +221,7 @@ def test_patch_test_affine_map_gives_zero_interior_forces(shapes_world):
         assert np.max(np.abs(f[:, 1:3, 1:3, 1:3])) < 1e-13 * max(scale, 1.0)
 
 
+@pytest.mark.slow
 def test_rigid_rotation_rotates_forces(shapes_world):
     xs = tuple(_distorted(g, 1.4, 0.1) for g in shapes_world.gels)
     q, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
@@ -311,6 +314,7 @@ def test_strand_stiffness_matches_effective_zeta(materials):
         np.testing.assert_allclose(zeta0[k, :, 0], zeta0_eff, rtol=1e-13)
 
 
+@pytest.mark.slow
 def test_shared_end_to_end_unfolded_strand_is_softer():
     """Variant B: an unfolded strand's dW/dI1 is (c0/2)[n/(n+l)] zeta(lam sqrt(n)/(n+l))."""
     gel = lattice.box((1, 1, 1), LOOPS)
@@ -335,6 +339,7 @@ def test_forces_vanish_at_free_swelling_root(shapes_world):
     assert max_force(1.2) > 1e-2 * max_force(1.0)
 
 
+@pytest.mark.slow
 def test_inactive_nodes_do_not_leak_nan(mixed_world):
     gel = mixed_world.gels[0]
     active = np.asarray(gel.node_mask)

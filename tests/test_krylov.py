@@ -59,6 +59,7 @@ def test_tolerance_bounds_the_true_residual_and_stops_early(system):
     assert int(loose.iterations) < int(tight.iterations)
 
 
+@pytest.mark.slow
 def test_float32_directions_keep_the_solve_exact(system):
     # the preconditioned vectors are rounded to float32 before A is applied to them, so the
     # residual estimate stays the true one and the solution reaches float64 accuracy

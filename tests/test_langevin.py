@@ -89,6 +89,7 @@ def test_zeta_limits_and_values():
     assert float(lv.zeta(np.array(x))) * 3 * x * (1 - x) == pytest.approx(1.0, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_fjc_strand_free_energy_derivative_is_n_beta():
     xs = jnp.array([1e-5, 0.1, 0.5, 0.9, 0.99])
     grad = jax.vmap(jax.grad(lambda x: lv.fjc_strand_free_energy(x, 4.0)))(xs)

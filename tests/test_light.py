@@ -60,6 +60,7 @@ def test_exact_update_solves_the_rate_equation():
     assert abs(half - z) < 1e-15
 
 
+@pytest.mark.slow
 def test_z_after_an_intensity_step_in_the_engine():
     """A free cube in the dark, then under uniform light I: Z(t) = Z_ss + (Z0 - Z_ss)
     exp(-(k_L I + k_D) t) to 1e-12 at every element, whatever the adaptive steps were."""
@@ -94,6 +95,7 @@ def test_chi_zero_adds_the_photo_term():
 
 
 @pytest.mark.parametrize("material", [NEO, LOOPS], ids=["plain", "loops"])
+@pytest.mark.slow
 def test_uniform_steady_light_is_a_chemical_shift(material):
     """A free 3D cube under uniform steady light (attenuation off) relaxes to the 0-D root
     with chi0 + chi_SP Z_ss, to 1e-6 relative, with and without loops."""
@@ -134,6 +136,7 @@ def _slab_intensity(world, positions=None, t=0.0):
     return np.asarray(engine.environment(world, state.positions, t, state.stimulus_state)[0][LIGHT])
 
 
+@pytest.mark.slow
 def test_beer_lambert_on_an_undeformed_slab():
     nz = 6
     alpha = 0.3
@@ -158,6 +161,7 @@ def test_beer_lambert_on_an_undeformed_slab():
     ("stretch", "direction"),
     [((1.0, 1.0, 1.7), (0, 0, -1)), ((1.5, 0.8, 1.3), (0, 0, -1)), ((1.2, 1.1, 0.9), (-1, 0, 0))],
 )
+@pytest.mark.slow
 def test_attenuation_follows_the_deformed_geometry(stretch, direction):
     """Affinely deformed slab: optical depth per element = alpha (phi/phi0) x its thickness
     along the beam = alpha / (area across the beam)."""
@@ -183,6 +187,7 @@ def test_attenuation_follows_the_deformed_geometry(stretch, direction):
     )
 
 
+@pytest.mark.slow
 def test_surface_patterns_are_read_on_the_plane_seen_by_the_light():
     world = lattice.make_world(lattice.box((4, 2, 3), NEO), temperature=20.0)
     mask = photomask(np.array([[1.0, 0.0, 1.0, 0.0]]), lower=(0.0, 0.0), upper=(4.0, 2.0))
@@ -193,6 +198,7 @@ def test_surface_patterns_are_read_on_the_plane_seen_by_the_light():
     np.testing.assert_allclose(intensity, np.broadcast_to(expected_x[:, None, None], (4, 2, 3)))
 
 
+@pytest.mark.slow
 def test_switching_intensities_does_not_recompile():
     world = lattice.make_world(lattice.box((2, 2, 2), NEO), temperature=20.0)
     lit = _lit(world, [("a", Uniform(), 0.0), ("b", Uniform(), 0.0)], attenuate=False)

@@ -25,6 +25,7 @@ def _source(text: str) -> str:
     return LIT_CUBE + "[[light.sources]]\n" + text
 
 
+@pytest.mark.slow
 def test_file_sources_equal_the_python_light(tmp_path):
     image = np.array([[0.0, 1.0], [0.5, 1.0]])
     np.save(tmp_path / "mask.npy", image)
@@ -74,6 +75,7 @@ def test_sweep_paths_once_back_and_forth_and_repeat():
     np.testing.assert_allclose(np.asarray(spot.centre(2.0)), [0.0, -1.0])  # 4 mod 3 = 1 along -y
 
 
+@pytest.mark.slow
 def test_steps_switch_light_sources_and_keep_the_others(tmp_path):
     text = (
         CUBE.replace(
@@ -91,6 +93,7 @@ def test_steps_switch_light_sources_and_keep_the_others(tmp_path):
     assert intensities == [[0.3, 0.0], [0.3, 0.6], [0.0, 0.6]]
 
 
+@pytest.mark.slow
 def test_series_holds_z_and_light_and_a_resumed_run_is_exact(tmp_path):
     text = (
         _source('name = "lamp"\nkind = "uniform"\nintensity = 0.5\n').replace(

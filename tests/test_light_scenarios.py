@@ -6,9 +6,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gelbots import scenario_run
 from gelbots.scenarios import registry
+
+# Both tests run lit scenarios to rest (over 30 s each on 2 cores).
+pytestmark = pytest.mark.slow
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

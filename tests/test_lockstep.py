@@ -13,6 +13,9 @@ from gelbots.run import lockstep
 from gelbots.scenario_run import run_scenario, scenario_program
 from gelbots.scenarios import registry
 
+# Every test uses the module's batch of runs (over a minute on 2 cores).
+pytestmark = pytest.mark.slow
+
 # Forward Euler at a fixed dt = 2 (no halving allowed): c0 = 1e-3 and 3e-3 are stable,
 # c0 = 1e-2 fails at t = 4 (all with the same numerics and shape, so they share a batch);
 # a frame every 2 τ0 makes four rounds (chunks) per run.
@@ -65,7 +68,6 @@ def runs(tmp_path_factory):
     return together, alone, sizes
 
 
-@pytest.mark.slow
 def test_members_that_share_a_shape_run_as_one_padded_batch(runs):
     _, _, sizes = runs
     # soft, stiff and failing (padded to 4) until the failure, then soft and stiff; "taller"

@@ -78,6 +78,7 @@ def test_records_follow_the_protocol_clock_and_temperatures(world):
     assert np.all(temps == 30.0)
 
 
+@pytest.mark.slow
 def test_ramp_goes_linearly_from_the_previous_temperature(world):
     frames = []
     run(

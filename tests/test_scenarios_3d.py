@@ -52,6 +52,7 @@ def test_free_cube_converges_to_the_equilibrium_root(tmp_path):
     assert summary["lam_initial"] == pytest.approx(1.174820958629211, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_pattern_loop_sections_swell_more_on_cooling(tmp_path):
     spec = pattern.PatternSpec(sections=4, section_size=(2, 2, 2))
     summary = pattern.run(spec, tmp_path / "pattern")

@@ -27,6 +27,7 @@ def _samples(rng, tails):
     )
 
 
+@pytest.mark.slow
 def test_zeta_table_matches_direct_evaluation():
     x = _samples(np.random.default_rng(1), 1e-9)
     direct = np.asarray(zeta(jnp.asarray(x)))
@@ -94,6 +95,7 @@ def test_tabulated_forces_match_direct_forces_to_round_off():
     np.testing.assert_allclose(f_t, f_d, rtol=0, atol=1e-10 * np.max(np.abs(f_d)))
 
 
+@pytest.mark.slow
 def test_looped_cube_in_the_unfolding_transition_reaches_the_root():
     (root,) = [r for r in free_swelling_roots(LOOPS, 32.0) if r.stable]
     world = lattice.make_world(lattice.box((2, 2, 2), LOOPS), temperature=32.0)
