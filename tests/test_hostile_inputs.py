@@ -363,3 +363,13 @@ def test_a_run_that_could_only_crawl_fails_with_the_cause(tmp_path, monkeypatch,
     assert code == 1 and len(lines) == 1, err
     assert lines[0].startswith("simulation failed: time step fell below dt_min = 1e-06 at t = 0")
     assert "stability estimate dt_stable" in lines[0] and "numerics.mobility" in lines[0]
+
+
+def test_walk_with_a_bot_taller_than_its_plate_gap_fails_in_one_line(tmp_path, monkeypatch, capsys):
+    argv = ["walk", "--plate-gap", "1", "--end-size", "2x2x4", "--middle-size", "2x2x2"]
+    argv += ["--cycles", "1", "--runs", "noloops", "--quiet", "--no-compile-cache"]
+    code, out, err = invoke_cli(monkeypatch, capsys, *argv, "--out", str(tmp_path / "walk"))
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1, err
+    assert lines[0].startswith("simulation failed: the initial configuration is invalid")
+    assert "Traceback" not in err and not (tmp_path / "walk" / "summary.json").exists()
