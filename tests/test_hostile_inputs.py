@@ -373,3 +373,21 @@ def test_walk_with_a_bot_taller_than_its_plate_gap_fails_in_one_line(tmp_path, m
     assert code == 1 and len(lines) == 1, err
     assert lines[0].startswith("simulation failed: the initial configuration is invalid")
     assert "Traceback" not in err and not (tmp_path / "walk" / "summary.json").exists()
+
+
+def test_walk_writes_its_summary_after_the_figures(tmp_path, monkeypatch, capsys):
+    from gelbots.cli import walk
+
+    def no_run(name, *args):
+        return None, {"stride_mean": 1.0}
+
+    def broken_figures(*args):
+        raise RuntimeError("killed while writing the figures")
+
+    monkeypatch.setattr(walk, "_run_one", no_run)
+    monkeypatch.setattr(walk, "_write_figures", broken_figures)
+    argv = ["walk", "--cycles", "1", "--quiet", "--no-compile-cache", "--out", str(tmp_path / "w")]
+    with pytest.raises(RuntimeError, match="killed while writing"):
+        invoke_cli(monkeypatch, capsys, *argv)
+    assert (tmp_path / "w" / "meta.json").is_file()
+    assert not (tmp_path / "w" / "summary.json").exists()
