@@ -173,6 +173,9 @@ BAD_ARGV = [
     ("swell-cube out under a file", ["swell-cube", "--out", "{p}/a_file/x", "--quiet"]),
     ("walk out under a file", ["walk", "--out", "{p}/a_file/x", "--quiet"]),
     ("walk out under /proc", ["walk", "--out", "/proc/gelbots/walk", "--quiet"]),
+    ("chains out under a file", ["chains", "--points", "3", "--out", "{p}/a_file/c"]),
+    ("swelling out under a file", ["swelling", "--out", "{p}/a_file/s"]),
+    ("examples copy under a file", ["examples", "--copy", "{p}/a_file/e"]),
     ("sweep out is a file", ["sweep", "{p}/sweep.toml", "--out", "{p}/a_file"]),
     ("sweep out under a file", ["sweep", "{p}/sweep.toml", "--out", "{p}/a_file/s"]),
     # resume directories
