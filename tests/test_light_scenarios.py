@@ -22,6 +22,7 @@ def _run(name: str, overrides, tmp_path) -> dict:
     return scenario_run.run_scenario(cfg, tmp_path / "run").summary
 
 
+@pytest.mark.slow
 def test_wide_mask_stripes_reach_the_lit_and_dark_free_roots(tmp_path):
     """A bar under the four-stripe mask (stripes of 6 elements, 3 wide): away from the
     borders (the medians of the lit and the dark elements) the stretch is within 2 % of the
@@ -42,6 +43,7 @@ def test_wide_mask_stripes_reach_the_lit_and_dark_free_roots(tmp_path):
     assert summary["lit_root"] < 0.6 * summary["dark_root"]  # the light collapses the gel
 
 
+@pytest.mark.slow
 def test_rastering_moves_the_gel_against_the_sweep(tmp_path):
     """Two sweeps of the band over a short bar: the centroid moves the same way each sweep,
     against the sweep (negative along it), by a tenth of an element or more."""
