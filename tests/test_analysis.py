@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -19,6 +20,8 @@ from gelbots.analysis import (
     element_centres,
     equilibrium_reached,
     frame_index_at,
+    mean_stride,
+    mean_stride_cycles,
     plate_contacts,
     region_centroids,
     step_displacements,
@@ -135,6 +138,39 @@ def test_region_node_masks_share_the_joining_nodes():
 def test_bad_layouts_are_rejected(mask, ids, names, match):
     with pytest.raises(GelbotsInputError, match=match):
         GelLayout(mask, ids, names)
+
+
+@pytest.mark.parametrize(
+    ("strides", "cycles", "mean"),
+    [
+        ([], (), None),
+        ([2.0], (1,), 2.0),
+        ([9.0, 3.0], (2,), 3.0),
+        ([9.0, 3.0, 4.0, 5.0], (2, 3, 4), 4.0),
+    ],
+)
+def test_the_mean_stride_leaves_out_cycle_1_when_there_are_later_ones(strides, cycles, mean):
+    assert mean_stride_cycles(len(strides)) == cycles
+    if mean is None:
+        assert math.isnan(mean_stride(strides))
+    else:
+        assert mean_stride(strides) == pytest.approx(mean)
+
+
+def test_walk_metrics_mean_stride_and_speed_use_cycles_2_on():
+    layout = three_blocks()
+    steps = protocol(n_cycles=3)
+    # cycle 1 walks 6 (1 per step), cycles 2 and 3 walk 3 (0.5 per step)
+    times, positions = translated_series(
+        layout, steps, lambda s, step: 0.0 if step.cycle < 0 else 1.0 if step.cycle == 0 else 0.5
+    )
+    metrics = walk_metrics(times, positions, layout, steps)
+    assert metrics.strides == pytest.approx((6.0, 3.0, 3.0))
+    assert metrics.stride_mean_cycles == (2, 3)
+    assert metrics.stride_mean == pytest.approx(3.0)
+    assert metrics.stride_std == pytest.approx(0.0, abs=1e-12)
+    assert metrics.speed == pytest.approx(3.0 / 60.0)
+    assert metrics.to_dict()["stride_mean_cycles"] == [2, 3]
 
 
 def test_mismatched_positions_are_rejected():

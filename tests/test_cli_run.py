@@ -22,60 +22,116 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 
 QUICK = ["outputs.figures=true", "outputs.series_every=5"]
-BOT = ["scenario.end_size=[2, 2, 4]", "scenario.middle_size=[2, 2, 2]", "protocol.cycles=1"]
+#: The small bot of tests/test_gelbot.py (M 6 elements long) for one cycle with the files'
+#: walking settings (friction 1e5, steps until rest at 3e-5 Δ0/τ0, capped at 20 000 τ0):
+#: frames every 2000 τ0 only (the rest criterion is checked on the walk's grid anyway).
+BOT = [
+    "scenario.end_size=[2, 2, 4]",
+    "scenario.middle_size=[6, 2, 2]",
+    "protocol.cycles=1",
+    "outputs.figures=true",
+    "outputs.series_every=2000",
+    "outputs.checkpoint_every=8000",
+]
 SHORT = {
-    "clamped_slab.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
-    "pulled_bar.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
+    "clamped_slab.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10", *QUICK],
+    "pulled_bar.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10", *QUICK],
     "free_cube.toml": [
         "gels.0.size=[2, 2, 2]",
         "protocol.steps.0.until_rest.cap=5",
         "protocol.steps.1.until_rest.cap=15",
+        *QUICK,
     ],
     "patterned_gel.toml": [
         "gels.0.sections=2",
         "gels.0.section_size=[1, 1, 1]",
         "protocol.steps.0.duration=5",
         "protocol.steps.1.until_rest.cap=10",
+        *QUICK,
     ],
-    "gelbot_noloops.toml": [*BOT, "protocol.step_time=4"],
-    "gelbot_loops.toml": [*BOT, "protocol.step_time=4"],
-    "gradient_gel.toml": ["gels.0.size=[3, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
-    "warm_band_bot.toml": ["protocol.steps.0.duration=5", "protocol.steps.1.duration=5"],
+    "gelbot_noloops.toml": BOT,
+    "gelbot_loops.toml": BOT,
+    "gradient_gel.toml": ["gels.0.size=[3, 1, 1]", "protocol.steps.0.until_rest.cap=10", *QUICK],
+    "warm_band_bot.toml": ["protocol.steps.0.duration=5", "protocol.steps.1.duration=5", *QUICK],
     "light_photomask.toml": [
         "gels.0.size=[8, 8, 1]",
         "gels.0.origin=[-4.53, -4.53, 0]",
         "protocol.steps.1.until_rest.cap=30",
+        *QUICK,
     ],
-    "light_raster.toml": ["gels.0.size=[6, 2, 1]", "protocol.steps.1.duration=300"],
-    "light_bot.toml": [*BOT, "protocol.step_time=4"],
-    "light_gradient.toml": ["gels.0.size=[4, 1, 1]", "protocol.steps.0.until_rest.cap=10"],
+    "light_raster.toml": ["gels.0.size=[6, 2, 1]", "protocol.steps.1.duration=300", *QUICK],
+    "light_bot.toml": [
+        "scenario.end_size=[2, 2, 4]",
+        "scenario.middle_size=[2, 2, 2]",
+        "protocol.cycles=1",
+        "protocol.step_time=4",
+        *QUICK,
+    ],
+    "light_gradient.toml": [
+        "gels.0.size=[4, 1, 1]",
+        "protocol.steps.0.until_rest.cap=10",
+        *QUICK,
+    ],
+    # 2-element cubes 0.7 apart: swelling alone (stretch 1.18) would close the gap to about
+    # 0.34, below the repulsion range r_c = 0.5 of the file, so the repulsion holds them near r_c
     "two_gels_contact.toml": [
-        "gels.0.size=[1, 1, 1]",
-        "gels.1.size=[1, 1, 1]",
-        "gels.1.origin=[1.4, 0, 0]",
-        "protocol.steps.0.until_rest.cap=4",
+        "gels.0.size=[2, 2, 2]",
+        "gels.1.size=[2, 2, 2]",
+        "gels.1.origin=[2.7, 0, 0]",
+        "protocol.steps.0.until_rest.cap=100",
+        "outputs.figures=true",
+        "outputs.series_every=20",
     ],
 }
+
+
+def _walks_forwards(summary) -> bool:
+    """The stride is within 0.8-1.3 x the length change of M between its free-swelling
+    stretches, ell_M (lam_M(cold) - lam_M(hot)) (docs/walking.md)."""
+    bot = summary["gelbot"]
+    length = bot["design"]["middle_size"][0]
+    estimate = length * (bot["stretch_cold"]["M"] - bot["stretch_hot"]["M"])
+    return 0.8 * estimate < summary["stride_mean"] < 1.3 * estimate
+
+
+#: Per example: the headline metric and a check of the shortened run's value (with the
+#: reason) that fails when the example stops showing what its header says.
 HEADLINES = {
-    "clamped_slab.toml": "mean_stretch",
-    "pulled_bar.toml": "mean_stretch",
-    "free_cube.toml": "lam_final",
-    "patterned_gel.toml": "stretch_ratio_loops_plain",
-    "gelbot_noloops.toml": "stride_mean",
-    "gelbot_loops.toml": "stride_mean",
-    "two_gels_contact.toml": "mean_stretch",
-    "gradient_gel.toml": "mean_stretch",
-    "light_photomask.toml": "lit_dark_ratio",
-    "light_raster.toml": "displacement_per_sweep",
-    "light_bot.toml": "stride_mean",
-    "light_gradient.toml": "mean_stretch",
-    "warm_band_bot.toml": "mean_stretch",
+    # swelling on cooling from the as-prepared state
+    "clamped_slab.toml": ("mean_stretch", lambda s: s["mean_stretch"] > 1.0),
+    "pulled_bar.toml": ("mean_stretch", lambda s: s["mean_stretch"] > 1.0),
+    "free_cube.toml": ("lam_final", lambda s: s["lam_final"] > 1.0),
+    # the loop sections swell more than the plain ones
+    "patterned_gel.toml": (
+        "stretch_ratio_loops_plain",
+        lambda s: s["stretch_ratio_loops_plain"] > 1.0,
+    ),
+    "gelbot_noloops.toml": ("stride_mean", _walks_forwards),
+    "gelbot_loops.toml": ("stride_mean", _walks_forwards),
+    # the gels touch: the gap closes from 0.7 to the repulsion range r_c = 0.5 (within 10 %),
+    # not to the 0.34 of swelling without contact
+    "two_gels_contact.toml": (
+        "contact_gap",
+        lambda s: (
+            s["contact_gap_initial"] > 0.69
+            and abs(s["contact_gap"] / s["repulsion_cutoff"] - 1.0) < 0.1
+        ),
+    ),
+    # their headers are checked on longer runs in tests/test_field_examples.py
+    "gradient_gel.toml": ("mean_stretch", None),
+    "warm_band_bot.toml": ("mean_stretch", None),
+    # checked on longer runs in tests/test_light_scenarios.py
+    "light_photomask.toml": ("lit_dark_ratio", None),
+    "light_raster.toml": ("displacement_per_sweep", None),
+    # not checked here (4 τ0 steps do not walk): the light-driven gait is issue #13's
+    "light_bot.toml": ("stride_mean", None),
+    "light_gradient.toml": ("mean_stretch", None),
 }
 
 
 def test_every_example_has_a_short_form():
     scenarios = {p.name for p in EXAMPLES.glob("*.toml") if not p.name.startswith("sweep")}
-    assert scenarios == set(SHORT)
+    assert scenarios == set(SHORT) == set(HEADLINES)
 
 
 @pytest.mark.parametrize("name", sorted(SHORT))
@@ -83,22 +139,46 @@ def test_every_example_has_a_short_form():
 def test_example_runs_shortened(name, tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["run", str(EXAMPLES / name), "--out", str(out), "--quiet"]
-    for item in [*SHORT[name], *QUICK]:
+    for item in SHORT[name]:
         argv += ["--set", item]
     code, stdout, stderr = cli(argv, capsys)
     assert code == 0, stderr
-    assert stdout.startswith(f"{out}: {HEADLINES[name]} = ")
+    metric, shows_its_header = HEADLINES[name]
+    assert stdout.startswith(f"{out}: {metric} = ")
     for file in ("meta.json", "config.resolved.toml", "run.log", "series.h5", "series.xdmf"):
         assert (out / file).is_file(), file
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "complete" and np.isfinite(summary["headline"])
+    assert summary["headline_metric"] == metric and np.isfinite(summary["headline"])
+    assert shows_its_header is None or shows_its_header(summary), summary["headline"]
+    capped = [step for step in summary["protocol_steps"] if step["reached_cap"]]
+    assert summary["status"] == ("not converged" if capped else "complete")
+    assert len(summary["warnings"]) >= len(capped)
+    assert stderr.count("warning: ") == len(summary["warnings"])
     figure = "walk.png" if "bot" in name and "band" not in name else "stretch.png"
     assert (out / figure).is_file()
     assert latest_checkpoint(out / CHECKPOINT_DIR) is not None
     resolved = registry.validate_data(
         tomllib.loads((out / "config.resolved.toml").read_text()), "resolved"
     )
-    assert resolved == registry.load_scenario(EXAMPLES / name, [*SHORT[name], *QUICK])
+    assert resolved == registry.load_scenario(EXAMPLES / name, SHORT[name])
+
+
+def test_a_step_stopped_at_its_cap_is_reported(tmp_path, capsys):
+    """The free cube cooled for 2 τ0 only (its slowest mode decays in about 2 τ0, so the
+    speed is far above 1e-5): status "not converged", the step's record and its warning."""
+    out = tmp_path / "run"
+    argv = ["run", str(EXAMPLES / "free_cube.toml"), "--out", str(out), "--quiet"]
+    for item in [*SHORT["free_cube.toml"][:2], "protocol.steps.1.until_rest.cap=2"]:
+        argv += ["--set", item]
+    code, stdout, stderr = cli([*argv, "--set", "outputs.figures=false"], capsys)
+    assert code == 0, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "not converged" and "(not converged)" in stdout
+    cool = summary["protocol_steps"][1]
+    assert cool["reached_cap"] and not cool["at_rest"] and cool["end_speed"] > 1e-5
+    warnings = [line for line in stderr.splitlines() if line.startswith("warning: ")]
+    assert warnings == [f"warning: {w}" for w in summary["warnings"]]
+    assert any(w.startswith("step 1 'cool' stopped at its cap") for w in summary["warnings"])
 
 
 @pytest.mark.slow

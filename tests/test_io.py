@@ -25,6 +25,7 @@ import gelbots.io.xdmf as xdmf_module
 from gelbots.errors import GelbotsInputError
 from gelbots.io import (
     CHECKPOINT_SCHEMA_VERSION,
+    DEFAULT_COMPRESSION,
     SeriesWriter,
     atomic_open,
     atomic_write_json,
@@ -189,6 +190,26 @@ def test_values_round_trip_onto_grids(series: Path):
             np.testing.assert_array_equal(
                 got.node_fields["velocity"][:, active], nodes[gel]["velocity"][:, active]
             )
+
+
+@pytest.mark.parametrize("compression", ["gzip", "lzf", None])
+def test_frames_are_compressed_as_asked_and_read_back_exactly(tmp_path: Path, compression):
+    path = tmp_path / "series.h5"
+    write_series(path, compression=compression)
+    with h5py.File(path) as h5:
+        assert h5["frames/000000/geometry"].compression == compression
+        assert h5["frames/000002/cell/phi"].compression == compression
+    positions, elements, _ = frame_inputs(2)
+    frame = read_frame(path, 2).gels[0]
+    np.testing.assert_array_equal(frame.positions, positions[0])
+    np.testing.assert_array_equal(frame.element_fields["phi"], elements[0]["phi"])
+
+
+def test_frames_are_gzip_compressed_by_default(series: Path):
+    with h5py.File(series) as h5:
+        assert h5["frames/000001/geometry"].compression == DEFAULT_COMPRESSION == "gzip"
+    with pytest.raises(ValueError, match="compression must be one of"):
+        SeriesWriter(series.with_name("x.h5"), MASKS, compression="zstd")
 
 
 def test_single_gel_accepts_bare_arrays(tmp_path: Path):

@@ -10,19 +10,34 @@ from gelbots.analysis import GelLayout, StepInterval, bot_centroid, stride_per_c
 from gelbots.errors import GelbotsInputError
 from gelbots.plotting import animation
 from gelbots.plotting.animation import animation_snapshots, subsample, write_animation
-from gelbots.plotting.shapes3d import Gel3DPanel, boundary_faces, face_polygons, plot_gel_3d
+from gelbots.plotting.shapes3d import (
+    Gel3DPanel,
+    boundary_faces,
+    category_colors,
+    face_polygons,
+    plot_gel_3d,
+)
+from gelbots.plotting.sweep import sweep_figure
+from gelbots.plotting.timeseries import stretch_figure
 from gelbots.plotting.walk import (
+    LOOP_COLORS,
     REPORT_STRIDES,
     SideSnapshot,
     WalkRun,
     face_colors,
     format_temperatures,
+    gait_figure,
     gait_snapshots,
     plot_gait,
     plot_strides,
     plot_walk,
+    series_color,
     side_view_faces,
+    strides_figure,
+    time_unit,
+    walk_figure,
 )
+from gelbots.scenarios.pattern import KINDS
 
 HOT, COLD = 30.0, 15.0
 GAIT = (("cool M", "M", COLD), ("cool R", "R", COLD), ("heat L", "L", HOT))
@@ -116,6 +131,76 @@ def test_plot_gait_one_and_two_columns(tmp_path):
     )
     assert two[0] > 1.6 * one[0]  # two columns side by side
     assert two[1] == pytest.approx(one[1], rel=0.1)
+
+
+def _bands(ax) -> int:
+    """Step bands (axvspan rectangles) behind a centroid track."""
+    return sum(1 for patch in ax.patches if patch.get_width() > 0)
+
+
+def test_walk_figure_shades_every_run_with_its_own_steps_and_reads_time_in_hours():
+    runs = []
+    for label, t_step in (("no loops", 10.0), ("loops", 25.0)):  # different step times
+        layout, times, positions, steps, _ = walking_series(n_cycles=2, t_step=t_step)
+        runs.append(WalkRun(label, times, bot_centroid(positions, layout)[:, 0], steps))
+    fig = walk_figure(runs, seconds_per_tau0=360.0)  # 350 τ0 = 35 h: hours read best
+    panels = [ax for ax in fig.axes if ax.get_ylabel().startswith("centroid")]
+    assert len(panels) == 2
+    assert [_bands(ax) for ax in panels] == [len(r.steps) for r in runs]
+    top = [child.get_xlabel() for child in panels[0].child_axes]
+    assert any(label.startswith("time (h") for label in top), top
+    assert time_unit(5 * 86400.0)[0] == "d" and time_unit(600.0)[0] == "min"
+    tracks = [
+        line for ax, run in zip(panels, runs) for line in ax.lines if line.get_label() == run.label
+    ]
+    assert [line.get_color() for line in tracks] == [
+        LOOP_COLORS["no loops"],
+        LOOP_COLORS["loops"],
+    ]
+
+
+def test_strides_legend_gives_the_mean_of_cycles_2_on_and_references_follow_the_sign():
+    references = {"report, no loops": -3.2}  # a mirrored gait walks towards -x
+    fig = strides_figure({"no loops": np.array([-9.0, -3.0, -3.0])}, references=references)
+    texts = [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+    assert any("-3.00 ± 0.00" in t and "mean of cycles 2-3" in t for t in texts)
+    assert any(t.startswith("report, no loops: -3.2") for t in texts)
+    low, high = fig.axes[0].get_ylim()
+    assert low < -9.0 and high == pytest.approx(0.0)
+
+
+def test_gait_figure_has_a_colour_bar_for_the_shading():
+    layout, times, positions, steps, p_u = walking_series()
+    plain = gait_snapshots(times, positions, layout, steps, bottom_z=-0.5, top_z=4.5)
+    shaded = gait_snapshots(times, positions, layout, steps, -0.5, 4.5, shading=p_u)
+    fig = gait_figure({"no loops": plain, "loops": shaded}, shading_label="p_U")
+    bars = [[ax for ax in sub.axes if "p_U" in ax.get_xlabel()] for sub in fig.subfigs]
+    assert [len(b) for b in bars] == [0, 1]  # one bar, below the shaded column
+
+
+def test_sweep_figure_joins_the_points_of_a_grid_by_lines():
+    rows = [
+        {"a.friction": f, "b.loop_length": l, "value": f * 1e-3 + l}
+        for f in (1e3, 1e5)
+        for l in (0, 4)
+    ]
+    fig = sweep_figure(rows, ["a.friction", "b.loop_length"], "stride_mean", title="t")
+    first, second = fig.axes
+    assert [len(line.get_xdata()) for line in first.lines] == [2, 2]
+    assert [len(line.get_xdata()) for line in second.lines] == [2, 2]
+    assert first.get_xscale() == "log" and second.get_xscale() == "linear"
+    assert first.get_xlabel() == "a.friction (τ0/Δ0 (drag law))"
+    assert first.get_ylabel() == "stride_mean (Δ0 per cycle)"
+
+
+def test_loops_have_one_colour_in_every_figure():
+    fig = stretch_figure(
+        [0.0, 1.0], {"with": [1, 2], "without": [1, 1]}, colors={"with": LOOP_COLORS["loops"]}
+    )
+    assert fig.axes[0].lines[0].get_color() == LOOP_COLORS["loops"]
+    assert series_color("loops l = 4 in M", 0) == LOOP_COLORS["loops"]
+    assert series_color("no loops", 1) == LOOP_COLORS["no loops"]
+    assert category_colors(KINDS) == [LOOP_COLORS[k] for k in KINDS]
 
 
 def test_side_view_of_the_reference_state_is_the_unit_squares():

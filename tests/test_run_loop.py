@@ -133,6 +133,47 @@ def test_until_rest_steps_stop_at_rest_after_the_settle_time(world):
     assert engine.max_node_speed(state) > 1e-12
 
 
+def test_rest_checks_on_their_own_grid_do_not_follow_the_frames(world):
+    """With rest_check_every the step ends at the first check time (settle end or a multiple
+    of 10 τ0 from the step start) at rest, for frames every 3 τ0 or none; the states differ
+    only by the landing of time steps on the frame times."""
+    tol = 1e-4
+    protocol = Protocol(
+        regions=("A", "B"),
+        initial=(
+            ProtocolStep(
+                "cool A", {"A": 15.0, "B": 30.0}, until_rest=True, speed_tol=tol, t_cap=400
+            ),
+            ProtocolStep("cap", {"B": 15.0}, until_rest=True, speed_tol=1e-12, t_cap=25.0),
+        ),
+    )
+    ends, states = [], []
+    for observe_every in (None, 3.0):
+        phases = {"settle_time": 2.0, "rest_check_every": 10.0}
+        _, state, records = run(world, protocol, observe_every, phases=phases)
+        cool, cap = records
+        assert cool.at_rest and cool.duration % 10.0 == pytest.approx(0.0, abs=1e-9)
+        assert cap.reached_cap and cap.duration == pytest.approx(25.0)  # the cap is checked
+        assert "not converged" in cap.cap_warning() and cool.cap_warning() is None
+        assert cap.end_speed > cap.rest_speed == 1e-12
+        ends.append([r.t_end for r in records])
+        states.append(np.asarray(state.positions[0]))
+    assert ends[0] == pytest.approx(ends[1], abs=1e-9)
+    # the landing of forward-Euler steps (dt up to 2 τ0) on the frames moves the still
+    # swelling gel of the capped step by about 2e-5 Δ0
+    np.testing.assert_allclose(states[0], states[1], atol=1e-4)
+    # without the grid the check follows the frames: the step ends at another time
+    _, _, records = run(world, protocol, 3.0, phases={"settle_time": 2.0})
+    assert records[0].t_end != pytest.approx(ends[0][0], abs=1e-6)
+
+
+def test_a_record_reads_back_without_the_newer_fields():
+    record = StepRecord(0, "s", -1, {"A": 15.0}, 0.0, 5.0, False, 1e-5, 2e-5)
+    assert StepRecord.from_dict(record.to_dict()) == record
+    old = {k: v for k, v in record.to_dict().items() if k not in ("rest_speed", "end_speed")}
+    assert StepRecord.from_dict(old).end_speed is None
+
+
 def test_resuming_from_a_step_end_gives_the_same_run(world):
     protocol = fixed_protocol()
     states = []

@@ -475,6 +475,32 @@ def stride_per_cycle(times, centroid_x, steps) -> np.ndarray:
     return out
 
 
+def mean_stride_cycles(n_cycles: int) -> tuple[int, ...]:
+    """The cycles (1-based) that the mean stride averages: 2..C when there are C >= 2 cycles,
+    else cycle 1 (none without cycles).
+
+    Cycle 1 starts from the state after the initial steps (equilibrate, cool L), whose
+    pre-stress differs slightly from the state every later cycle starts from; later cycles
+    repeat to three digits (docs/walking.md). This is the one definition of the mean stride
+    of the package (summary.json, figures, ``gelbots run``'s headline, the API).
+    """
+    require(n_cycles >= 0, f"n_cycles = {n_cycles!r} must be >= 0")
+    return tuple(range(2, n_cycles + 1)) if n_cycles >= 2 else tuple(range(1, n_cycles + 1))
+
+
+def mean_stride(strides) -> float:
+    """Mean of the strides of :func:`mean_stride_cycles`, Δ0 (NaN without cycles).
+
+    Parameters
+    ----------
+    strides : array, shape (C,)
+        Stride of every cycle (:func:`stride_per_cycle`), Δ0.
+    """
+    s = np.asarray(strides, dtype=float).reshape(-1)
+    used = [c - 1 for c in mean_stride_cycles(s.size)]
+    return float(np.mean(s[used])) if used else math.nan
+
+
 # ---------------------------------------------------------------------------------------------
 # Contact: slip and anchoring
 
@@ -700,22 +726,39 @@ class WalkMetrics:
         return len(self.strides)
 
     @property
+    def stride_mean_cycles(self) -> tuple[int, ...]:
+        """The cycles (1-based) of the mean stride (:func:`mean_stride_cycles`)."""
+        return mean_stride_cycles(self.n_cycles)
+
+    def _used(self, values: Sequence[float]) -> np.ndarray:
+        return np.asarray(values, dtype=float)[[c - 1 for c in self.stride_mean_cycles]]
+
+    @property
     def stride_mean(self) -> float:
-        """Mean stride per cycle, Δ0 (NaN without cycles)."""
-        return float(np.mean(self.strides)) if self.strides else math.nan
+        """Mean stride per cycle over :attr:`stride_mean_cycles`, Δ0 (NaN without cycles)."""
+        return mean_stride(self.strides)
 
     @property
     def stride_std(self) -> float:
-        """Sample standard deviation of the stride (ddof = 1; 0 for one cycle), Δ0."""
-        if len(self.strides) < 2:
-            return 0.0 if self.strides else math.nan
-        return float(np.std(self.strides, ddof=1))
+        """Sample standard deviation of the strides of :attr:`stride_mean_cycles` (ddof = 1;
+        0 for one cycle), Δ0 (NaN without cycles)."""
+        used = self._used(self.strides)
+        if used.size < 2:
+            return 0.0 if used.size else math.nan
+        return float(np.std(used, ddof=1))
+
+    @property
+    def cycle_time_mean(self) -> float:
+        """Mean duration of the cycles of :attr:`stride_mean_cycles`, τ0 (NaN without)."""
+        used = self._used(self.cycle_durations)
+        return float(np.mean(used)) if used.size else math.nan
 
     @property
     def speed(self) -> float:
-        """Mean walking speed over the cycles, Δ0/τ0 (NaN without cycles)."""
-        total = float(np.sum(self.cycle_durations))
-        return float(np.sum(self.strides)) / total if total > 0 else math.nan
+        """Mean walking speed over :attr:`stride_mean_cycles`: stride mean / cycle time mean,
+        Δ0/τ0 (NaN without cycles)."""
+        time = self.cycle_time_mean
+        return self.stride_mean / time if time > 0 else math.nan
 
     def to_dict(self) -> dict:
         """JSON-friendly dict for summary.json (floats, lists, strings, None for unknowns)."""
@@ -729,6 +772,7 @@ class WalkMetrics:
             "stride_per_cycle": [float(s) for s in self.strides],
             "stride_per_cycle_um": [float(s) * um for s in self.strides],
             "stride_mean": _json_float(self.stride_mean),
+            "stride_mean_cycles": list(self.stride_mean_cycles),
             "stride_std": _json_float(self.stride_std),
             "stride_mean_um": _json_float(self.stride_mean * um),
             "cycle_time_tau0": [float(d) for d in self.cycle_durations],
@@ -742,6 +786,43 @@ class WalkMetrics:
             "total_displacement": float(self.final_x - self.initial_x),
             "steps": [step.to_dict() for step in self.steps],
         }
+
+
+#: Largest slip of a block's plate-contact nodes during one step that counts as anchored, Δ0
+#: (the default bot slips by less than 0.05 per step; with friction 1e3 or 500 by 1-1.5).
+ANCHOR_SLIP_LIMIT = 0.1
+
+
+def anchor_slip_warning(metrics: WalkMetrics, limit: float = ANCHOR_SLIP_LIMIT) -> str | None:
+    """One line when a block slid along a plate by more than ``limit`` during a step (its
+    anchor did not hold: the stride is shortened by the slip), else None.
+
+    Parameters
+    ----------
+    metrics : WalkMetrics
+        With slip (from a run with plate-contact data).
+    limit : float
+        Largest |slip| per step, Δ0.
+    """
+    worst = max(
+        (
+            (abs(v), name, step)
+            for step in metrics.steps
+            for name, v in step.slip.items()
+            if v is not None
+        ),
+        default=None,
+        key=lambda item: item[0],
+    )
+    if worst is None or worst[0] <= limit:
+        return None
+    slip, name, step = worst
+    where = "" if step.cycle < 0 else f" (cycle {step.cycle + 1})"
+    return (
+        f"block {name} slid {slip:.2f} Δ0 along a plate during step {step.label!r}{where} "
+        f"(limit {limit:g} Δ0): the anchors do not hold and the stride is shortened; raise "
+        "the plate friction"
+    )
 
 
 def walk_metrics(

@@ -53,7 +53,7 @@ from gelbots.errors import GelbotsInputError, did_you_mean
 from gelbots.lattice import FACES
 from gelbots.physics.light import ABSORBANCE, CHI_SP, K_DARK, K_LIGHT
 from gelbots.physics.material import STRAND_MODELS
-from gelbots.protocol import SETTLE_TIME
+from gelbots.protocol import SETTLE_TIME, WALKING_SPEED_TOL, WALKING_STEP_CAP
 from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
 # ---------------------------------------------------------------------------------------------
@@ -637,7 +637,9 @@ class PlatesConfig(StrictModel):
         "Unset with top unset: no top plate.",
     )
     friction: NonNegativeFloat = Field(
-        1e3, description="Friction coefficient (drag: xi_f, τ0/Δ0; coulomb: mu)."
+        1e3,
+        description="Friction coefficient (drag: xi_f, τ0/Δ0; coulomb: mu); unset with "
+        "scenario.kind = 'gelbot': 1e5.",
     )
     top_friction: NonNegativeFloat | None = Field(
         None, description="Friction of the top plate; unset = friction."
@@ -795,9 +797,11 @@ class WalkingProtocol(GaitTemperatures):
 
     gait: Literal["walking"] = "walking"
     cycles: int = Field(3, ge=1, description="Number of gait cycles, >= 1.")
-    step_time: PositiveFloat = Field(60.0, description="Duration (or cap) of every step, τ0.")
-    until_rest: bool = Field(False, description="Stop each step at rest (capped at step_time).")
-    speed_tol: PositiveFloat = Field(1e-6, description="Rest tolerance, Δ0/τ0.")
+    step_time: PositiveFloat = Field(
+        WALKING_STEP_CAP, description="Duration (or cap) of every step, τ0."
+    )
+    until_rest: bool = Field(True, description="Stop each step at rest (capped at step_time).")
+    speed_tol: PositiveFloat = Field(WALKING_SPEED_TOL, description="Rest tolerance, Δ0/τ0.")
     ramp: NonNegativeFloat = Field(0.0, description="Ramp time of every switch, τ0.")
     equilibrate_time: PositiveFloat | None = Field(
         None, description="Duration of the first (hot) step; unset = step_time."
@@ -954,6 +958,12 @@ class NumericsConfig(StrictModel):
     chunk_steps: int = Field(256, ge=1, description="Step attempts per compiled chunk.")
     force_path: Literal["analytic", "autodiff"] = Field("analytic", description="Force code.")
     settle_time: PositiveFloat = Field(SETTLE_TIME, description="Time before a rest check, τ0.")
+    rest_check_every: PositiveFloat | None = Field(
+        None,
+        description="Check the rest criterion of until-rest steps every this many τ0 from the "
+        "step start (after settle_time) only, so the result does not depend on series_every; "
+        "unset: after every compiled chunk (scenario.kind = 'gelbot': 250).",
+    )
     implicit: ImplicitConfig = Field(
         ImplicitConfig(),
         description='[numerics.implicit]: settings of the implicit step (integrator "implicit" '
@@ -995,11 +1005,20 @@ class OutputsConfig(StrictModel):
         100.0, description="Simulated time between checkpoints, τ0 (at frame times)."
     )
     keep_checkpoints: int = Field(2, ge=1, description="Newest checkpoints kept.")
+    compression: Literal["gzip", "lzf", "none"] = Field(
+        "gzip",
+        description='HDF5 filter of the series frames: "gzip" (every HDF5 reader, ParaView '
+        'included), "lzf" (faster; h5py-based readers only) or "none".',
+    )
     figures: bool = Field(True, description="Write figures at the end of the run.")
     seconds_per_tau0: PositiveFloat = Field(
         TAU0_SECONDS, description="Time unit τ0 in seconds (docs/model.md §1)."
     )
     microns_per_unit: PositiveFloat = Field(MICRONS_PER_UNIT, description="Length unit Δ0 in µm.")
+
+    def series_compression(self) -> str | None:
+        """The filter of :class:`gelbots.io.SeriesWriter` ("none" -> None)."""
+        return None if self.compression == "none" else self.compression
 
 
 # ---------------------------------------------------------------------------------------------

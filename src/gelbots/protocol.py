@@ -32,6 +32,16 @@ from gelbots.stimuli import schedule
 INITIAL = -1  # cycle index of the initial (non-repeated) steps
 #: Default time (tau0) an until-rest step runs before its first rest check (at least its ramp).
 SETTLE_TIME = 1.0
+#: Rest criterion (max node speed, Delta0/tau0) and cap (tau0) of every step of the walking gait
+#: as the gel bot walks (``gelbots walk`` and ``[protocol] gait = "walking"``): the free end
+#: block is dragged through the solvent with a relaxation time of about 5000 tau0, so shorter
+#: steps or a looser tolerance do not reach the quasi-static stride (docs/walking.md).
+WALKING_SPEED_TOL = 3e-5
+WALKING_STEP_CAP = 20000.0
+#: Interval of the walking gait's rest checks, tau0 (:class:`gelbots.run.loop.Phase`
+#: ``rest_check_every``): a step ends at the first multiple of it (from the step start) where
+#: the bot is at rest, so the strides do not depend on the frame interval.
+WALKING_REST_CHECK = 250.0
 T_MIN, T_MAX = 0.0, 100.0  # allowed temperatures, °C (liquid water)
 _DEFAULT_SWAP = MappingProxyType({"L": "R", "R": "L"})
 

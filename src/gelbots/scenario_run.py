@@ -8,7 +8,7 @@ clean SIGINT/SIGTERM stops, bit-identical resume).
 Run directory (:func:`run_scenario`): ``meta.json`` (provenance and the resolved
 configuration, the source of truth for ``--resume``), ``config.resolved.toml``, ``run.log``,
 ``series.h5`` + ``series.xdmf``, ``checkpoints/``, ``summary.json`` (written last: its presence
-marks a complete run) and the scenario kind's figures (:mod:`gelbots.scenarios.registry`).
+marks a finished run; its ``status`` says whether every until-rest step came to rest) and the scenario kind's figures (:mod:`gelbots.scenarios.registry`).
 
 Units: time in τ0, lengths in Δ0, temperatures in °C.
 """
@@ -77,7 +77,11 @@ def prepare(cfg: registry.ScenarioConfig):
     """
     built = registry.build(cfg)
     plan = protocol_phases(
-        built.world, built.protocol, cfg.outputs.series_every, cfg.numerics.settle_time
+        built.world,
+        built.protocol,
+        cfg.outputs.series_every,
+        cfg.numerics.settle_time,
+        cfg.numerics.rest_check_every,
     )
     return built, plan
 
@@ -104,6 +108,7 @@ def _execute_program(cfg, run_dir: Path, resume: bool, sinks, stop, on_start):
                 checkpoint_every=cfg.outputs.checkpoint_every,
                 keep=cfg.outputs.keep_checkpoints,
                 tau0_seconds=cfg.outputs.seconds_per_tau0,
+                compression=cfg.outputs.series_compression(),
             )
             data = registry.run_data(outcome)
             summary = registry.summarize(cfg, built, data, outcome)
@@ -211,13 +216,14 @@ def resume_scenario(
     return drive(program)
 
 
-def is_complete(run_dir: str | Path) -> bool:
-    """Whether a run directory holds a complete run (a readable summary.json, status complete)."""
+def is_finished(run_dir: str | Path) -> bool:
+    """Whether a run directory holds a finished run (a readable summary.json whose status is
+    "complete" or "not converged": :data:`gelbots.scenarios.registry.FINISHED`)."""
     import json
 
     path = Path(run_dir) / SUMMARY_FILE
     try:
-        return json.loads(path.read_text(encoding="utf-8")).get("status") == "complete"
+        return json.loads(path.read_text(encoding="utf-8")).get("status") in registry.FINISHED
     except (OSError, ValueError):
         return False
 
@@ -226,7 +232,7 @@ __all__ = [
     "RESOLVED_FILE",
     "SUMMARY_FILE",
     "ScenarioRun",
-    "is_complete",
+    "is_finished",
     "load_run_config",
     "prepare",
     "resume_scenario",

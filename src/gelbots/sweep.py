@@ -200,7 +200,7 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
         except GelbotsInputError as error:
             raise GelbotsInputError(f"{path}: point {k} {values}: {error}") from None
         if metric is None:
-            metric = registry.plugin(cfg.scenario.kind).headline
+            metric = registry.plugin(cfg.scenario.kind).headline_of(cfg)
         points.append(Point(k, values, overrides, out / f"point_{k:03d}", scenario_key(cfg)))
     axes = tuple(spec.axes())
     return Sweep(str(path), base, metric, axes, tuple(points), out, content_key(base))
@@ -210,13 +210,18 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
 # Tasks
 
 
-def _row(point: Point, metric: str, status: str, value, error: str, wall: float) -> dict:
+def _row(
+    point: Point, metric: str, status: str, value, error: str, wall: float, summary=None
+) -> dict:
+    """One results row; ``converged`` is False when a step of the run ran to its cap
+    (summary.json status "not converged"), None without a summary."""
     return {
         "point": point.index,
         **point.values,
         "metric": metric,
         "value": value,
         "status": status,
+        "converged": None if summary is None else summary.get("status") == registry.COMPLETE,
         "error": error,
         "wall_time": wall,
         "run_dir": str(point.run_dir),
@@ -244,8 +249,9 @@ def _outcome_row(point: Point, metric: str, outcome) -> dict:
     error = outcome.error
     if error is None:
         try:
-            value = _metric_value(outcome.value.summary, metric)
-            return _row(point, metric, "ok", value, "", outcome.seconds)
+            summary = outcome.value.summary
+            value = _metric_value(summary, metric)
+            return _row(point, metric, "ok", value, "", outcome.seconds, summary)
         except GelbotsInputError as missing:
             error = missing
     message = " ".join(f"{type(error).__name__}: {error}".split())
@@ -276,22 +282,22 @@ def run_point(base: dict, source: str, point: Point, metric: str) -> dict:
 
 
 def finished_row(point: Point, metric: str) -> dict | None:
-    """The row of a point whose run directory holds a complete run of the point's scenario
+    """The row of a point whose run directory holds a finished run of the point's scenario
     (same content key), else None."""
-    from gelbots.scenario_run import SUMMARY_FILE, is_complete
+    from gelbots.scenario_run import SUMMARY_FILE, is_finished
 
-    if not is_complete(point.run_dir) or recorded_key(point.run_dir) != point.key:
+    if not is_finished(point.run_dir) or recorded_key(point.run_dir) != point.key:
         return None
     summary = json.loads((point.run_dir / SUMMARY_FILE).read_text(encoding="utf-8"))
-    return _row(point, metric, "skipped", summary.get(metric, math.nan), "", 0.0)
+    return _row(point, metric, "skipped", summary.get(metric, math.nan), "", 0.0, summary)
 
 
 def stale_points(sweep: Sweep) -> list[Point]:
     """The points whose run directory holds a complete run of another scenario (their
     values, overrides or base changed, or another package version ran them): they run again."""
-    from gelbots.scenario_run import is_complete
+    from gelbots.scenario_run import is_finished
 
-    return [p for p in sweep.points if is_complete(p.run_dir) and recorded_key(p.run_dir) != p.key]
+    return [p for p in sweep.points if is_finished(p.run_dir) and recorded_key(p.run_dir) != p.key]
 
 
 def base_changed(sweep: Sweep) -> bool:
@@ -464,29 +470,16 @@ def write_results(sweep: Sweep, rows: list[dict]):
 
 
 def plot_sweep(sweep: Sweep, table) -> Path:
-    """The metric against every axis (one panel per axis; finished points only)."""
-    import numpy as np
+    """``sweep.png``: the metric against every axis (:func:`gelbots.plotting.sweep.sweep_figure`;
+    finished points only)."""
+    from gelbots.plotting.sweep import plot_sweep_figure
 
-    import gelbots.plotting  # noqa: F401  (Agg backend)
-    from gelbots.plotting.walk import save_figure
-
-    from matplotlib.figure import Figure  # isort: skip
-
-    axes = list(sweep.axes)
-    fig = Figure(figsize=(4.0 * len(axes), 3.2), dpi=110, layout="constrained")
     done = table[table["status"] != "failed"]
-    for k, axis in enumerate(axes):
-        ax = fig.add_subplot(1, len(axes), k + 1)
-        values = done[axis] if axis in done else []
-        numeric = [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
-        if len(numeric) == len(values):
-            ax.plot(np.asarray(values, dtype=float), done["value"], "o")
-        else:
-            ax.plot([str(v) for v in values], done["value"], "o")
-        ax.set_xlabel(axis)
-        ax.set_ylabel(sweep.metric)
-        ax.grid(alpha=0.3)
-    return save_figure(fig, sweep.out / PLOT_FILE)
+    rows = done.to_dict("records")
+    title = f"{sweep.metric} over {len(rows)} points of {Path(sweep.source).name}"
+    return plot_sweep_figure(
+        sweep.out / PLOT_FILE, rows, list(sweep.axes), sweep.metric, title=title
+    )
 
 
 __all__ = [

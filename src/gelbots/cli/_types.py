@@ -39,6 +39,7 @@ ClosureModel = _choices("ClosureModel", CLOSURE_MODELS)
 FrictionLaw = _choices("FrictionLaw", ("drag", "coulomb"))
 WalkRuns = _choices("WalkRuns", ("both", "noloops", "loops"))
 Animation = _choices("Animation", ("gif", "mp4"))
+SeriesCompression = _choices("SeriesCompression", ("gzip", "lzf", "none"))
 
 
 def number(text: str) -> float:

@@ -133,7 +133,12 @@ def run(
     warning = summary.get("stability", {}).get("warning")
     if warning is not None:
         typer.echo(f"warning: {warning}", err=True)
-    typer.echo(f"{result.run_dir}: {summary['headline_metric']} = {summary['headline']:.6g}")
+    for warning in summary["warnings"]:
+        typer.echo(f"warning: {warning}", err=True)
+    status = "" if summary["status"] == registry.COMPLETE else f" ({summary['status']})"
+    typer.echo(
+        f"{result.run_dir}: {summary['headline_metric']} = {summary['headline']:.6g}{status}"
+    )
 
 
 @app.command(short_help="Check a scenario file.")

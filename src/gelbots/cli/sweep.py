@@ -149,3 +149,9 @@ def sweep(
     typer.echo(f"{len(table)} points: {summary}; results in {spec.out / RESULTS_CSV}")
     for row in table[table["status"] == "failed"].itertuples():
         typer.echo(f"point {row.point} failed: {row.error}", err=True)
+    for row in table[table["converged"] == False].itertuples():  # noqa: E712 - None: no run
+        typer.echo(
+            f"warning: point {row.point}: a step ran to its cap, not at rest: the value is "
+            f"not converged (see {row.run_dir}/summary.json)",
+            err=True,
+        )

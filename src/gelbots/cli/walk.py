@@ -41,6 +41,7 @@ from gelbots.cli._progress import guarded_run, in_option_words, progress_output
 from gelbots.cli._types import (
     Animation,
     FrictionLaw,
+    SeriesCompression,
     Size3,
     WalkRuns,
     blocks,
@@ -102,22 +103,14 @@ def _enable_compile_cache() -> None:
 # Output
 
 
-def _mean_stride(strides: np.ndarray) -> tuple[float, list[int]]:
-    """Mean stride over cycles 2.. (1-based) when there are two or more, else cycle 1."""
-    cycles = list(range(2, strides.size + 1)) if strides.size >= 2 else [1] * strides.size
-    values = strides[[c - 1 for c in cycles]]
-    return (float(np.mean(values)) if values.size else math.nan), sorted(set(cycles))
-
-
 def run_summary(name: str, result, wall_time: float) -> dict:
-    """summary.json entry of one run."""
+    """summary.json entry of one run (the mean stride: :func:`gelbots.analysis.mean_stride`)."""
     from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
     metrics = result.metrics(seconds_per_tau0=TAU0_SECONDS)
     strides = np.asarray(metrics.strides)
-    mean, used = _mean_stride(strides)
-    cycle_s = np.asarray(metrics.cycle_durations) * TAU0_SECONDS
-    cycle_mean_s = float(np.mean(cycle_s[[c - 1 for c in used]])) if used else math.nan
+    mean = metrics.stride_mean
+    cycle_mean_s = metrics.cycle_time_mean * TAU0_SECONDS
     per_um = cycle_mean_s / (mean * MICRONS_PER_UNIT) if mean and math.isfinite(mean) else None
     return {
         "label": RUN_LABELS[name],
@@ -125,19 +118,21 @@ def run_summary(name: str, result, wall_time: float) -> dict:
         "stride_per_cycle_um": (strides * MICRONS_PER_UNIT).tolist(),
         "stride_mean": mean,
         "stride_mean_um": mean * MICRONS_PER_UNIT,
-        "stride_mean_cycles": used,
+        "stride_mean_cycles": list(metrics.stride_mean_cycles),
         "stride_mean_note": "cycle 1 is excluded (start-up transient) when there are >= 2 cycles",
         "time_per_cycle_tau0": list(metrics.cycle_durations),
-        "time_per_cycle_s": cycle_s.tolist(),
+        "time_per_cycle_s": (np.asarray(metrics.cycle_durations) * TAU0_SECONDS).tolist(),
         "seconds_per_um": per_um,
         "wall_time_s": wall_time,
         "bot": result.info.to_dict(),
         "protocol_steps": [r.to_dict() for r in result.records],
+        "converged": not any(r.reached_cap for r in result.records),
+        "warnings": result.warnings(metrics),
         "metrics": metrics.to_dict(),
     }
 
 
-def _write_figures(out: Path, results: dict, animation: str) -> list[Path]:
+def _write_figures(out: Path, results: dict, animation: str, reverse: bool) -> list[Path]:
     from gelbots.plotting.animation import animation_snapshots, write_animation
     from gelbots.plotting.walk import REPORT_STRIDES, WalkRun, plot_gait, plot_strides, plot_walk
     from gelbots.units import TAU0_SECONDS
@@ -148,7 +143,9 @@ def _write_figures(out: Path, results: dict, animation: str) -> list[Path]:
     written = [plot_walk(out / "walk.png", runs, seconds_per_tau0=TAU0_SECONDS)]
     strides = {RUN_LABELS[name]: r.strides for name, r in results.items()}
     if any(s.size for s in strides.values()):
-        written.append(plot_strides(out / "strides.png", strides, references=REPORT_STRIDES))
+        sign = -1.0 if reverse else 1.0  # the mirrored gait walks towards -x
+        references = {label: sign * value for label, value in REPORT_STRIDES.items()}
+        written.append(plot_strides(out / "strides.png", strides, references=references))
     snapshots = {RUN_LABELS[name]: r.snapshots(cycle=0) for name, r in results.items()}
     written.append(plot_gait(out / "gait.png", snapshots, shading_label="p_U"))
     name = "loops" if "loops" in results else next(iter(results))
@@ -243,7 +240,7 @@ def recorded_walk(out: Path) -> tuple[dict, dict]:
     return designs, {key: meta[key] for key in SETTINGS}
 
 
-def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, stop):
+def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, stop, compression):
     """Run (or continue, or read back) one walking run in its run directory.
 
     Returns
@@ -284,6 +281,7 @@ def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, st
         observe_every=OBSERVE_EVERY,
         checkpoint_every=settings["checkpoint_every"],
         on_step_end=on_step,
+        compression=compression,
     )
     progress.update(task, completed=n_steps, description=f"{label}: complete")
     if done.is_file():
@@ -291,6 +289,51 @@ def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, st
     entry = run_summary(name, result, result.wall_time)
     write_json(done, entry)
     return result, entry
+
+
+def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, series_filter):
+    """Run every run of the walk at once, one thread each (:func:`_run_one`).
+
+    The runs do not share a compiled program (the loops run has the loop physics), so they
+    run side by side: the compiled chunks release the GIL, and on a machine with two or more
+    cores the runs (and their compilations) overlap. Each run sees exactly the states it
+    would see alone.
+
+    Returns
+    -------
+    dict of str to (WalkResult, dict) or (exception, None)
+        By run name, in the order of ``designs``: the result and summary entry, or the
+        :class:`~gelbots.run.signals.RunInterrupted` / :class:`~gelbots.engine.StepFailure`
+        the run ended with (a Ctrl-C stops every run with a checkpoint).
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from gelbots import engine
+    from gelbots.run.signals import RunInterrupted
+
+    compression = None if series_filter == "none" else series_filter
+    with ThreadPoolExecutor(max_workers=len(designs), thread_name_prefix="walk") as pool:
+        futures = {
+            name: pool.submit(
+                _run_one,
+                name,
+                d,
+                protocols[name],
+                out / name,
+                settings,
+                progress,
+                stop,
+                compression,
+            )
+            for name, d in designs.items()
+        }
+        outcomes = {}
+        for name, future in futures.items():
+            try:
+                outcomes[name] = future.result()
+            except (RunInterrupted, engine.StepFailure) as ended:
+                outcomes[name] = (ended, None)
+    return outcomes
 
 
 @app.command(short_help="The main job: the gel bot walks, without and with loops.")
@@ -352,6 +395,13 @@ def walk(
         ),
     ] = "10000",
     animation: Annotated[Animation, typer.Option(help="Animation file format.")] = "gif",
+    compression: Annotated[
+        SeriesCompression,
+        typer.Option(
+            help="HDF5 filter of the series: gzip (every reader, ParaView included), lzf "
+            "(h5py-based readers only) or none."
+        ),
+    ] = "gzip",
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = DEFAULT_OUT,
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a previous walk there."),
     resume: bool = typer.Option(
@@ -442,10 +492,13 @@ def walk(
             disable=not bar,
         )
         with progress:
-            for name, design in designs.items():
-                results[name], summary_runs[name] = _run_one(
-                    name, design, protocols[name], out / name, settings, progress, stop
-                )
+            outcomes = _run_all(
+                designs, protocols, out, settings, progress, stop, SeriesCompression(compression).value
+            )
+        for name, (result, entry) in outcomes.items():
+            if isinstance(result, Exception):
+                raise result  # a stop or a failure: one line (guarded_run)
+            results[name], summary_runs[name] = result, entry
     summary = {
         "length_unit_um": MICRONS_PER_UNIT,
         "seconds_per_tau0": TAU0_SECONDS,
@@ -460,9 +513,12 @@ def walk(
         base = summary_runs["noloops"]["stride_mean"]
         if base and math.isfinite(base):
             summary["ratio_loops_to_noloops"] = summary_runs["loops"]["stride_mean"] / base
-    written = _write_figures(out, results, Animation(animation).value)
+    written = _write_figures(out, results, Animation(animation).value, settings["reverse"])
     write_json(out / "summary.json", summary)  # last: its presence marks a complete walk
     wall_total = time.perf_counter() - started
     _print_table(console, summary, wall_total)
+    for run in summary_runs.values():
+        for warning in run["warnings"]:
+            typer.echo(f"warning: {run['label']}: {warning}", err=True)
     for path in [out / "summary.json", *written]:
         console.print(f"wrote {path}", soft_wrap=True, highlight=False)

@@ -34,6 +34,8 @@ from gelbots.io.run_dir import (
     write_meta,
 )
 from gelbots.io.xdmf import (
+    COMPRESSIONS,
+    DEFAULT_COMPRESSION,
     SERIES_FORMAT_VERSION,
     GelFrame,
     SeriesFrame,
@@ -47,6 +49,8 @@ from gelbots.io.xdmf import (
 
 __all__ = [
     "CHECKPOINT_SCHEMA_VERSION",
+    "COMPRESSIONS",
+    "DEFAULT_COMPRESSION",
     "HEX_CORNERS",
     "META_FILE",
     "SERIES_FORMAT_VERSION",

@@ -55,8 +55,11 @@ TopologyType="Hexahedron"`` (``/topology/connectivity``), a ``Geometry GeometryT
 (``/frames/<k>/geometry``) and one ``Attribute`` per field (``Center="Cell"`` or ``"Node"``;
 ``AttributeType`` Scalar, Vector or Tensor), plus ``gel_id`` (``/topology/cell_gel_id``). Every
 ``DataItem`` is a plain ``Format="HDF"`` reference ``<run>.h5:/path``, relative to the sidecar,
-so ParaView (Xdmf3 readers), VisIt and ``meshio.xdmf.TimeSeriesReader`` read it. The sidecar is
-regenerated from the HDF5 file's content at every flush (:func:`xdmf_text`).
+so ParaView (Xdmf3 readers) and VisIt read every frame; so do :func:`read_frames` and h5py.
+(``meshio.xdmf.TimeSeriesReader`` reads one geometry for the whole series: its frames all
+have the positions of frame 0.) The sidecar is regenerated from the HDF5 file's content at
+every flush (:func:`xdmf_text`). The per-frame datasets are compressed with gzip by default
+(:data:`DEFAULT_COMPRESSION`; every HDF5 reader decodes it).
 
 Buffering and crash safety
 --------------------------
@@ -173,9 +176,20 @@ def _write_header(
     h5.create_group("frames", track_order=True)
 
 
+#: HDF5 filters of the per-frame datasets: "gzip" (deflate, read by every HDF5 reader,
+#: ParaView included), "lzf" (faster, h5py-based readers only) or None.
+COMPRESSIONS = ("gzip", "lzf", None)
+#: Filter of a new series unless told otherwise.
+DEFAULT_COMPRESSION = "gzip"
+
+
 def _create_dataset(group: h5py.Group, name: str, data: np.ndarray, compression: str | None):
-    use_compression = compression if data.size > 0 else None
-    group.create_dataset(name, data=data, compression=use_compression)
+    if compression is None or data.size == 0:
+        group.create_dataset(name, data=data)
+        return
+    options = {"compression_opts": 4} if compression == "gzip" else {}
+    # the byte shuffle groups the exponent bytes of the floats, which then compress well
+    group.create_dataset(name, data=data, compression=compression, shuffle=True, **options)
 
 
 def _write_frame(h5: h5py.File, index: int, frame: _Frame, compression: str | None) -> None:
@@ -426,9 +440,10 @@ class SeriesWriter:
         run restarts from a checkpoint taken at that time.
     flush_every : int, optional
         Flush automatically once this many frames are buffered (None: only on request).
-    compression : {None, "gzip", "lzf"}
-        HDF5 filter for the per-frame datasets ("gzip" is readable everywhere, "lzf" only by
-        h5py-based readers).
+    compression : {"gzip", "lzf", None}
+        HDF5 filter of the per-frame datasets (:data:`COMPRESSIONS`; default
+        :data:`DEFAULT_COMPRESSION`): "gzip" is readable by every HDF5 reader (ParaView's
+        XDMF reader included), "lzf" only by h5py-based readers; None stores them raw.
     attrs : mapping of str to str, int, float or bool, optional
         Extra root attributes of a new file (mode "w").
 
@@ -447,7 +462,7 @@ class SeriesWriter:
         mode: Literal["w", "a"] = "w",
         resume_time: float | None = None,
         flush_every: int | None = None,
-        compression: str | None = None,
+        compression: str | None = DEFAULT_COMPRESSION,
         attrs: Mapping[str, Any] | None = None,
     ) -> None:
         self.path = Path(path)
@@ -458,6 +473,8 @@ class SeriesWriter:
         if flush_every is not None and flush_every < 1:
             raise ValueError(f"flush_every must be >= 1 or None, got {flush_every}")
         self.flush_every = flush_every
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
         self.compression = compression
         self._attrs = dict(attrs or {})
         self._buffer: list[_Frame] = []

@@ -19,7 +19,7 @@ import numpy as np
 
 import gelbots.plotting  # noqa: F401  (Agg backend)
 from gelbots.analysis import require
-from gelbots.plotting.walk import block_color, save_figure
+from gelbots.plotting.walk import LOOP_COLORS, block_color, save_figure
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # isort: skip
 from matplotlib.cm import ScalarMappable  # isort: skip
@@ -38,6 +38,7 @@ _FACE_CORNERS = {
     (2, 1): ((0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)),  # z+
 }
 _AXIS_SHADE = (0.82, 0.68, 1.0)  # brightness of faces normal to x, y, z
+_BAR_MARGIN = 1.6  # inches right of the panels: colour bar, its tick labels and its label
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,6 +137,12 @@ def face_polygons(positions, mask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.concatenate(polygons), np.concatenate(elements), np.concatenate(axes)
 
 
+def category_colors(categories: Sequence[str]) -> list[str]:
+    """Colour of every category: "loops" / "no loops" as in every figure
+    (:data:`gelbots.plotting.walk.LOOP_COLORS`), blocks as in the side views."""
+    return [LOOP_COLORS.get(name) or block_color(name, m) for m, name in enumerate(categories)]
+
+
 def _color_scale(panels, categories, cmap, vmin, vmax):
     """Colormap and norm shared by all panels (discrete block colours for categories)."""
     values = np.concatenate([p.values[p.mask] for p in panels])
@@ -145,7 +152,7 @@ def _color_scale(panels, categories, cmap, vmin, vmax):
             f"with categories {list(categories)} the values must be integers in "
             f"[0, {len(categories) - 1}]",
         )
-        colors = [block_color(name, m) for m, name in enumerate(categories)]
+        colors = category_colors(categories)
         bounds = np.arange(len(categories) + 1) - 0.5
         return ListedColormap(colors), BoundaryNorm(bounds, len(categories))
     low = float(np.min(values)) if vmin is None else vmin
@@ -176,7 +183,8 @@ def gel_3d_figure(
         Colour bar label, e.g. ``"region"`` or ``"p_U"``.
     categories : sequence of str, optional
         Names of integer field values 0, 1, ... (e.g. region names): discrete colours (L, M, R
-        keep their side-view colours) and a colour bar with one tick per name.
+        keep their side-view colours, "loops" and "no loops" those of
+        :data:`gelbots.plotting.walk.LOOP_COLORS`) and a colour bar with one tick per name.
     cmap : str
         Matplotlib colormap of a continuous field.
     vmin, vmax : float, optional
@@ -196,10 +204,12 @@ def gel_3d_figure(
     points = np.concatenate([polygons.reshape(-1, 3) for polygons, _, _ in faces])
     low, high = points.min(axis=0), points.max(axis=0)
     span = np.maximum(high - low, 1e-9)
-    width = 4.8 * len(panels) + 1.1
+    width = 4.8 * len(panels) + _BAR_MARGIN
     fig = Figure(figsize=(width, 4.4), dpi=110)
     top = 0.86 if title else 0.92
-    fig.subplots_adjust(left=0.01, right=1.0 - 1.1 / width, bottom=0.02, top=top, wspace=0.02)
+    fig.subplots_adjust(
+        left=0.01, right=1.0 - _BAR_MARGIN / width, bottom=0.02, top=top, wspace=0.02
+    )
     FigureCanvasAgg(fig)
     for index, (panel, (polygons, elements, normal_axes)) in enumerate(zip(panels, faces)):
         ax = fig.add_subplot(1, len(panels), index + 1, projection="3d")
@@ -218,7 +228,7 @@ def gel_3d_figure(
             axis.labelpad = 2
         ax.tick_params(labelsize=7, pad=0)
         ax.set_title(panel.title, fontsize=10)
-    bar_axes = fig.add_axes((1.0 - 0.8 / width, 0.2, 0.18 / width, 0.6))
+    bar_axes = fig.add_axes((1.0 - (_BAR_MARGIN - 0.15) / width, 0.2, 0.18 / width, 0.6))
     bar = fig.colorbar(ScalarMappable(norm=norm, cmap=colormap), cax=bar_axes)
     bar.set_label(field_label)
     if categories:

@@ -33,6 +33,7 @@ def stretch_figure(
     seconds_per_tau0: float | None = None,
     ylabel: str = r"stretch $\lambda$",
     title: str | None = None,
+    colors: Mapping[str, str] | None = None,
 ) -> Figure:
     """Stretch (or any size measure) against time.
 
@@ -50,6 +51,9 @@ def stretch_figure(
         Label of the y axis.
     title : str, optional
         Axes title.
+    colors : mapping label -> colour, optional
+        Colours of some curves (e.g. :data:`gelbots.plotting.walk.LOOP_COLORS`); the others
+        take the default cycle.
 
     Returns
     -------
@@ -70,7 +74,8 @@ def stretch_figure(
         y = np.asarray(values, dtype=float)
         if y.shape != t.shape:
             raise GelbotsInputError(f"curve {label!r} has shape {y.shape}, times {t.shape}")
-        ax.plot(t, y, color=_COLORS[k % len(_COLORS)], lw=1.6, marker=".", ms=3, label=label)
+        color = (colors or {}).get(label, _COLORS[k % len(_COLORS)])
+        ax.plot(t, y, color=color, lw=1.6, marker=".", ms=3, label=label)
     for k, (label, value) in enumerate((references or {}).items()):
         ax.axhline(value, color="0.25", ls=("--", ":", "-.")[k % 3], lw=1.1, label=label)
     ax.set_xlabel(r"time $t$ ($\tau_0$)")

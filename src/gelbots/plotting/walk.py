@@ -11,7 +11,6 @@ optionally shaded by a per-element field (darker = larger, e.g. the unfolded fra
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -25,6 +24,8 @@ from gelbots.analysis import (
     as_step_intervals,
     bot_centroid,
     cycles,
+    mean_stride,
+    mean_stride_cycles,
     require,
     step_frames,
 )
@@ -41,6 +42,8 @@ from matplotlib.patches import Patch  # isort: skip
 from matplotlib.transforms import blended_transform_factory  # isort: skip
 
 BLOCK_COLORS = {"L": "#4C72B0", "M": "#DD8452", "R": "#55A868"}
+#: Colour of a gel with and without loops in every figure (walk, strides, sections, 3D shapes).
+LOOP_COLORS = {"no loops": "#5B6C8F", "loops": "#C44E52"}
 _OTHER_COLORS = ("#8172B3", "#C44E52", "#937860", "#DA8BC3", "#8C8C8C", "#CCB974", "#64B5CD")
 PLATE_COLOR = "#7f7f7f"
 REPORT_STRIDES = {"report, no loops": 3.2, "report, loops l = 4 in M": 7.0}  # Δ0 per cycle
@@ -112,6 +115,24 @@ def _new_figure(width: float, height: float, dpi: float = 110) -> Figure:
 def block_color(name: str, index: int) -> str:
     """Colour of a block: fixed for L, M, R, a qualitative palette for other names."""
     return BLOCK_COLORS.get(name, _OTHER_COLORS[index % len(_OTHER_COLORS)])
+
+
+def series_color(label: str, index: int) -> str:
+    """Colour of a run or curve: :data:`LOOP_COLORS` for "loops" / "no loops" (also as the
+    start of a label, e.g. "loops l = 4 in M"), else the matplotlib cycle."""
+    for name in sorted(LOOP_COLORS, key=len, reverse=True):  # "no loops" before "loops"
+        if label.lower().startswith(name):
+            return LOOP_COLORS[name]
+    return f"C{index % 10}"
+
+
+def time_unit(seconds: float) -> tuple[str, float]:
+    """A readable unit for a time span: ("min", 60), ("h", 3600) or ("d", 86400)."""
+    if seconds > 3 * 86400:
+        return "d", 86400.0
+    if seconds > 3 * 3600:
+        return "h", 3600.0
+    return "min", 60.0
 
 
 def format_temperatures(temperatures: Mapping[str, float], order: Sequence[str] = ()) -> str:
@@ -221,16 +242,18 @@ def walk_figure(
     seconds_per_tau0: float | None = None,
     microns_per_unit: float = MICRONS_PER_UNIT,
 ) -> Figure:
-    """Centroid x against time for one or more runs, protocol steps shaded.
+    """Centroid x against time, one panel per run with its own protocol steps shaded.
 
     Parameters
     ----------
     runs : sequence of WalkRun
-        Runs to draw; the steps of the first run that has steps are shaded.
+        Runs to draw, top to bottom (one time axis: runs of different cycle times are shaded
+        each with its own steps).
     title : str, optional
         Figure title.
     seconds_per_tau0 : float, optional
-        Time unit, s; adds a time axis in minutes on top.
+        Time unit, s; adds a time axis on top in minutes, hours or days (whichever reads
+        best for the longest run, :func:`time_unit`).
     microns_per_unit : float
         Δ0 in µm, for the right-hand axis.
 
@@ -239,47 +262,42 @@ def walk_figure(
     matplotlib.figure.Figure
     """
     require(len(runs) > 0, "no runs to plot")
-    fig = _new_figure(9.0, 4.9)
-    ax = fig.add_subplot(1, 1, 1)
+    fig = _new_figure(9.0, 1.4 + 3.2 * len(runs))
+    axes = fig.subplots(len(runs), 1, sharex=True, squeeze=False)[:, 0]
     t_min = min(float(run.times[0]) for run in runs)
     t_max = max(float(run.times[-1]) for run in runs)
-    shaded = next((run.steps for run in runs if run.steps), ())
-    if shaded:
-        t_min, t_max = min(t_min, shaded[0].t_start), max(t_max, shaded[-1].t_end)
+    for run in runs:
+        if run.steps:
+            t_min, t_max = min(t_min, run.steps[0].t_start), max(t_max, run.steps[-1].t_end)
     span = max(t_max - t_min, 1e-12)
-    _shade_steps(ax, shaded, span)
-    for index, run in enumerate(runs):
-        color = f"C{index % 10}"
+    for index, (ax, run) in enumerate(zip(axes, runs)):
+        _shade_steps(ax, run.steps, span)
+        color = series_color(run.label, index)
         ax.plot(run.times, run.centroid_x, color=color, lw=2.0, label=run.label, zorder=3)
         ax.plot(run.times[-1], run.centroid_x[-1], "o", color=color, ms=4, zorder=3)
-    x_all = np.concatenate([run.centroid_x for run in runs])
-    low, high = float(np.min(x_all)), float(np.max(x_all))
-    pad = max(high - low, 1.0)
-    ax.set_ylim(low - 0.12 * pad, high + 0.45 * pad)  # headroom for the step labels
-    ax.set_xlim(t_min, t_max)
-    ax.set_xlabel(r"time t ($\tau_0$)")
-    ax.set_ylabel(r"centroid x ($\Delta_0$)")
-    _add_micron_axis(ax, microns_per_unit, "y")
+        low, high = float(np.min(run.centroid_x)), float(np.max(run.centroid_x))
+        pad = max(high - low, 1.0)
+        ax.set_ylim(low - 0.12 * pad, high + 0.45 * pad)  # headroom for the step labels
+        ax.set_xlim(t_min, t_max)
+        ax.set_ylabel(r"centroid x ($\Delta_0$)")
+        ax.set_title(run.label, loc="left", fontsize=9, color=color)
+        _add_micron_axis(ax, microns_per_unit, "y")
+        ax.grid(alpha=0.25, zorder=2)
+    axes[-1].set_xlabel(r"time t ($\tau_0$)")
     if seconds_per_tau0:
-        ax.secondary_xaxis(
-            "top",
-            functions=(
-                lambda t: t * seconds_per_tau0 / 60.0,
-                lambda m: m * 60.0 / seconds_per_tau0,
-            ),
-        ).set_xlabel("time (min)")
-    handles, _ = ax.get_legend_handles_labels()
-    if shaded:
-        handles += [
+        unit, seconds = time_unit(span * seconds_per_tau0)
+        factor = seconds_per_tau0 / seconds
+        axes[0].secondary_xaxis(
+            "top", functions=(lambda t: t * factor, lambda u: u / factor)
+        ).set_xlabel(rf"time ({unit}; $\tau_0$ = {seconds_per_tau0:g} s)")
+    if any(run.steps for run in runs):
+        handles = [
             Patch(color=_COOL_BAND, label="cooling step"),
             Patch(color=_HEAT_BAND, label="heating step"),
         ]
-    fig.legend(
-        handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False
-    )
-    ax.grid(alpha=0.25, zorder=2)
+        fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
     if title:
-        ax.set_title(title, fontsize=10)
+        fig.suptitle(title, fontsize=10)
     return fig
 
 
@@ -314,12 +332,17 @@ def strides_figure(
 ) -> Figure:
     """Stride per cycle as grouped bars, one colour per run.
 
+    The legend gives every run's mean stride ± standard deviation over the cycles of
+    :func:`gelbots.analysis.mean_stride_cycles` (cycles 2.. when there are two or more), the
+    same mean as summary.json.
+
     Parameters
     ----------
     runs : mapping of label to array (C,), or sequence of (label, array)
         Strides per cycle of every run, Δ0 (runs may have different numbers of cycles).
     references : mapping of str to float, optional
-        Reference strides drawn as dashed lines, Δ0, e.g. :data:`REPORT_STRIDES`.
+        Reference strides drawn as dashed lines (named in the legend), Δ0, e.g.
+        :data:`REPORT_STRIDES` (negated for a mirrored gait).
     title : str, optional
         Figure title.
     microns_per_unit : float
@@ -330,49 +353,57 @@ def strides_figure(
     matplotlib.figure.Figure
     """
     items = _stride_runs(runs)
+    references = dict(references or {})
     n_cycles = max(s.size for _, s in items)
-    fig = _new_figure(max(5.5, 1.0 + 0.55 * n_cycles * len(items)), 4.2)
+    fig = _new_figure(max(6.0, 1.0 + 0.55 * n_cycles * len(items)), 4.8)
     ax = fig.add_subplot(1, 1, 1)
     width = 0.8 / len(items)
     for index, (label, strides) in enumerate(items):
-        cycle_numbers = np.arange(1, strides.size + 1)
-        offset = (index - 0.5 * (len(items) - 1)) * width
-        mean = float(np.mean(strides)) if strides.size else math.nan
-        std = float(np.std(strides, ddof=1)) if strides.size > 1 else 0.0
+        used = np.asarray(mean_stride_cycles(strides.size)) - 1
+        mean = mean_stride(strides)
+        std = float(np.std(strides[used], ddof=1)) if used.size > 1 else 0.0
+        cycles_text = _cycles_text(used + 1)
         ax.bar(
-            cycle_numbers + offset,
+            np.arange(1, strides.size + 1) + (index - 0.5 * (len(items) - 1)) * width,
             strides,
             width=0.92 * width,
-            color=f"C{index % 10}",
-            label=f"{label}: {mean:.2f} ± {std:.2f} Δ0 ({mean * microns_per_unit:.0f} µm)",
+            color=series_color(label, index),
+            label=f"{label}: {mean:.2f} ± {std:.2f} Δ0 ({mean * microns_per_unit:.0f} µm), "
+            f"mean of {cycles_text}",
             zorder=3,
         )
-    for index, (label, value) in enumerate((references or {}).items()):
-        ax.axhline(value, color="#333333", ls=("--", ":", "-.")[index % 3], lw=1.2, zorder=4)
-        ax.annotate(
-            f"{label}: {value:g}",
-            xy=(1.0, value),
-            xycoords=("axes fraction", "data"),
-            xytext=(-4, 3),
-            textcoords="offset points",
-            ha="right",
-            va="bottom",
-            fontsize=7.5,
+    for index, (label, value) in enumerate(references.items()):
+        ax.axhline(
+            value,
             color="#333333",
+            ls=("--", ":", "-.")[index % 3],
+            lw=1.2,
+            zorder=4,
+            label=f"{label}: {value:g} Δ0",
         )
+    ax.axhline(0.0, color="#333333", lw=0.6, zorder=2)
     ax.set_xticks(np.arange(1, n_cycles + 1))
     ax.set_xlim(0.4, n_cycles + 0.6)
     ax.set_xlabel("cycle")
     ax.set_ylabel(r"stride per cycle ($\Delta_0$)")
     _add_micron_axis(ax, microns_per_unit, "y")
-    top = max([float(np.max(s)) for _, s in items if s.size] + list((references or {}).values()))
-    bottom = min([0.0] + [float(np.min(s)) for _, s in items if s.size])
-    ax.set_ylim(bottom, 1.3 * top if top > 0 else 1.0)
-    ax.legend(loc="upper left", fontsize=8, title="mean ± std", title_fontsize=8)
+    values = [v for _, s in items for v in s] + list(references.values())
+    low, high = min(0.0, *values), max(0.0, *values)
+    pad = 0.12 * max(high - low, 1e-9)
+    ax.set_ylim(low - (pad if low < 0 else 0.0), high + (pad if high > 0 else 0.0))
+    fig.legend(loc="outside lower center", fontsize=8, ncol=1, frameon=False)
     ax.grid(axis="y", alpha=0.3, zorder=0)
     if title:
         ax.set_title(title, fontsize=10)
     return fig
+
+
+def _cycles_text(cycles_used: Sequence[int]) -> str:
+    """``"cycle 1"``, ``"cycles 2-4"``."""
+    c = [int(v) for v in cycles_used]
+    if len(c) == 1:
+        return f"cycle {c[0]}"
+    return f"cycles {c[0]}-{c[-1]}" if c else "no cycle"
 
 
 def plot_strides(
@@ -589,8 +620,8 @@ def draw_side_view(
     return collection
 
 
-def side_view_legend(layout: GelLayout, shading_label: str | None = None) -> list:
-    """Legend handles of a side view: blocks, plates, centroid markers (and a shading note)."""
+def side_view_legend(layout: GelLayout) -> list:
+    """Legend handles of a side view: blocks, plates, centroid markers."""
     handles = [
         Patch(facecolor=block_color(n, m), edgecolor="#333333", label=f"block {n}")
         for m, n in enumerate(layout.region_names)
@@ -600,10 +631,6 @@ def side_view_legend(layout: GelLayout, shading_label: str | None = None) -> lis
         Line2D([], [], color="k", ls=":", lw=1.2, label="initial centroid x"),
         Line2D([], [], color="k", marker="v", ls="none", label="centroid x"),
     ]
-    if shading_label:
-        handles.append(
-            Patch(facecolor="white", edgecolor="none", label=f"darker = higher {shading_label}")
-        )
     return handles
 
 
@@ -625,7 +652,8 @@ def gait_figure(
     title : str, optional
         Figure title.
     shading_label : str, optional
-        Name of the shading field (legend note), e.g. ``"p_U"``.
+        Name of the shading field, e.g. ``"p_U"``: a colour bar below every column with
+        shading.
     vmin, vmax : float
         Field values drawn lightest and darkest.
     microns_per_unit : float
@@ -660,17 +688,44 @@ def gait_figure(
         last = axes[len(column) - 1]
         last.set_xlabel(rf"x ($\Delta_0$ = {microns_per_unit:g} µm)")
         last.tick_params(labelbottom=True)
+        if shading_label and any(snapshot.shading is not None for snapshot in column):
+            _shading_colorbar(subfig, list(axes), column[0].layout, shading_label, vmin, vmax)
     layout = next(iter(runs.values()))[0].layout
     fig.legend(
-        handles=side_view_legend(layout, shading_label),
+        handles=side_view_legend(layout),
         loc="outside lower center",
-        ncol=4,
+        ncol=5,
         fontsize=8,
         frameon=False,
     )
     if title:
         fig.suptitle(title, fontsize=12)
     return fig
+
+
+def _shading_colorbar(fig, axes, layout: GelLayout, label: str, vmin: float, vmax: float):
+    """Colour bar below ``axes`` of the shading field, in the colour of block M (or of the
+    first block): the block colour at every strength of :func:`face_colors` from ``vmin`` to
+    ``vmax``."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import ListedColormap, Normalize
+
+    names = layout.region_names
+    index = names.index("M") if "M" in names else 0
+    base = np.asarray(to_rgb(block_color(names[index], index)))
+    low, high = _SHADE_RANGE
+    strength = np.linspace(low, high, 64)[:, None]
+    colormap = ListedColormap(1.0 - strength * (1.0 - base))
+    bar = fig.colorbar(
+        ScalarMappable(norm=Normalize(vmin, vmax), cmap=colormap),
+        ax=axes,
+        location="bottom",
+        shrink=0.5,
+        aspect=40,
+        pad=0.01,
+    )
+    bar.set_label(f"{label} (shading of block {names[index]})", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
 
 
 def _draw_gait_panel(

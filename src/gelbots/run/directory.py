@@ -40,6 +40,7 @@ from gelbots import engine
 from gelbots.engine import Numerics, State
 from gelbots.errors import GelbotsInputError
 from gelbots.io import (
+    DEFAULT_COMPRESSION,
     create_run_dir,
     latest_checkpoint,
     load_checkpoint,
@@ -133,6 +134,7 @@ def directory_program(
     frame_every: float | None = None,
     node_aux: Mapping[str, str] = MappingProxyType({}),
     on_step_end: Callable[[StepRecord, State], Any] | None = None,
+    compression: str | None = DEFAULT_COMPRESSION,
 ) -> Generator[ChunkRequest, State, RunOutcome]:
     """:func:`run_in_directory` as a program (see :class:`gelbots.run.loop.ChunkRequest`);
     same arguments and result."""
@@ -145,14 +147,24 @@ def directory_program(
             remove_stale_temporaries_in(directory)
         state, metadata = resume_state(run_dir, initial_state)
         progress, resumed_from = metadata["progress"], metadata["path"]
-        writer = open_series(run_dir / SERIES_FILE, phases[0].world, resume_time=float(state.t))
+        writer = open_series(
+            run_dir / SERIES_FILE,
+            phases[0].world,
+            resume_time=float(state.t),
+            compression=compression,
+        )
         kept = read_times(writer.path)[0]
         last = float(kept[-1]) if kept.size else -math.inf
     else:
         create_run_dir(run_dir, overwrite=overwrite)
         write_meta(run_dir, {"scenario": scenario, "parameters": dict(parameters)})
         state, last = initial_state, -math.inf
-        writer = open_series(run_dir / SERIES_FILE, phases[0].world, attrs={"scenario": scenario})
+        writer = open_series(
+            run_dir / SERIES_FILE,
+            phases[0].world,
+            attrs={"scenario": scenario},
+            compression=compression,
+        )
     with writer:
         series = SeriesSink(
             writer,
@@ -212,6 +224,7 @@ def run_in_directory(
     frame_every: float | None = None,
     node_aux: Mapping[str, str] = MappingProxyType({}),
     on_step_end: Callable[[StepRecord, State], Any] | None = None,
+    compression: str | None = DEFAULT_COMPRESSION,
 ) -> RunOutcome:
     """Run phases in a run directory: ``meta.json``, ``series.h5/.xdmf``, ``checkpoints/``.
 
@@ -251,6 +264,8 @@ def run_in_directory(
         More node fields of the series (:class:`~gelbots.run.sinks.SeriesSink`).
     on_step_end : callable, optional
         ``on_step_end(record, state)`` after every phase (:func:`gelbots.run.loop.run_phases`).
+    compression : {"gzip", "lzf", None}
+        HDF5 filter of the series frames (:class:`gelbots.io.SeriesWriter`).
 
     Returns
     -------
@@ -281,6 +296,7 @@ def run_in_directory(
             frame_every,
             node_aux,
             on_step_end,
+            compression,
         )
     )
 

@@ -8,9 +8,11 @@ Every run of the package goes through the programs of this module:
 * a phase advances from observation time to observation time on an **absolute grid**
   ``phase start + k * observe_every`` (steps land on it exactly) and ends at its cap, or at
   rest: max node speed < ``rest_speed``, checked after every compiled chunk once the settle
-  time is over. After every interval the sinks get ``sink(t, state, observables)``
-  (:func:`gelbots.engine.observe`); the stop flag is checked after every request of a chunk
-  (:class:`ChunkPacer`: chunks run as requests of about half a second of wall time);
+  time is over, or only on a grid ``phase start + k * rest_check_every`` when the phase has
+  one (then the result does not depend on the observation interval but through the landing
+  of steps on observation times). After every interval the sinks get ``sink(t, state,
+  observables)`` (:func:`gelbots.engine.observe`); the stop flag is checked after every request
+  of a chunk (:class:`ChunkPacer`: chunks run as requests of about half a second of wall time);
 * at a phase change the state enters the next world re-evaluated (:func:`enter_world`): the
   cached velocities of the old temperatures are recomputed, so a gel at rest before a switch
   does not count as at rest after it;
@@ -78,6 +80,10 @@ class Phase:
         the record.
     temperatures : mapping of str to float
         Target temperature of every region during the phase, °C, for the record.
+    rest_check_every : float, optional
+        With ``rest_speed``: check the rest criterion at the end of the settle time and then
+        on the grid ``start + k * rest_check_every`` only (tau0), whatever ``observe_every``;
+        None: after every compiled chunk (and observation).
     """
 
     name: str
@@ -88,6 +94,7 @@ class Phase:
     settle: float = 0.0
     cycle: int = INITIAL
     temperatures: Mapping[str, float] = field(default_factory=dict)
+    rest_check_every: float | None = None
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.duration < math.inf):
@@ -96,6 +103,8 @@ class Phase:
             raise GelbotsInputError(f"phase {self.name!r}: observe_every must be > 0")
         if self.rest_speed is not None and not self.rest_speed > 0.0:
             raise GelbotsInputError(f"phase {self.name!r}: rest_speed must be > 0")
+        if self.rest_check_every is not None and not (0.0 < self.rest_check_every < math.inf):
+            raise GelbotsInputError(f"phase {self.name!r}: rest_check_every must be > 0")
         if not (0.0 <= self.settle <= self.duration):
             raise GelbotsInputError(
                 f"phase {self.name!r}: settle = {self.settle!r} must be in [0, duration]"
@@ -123,6 +132,11 @@ class StepRecord:
     at_rest : bool or None
         Steps with a rest criterion: whether it was met (False: the step ran to its cap);
         None for fixed-duration steps.
+    rest_speed : float or None
+        The rest criterion max node speed < rest_speed, Delta0/tau0 (None: fixed duration).
+    end_speed : float or None
+        Largest node speed at the step end, Delta0/tau0 (None in records written before it
+        was kept); not compared by ``==`` (batched and single runs agree to round-off).
     """
 
     index: int
@@ -132,6 +146,8 @@ class StepRecord:
     t_start: float
     t_end: float
     at_rest: bool | None
+    rest_speed: float | None = None
+    end_speed: float | None = field(default=None, compare=False)  # a diagnostic (round-off)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "temperatures", MappingProxyType(dict(self.temperatures)))
@@ -145,6 +161,19 @@ class StepRecord:
     def reached_cap(self) -> bool:
         """Whether the step has a rest criterion and ended at its cap without meeting it."""
         return self.at_rest is False
+
+    def cap_warning(self) -> str | None:
+        """One line saying that the step ran to its cap without meeting its rest criterion
+        (None when it met it or has none): its result is not converged."""
+        if not self.reached_cap:
+            return None
+        where = "" if self.cycle < 0 else f" (cycle {self.cycle + 1})"
+        speed = "" if self.end_speed is None else f"max node speed {self.end_speed:.2g}"
+        tol = "" if self.rest_speed is None else f" >= tol {self.rest_speed:.2g} Δ0/τ0"
+        return (
+            f"step {self.index} {self.name!r}{where} stopped at its cap after "
+            f"{self.duration:g} τ0, not at rest ({speed}{tol}): its result is not converged"
+        )
 
     def interval(self) -> tuple:
         """``(t_start, t_end, name, temperatures, cycle)``, the step format of
@@ -162,16 +191,19 @@ class StepRecord:
             "t_end": self.t_end,
             "at_rest": self.at_rest,
             "reached_cap": self.reached_cap,
+            "rest_speed": self.rest_speed,
+            "end_speed": self.end_speed,
         }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StepRecord:
         """The record of a :meth:`to_dict` output (e.g. from checkpoint metadata)."""
-        names = [f.name for f in dataclasses.fields(cls)]
-        missing = [name for name in names if name not in data]
+        fields = dataclasses.fields(cls)
+        required = [f.name for f in fields if f.default is dataclasses.MISSING]
+        missing = [name for name in required if name not in data]
         if missing:
             raise GelbotsInputError(f"step record {dict(data)!r} lacks {', '.join(missing)}")
-        return cls(**{name: data[name] for name in names})
+        return cls(**{f.name: data[f.name] for f in fields if f.name in data})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -343,6 +375,7 @@ def advance_program(
     sinks: Sequence[Callable] = (),
     stop: Callable[[], bool] | None = None,
     pacer: ChunkPacer | None = None,
+    rest_check_every: float | None = None,
 ) -> Generator[ChunkRequest, State, tuple[State, bool, bool]]:
     """Program: advance to ``t_end`` or to rest, observing on a grid.
 
@@ -363,8 +396,8 @@ def advance_program(
         Start of the observation grid ``origin + k * observe_every`` (tau0); default
         ``state.t``.
     rest_speed : float, optional
-        Stop once the largest node speed is below this (Delta0/tau0), checked after every
-        compiled chunk from ``rest_after`` on.
+        Stop once the largest node speed is below this (Delta0/tau0), checked from
+        ``rest_after`` on after every compiled chunk, or on the grid of ``rest_check_every``.
     rest_after : float
         Time (tau0) before which the rest criterion is not checked; an interval ends there.
     sinks : sequence of callables
@@ -374,6 +407,10 @@ def advance_program(
         about :data:`REQUEST_SECONDS` of wall time).
     pacer : ChunkPacer, optional
         How chunks are split into requests (a run's phases share one; default: a new one).
+    rest_check_every : float, optional
+        Check the rest criterion only at ``rest_after`` and at ``origin + k *
+        rest_check_every`` (intervals end there): the time a step comes to rest then does
+        not depend on ``observe_every`` or the chunk length. None: after every chunk.
 
     Returns
     -------
@@ -391,8 +428,16 @@ def advance_program(
     origin = float(state.t) if origin is None else float(origin)
     pacer = ChunkPacer() if pacer is None else pacer
 
+    def due(t: float) -> bool:
+        """Whether the rest criterion is checked at time t (on the check grid, or the end)."""
+        if rest_check_every is None or t >= t_end or math.isclose(t, rest_after):
+            return True
+        k = round((t - origin) / rest_check_every)
+        return math.isclose(t, origin + k * rest_check_every, rel_tol=1e-12, abs_tol=1e-9)
+
     def at_rest(s: State) -> bool:
-        checked = rest_speed is not None and float(s.t) >= rest_after
+        t = float(s.t)
+        checked = rest_speed is not None and t >= rest_after and due(t)
         return checked and engine.max_node_speed(s) < rest_speed
 
     rested = at_rest(state)
@@ -405,7 +450,9 @@ def advance_program(
             target = min(target, next_on_grid(t, origin, observe_every))
         if t < rest_after:
             target = min(target, rest_after)
-        check = rest_speed if t >= rest_after else None
+        elif rest_speed is not None and rest_check_every is not None:
+            target = min(target, next_on_grid(t, origin, rest_check_every))
+        check = rest_speed if t >= rest_after and rest_check_every is None else None
         state, stopped = yield from _interval_program(
             world, state, target, numerics, check, stop, pacer
         )
@@ -582,6 +629,7 @@ def phases_program(
                 sinks=all_sinks,
                 stop=stop,
                 pacer=pacer,
+                rest_check_every=phase.rest_check_every,
             )
             if stopped:
                 if checkpoints is not None:
@@ -598,6 +646,8 @@ def phases_program(
                 t_start=start,
                 t_end=float(state.t),
                 at_rest=bool(at_rest) if phase.rest_speed is not None else None,
+                rest_speed=phase.rest_speed,
+                end_speed=float(engine.max_node_speed(state)),
             )
             records.append(record)
             if on_step_end is not None:
@@ -721,6 +771,7 @@ def protocol_phases(
     protocol: Protocol,
     observe_every: float | None,
     settle_time: float = SETTLE_TIME,
+    rest_check_every: float | None = None,
 ) -> ProtocolPhases:
     """Turn a protocol into the phases of the run program, one per step.
 
@@ -741,6 +792,9 @@ def protocol_phases(
         Observation (series frame) interval, tau0; None: at step ends only.
     settle_time : float
         Minimum time before a rest check, tau0, > 0.
+    rest_check_every : float, optional
+        Rest-check grid of the until-rest steps (:class:`Phase`), tau0; None: after every
+        compiled chunk.
 
     Returns
     -------
@@ -781,6 +835,7 @@ def protocol_phases(
                 settle=settle,
                 cycle=placed.cycle,
                 temperatures=placed.target_temperatures(),
+                rest_check_every=rest_check_every if placed.until_rest else None,
             )
         )
         if start is not None and not placed.until_rest:

@@ -28,7 +28,7 @@ import numpy as np
 
 from gelbots.engine import State
 from gelbots.errors import GelbotsInputError
-from gelbots.io import SeriesWriter, checkpoint_name, save_checkpoint
+from gelbots.io import DEFAULT_COMPRESSION, SeriesWriter, checkpoint_name, save_checkpoint
 from gelbots.io.checkpoint import CHECKPOINT_PATTERN
 from gelbots.lattice import World
 from gelbots.run.loop import next_on_grid
@@ -157,6 +157,7 @@ def open_series(
     resume_time: float | None = None,
     flush_every: int = 200,
     attrs: Mapping[str, Any] | None = None,
+    compression: str | None = DEFAULT_COMPRESSION,
 ) -> SeriesWriter:
     """A series writer for the gels of ``world`` (new file, or continue one on resume).
 
@@ -174,6 +175,8 @@ def open_series(
         (:class:`CheckpointSink` ``before_save``), at an interrupt and at the end.
     attrs : mapping, optional
         Extra root attributes of a new file.
+    compression : {"gzip", "lzf", None}
+        HDF5 filter of the frames (:class:`gelbots.io.SeriesWriter`).
 
     Returns
     -------
@@ -181,11 +184,10 @@ def open_series(
     """
     masks = [np.asarray(g.element_mask) for g in world.gels]
     names = [g.name for g in world.gels]
+    common = {"gel_names": names, "flush_every": flush_every, "compression": compression}
     if resume_time is None:
-        return SeriesWriter(path, masks, gel_names=names, flush_every=flush_every, attrs=attrs)
-    return SeriesWriter(
-        path, masks, gel_names=names, mode="a", resume_time=resume_time, flush_every=flush_every
-    )
+        return SeriesWriter(path, masks, attrs=attrs, **common)
+    return SeriesWriter(path, masks, mode="a", resume_time=resume_time, **common)
 
 
 class SeriesSink:

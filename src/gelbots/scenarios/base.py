@@ -191,8 +191,9 @@ class ScenarioPlugin:
     ----------
     table : type of ScenarioTable
         The ``[scenario]`` table model (its ``kind`` literal names the kind).
-    headline : str
-        The summary.json key that ``gelbots run`` prints and sweeps use by default.
+    headline : str or callable
+        The summary.json key that ``gelbots run`` prints and sweeps use by default, or
+        ``headline(config) -> str`` when it depends on the file (:meth:`headline_of`).
     build : callable
         ``build(config, protocol) -> WorldParts``: gels, start positions, plates.
     summarize : callable
@@ -204,10 +205,14 @@ class ScenarioPlugin:
     """
 
     table: type[ScenarioTable]
-    headline: str
+    headline: str | Callable[..., str]
     build: Callable[..., WorldParts]
     summarize: Callable[..., dict]
     figures: Callable[..., list]
+
+    def headline_of(self, config: ScenarioConfig) -> str:
+        """The headline key of one validated scenario."""
+        return self.headline if isinstance(self.headline, str) else self.headline(config)
 
     @property
     def kind(self) -> str:

@@ -3,7 +3,8 @@
 (:mod:`.free_swelling`, :mod:`.pattern`).
 
 Summary: the common run statistics and per-region stretch; headline ``mean_stretch`` (mean
-V^(1/3) over the regions at the end). Figure: ``stretch.png``. Units: lengths in Δ0.
+V^(1/3) over the regions at the end), or with several gels ``contact_gap`` (the smallest gap
+between their surfaces at the end). Figure: ``stretch.png``. Units: lengths in Δ0.
 """
 
 from __future__ import annotations
@@ -120,20 +121,71 @@ def build_gels(config: ScenarioConfig, protocol) -> WorldParts:
     return WorldParts(world, positions, plates)
 
 
-def no_metrics(config, built, data) -> dict:
-    """A kind without metrics of its own (the common summary only)."""
-    return {}
+def contact_gap(gels, positions) -> float:
+    """Smallest gap between the surfaces of two gels, Δ0 (negative: they overlap).
+
+    The minimum over every pair of gels of the signed distance of the boundary nodes of one
+    gel to the boundary surface of the other (:func:`gelbots.contact.signed_distance`, the
+    distance the steric repulsion acts on, docs/model.md §5).
+
+    Parameters
+    ----------
+    gels : sequence of Gel
+        At least two.
+    positions : sequence of array (3, X, Y, Z)
+        Node positions of every gel, Δ0.
+    """
+    from itertools import permutations
+
+    from gelbots import contact
+
+    surfaces = [contact.boundary_surface(np.asarray(g.element_mask)) for g in gels]
+    gaps = []
+    for i, j in permutations(range(len(gels)), 2):
+        points = np.asarray(positions[i]).reshape(3, -1)[:, surfaces[i].nodes]
+        gaps.append(float(np.min(contact.signed_distance(points, positions[j], surfaces[j]))))
+    return min(gaps)
+
+
+def contact_metrics(config, built, data) -> dict:
+    """With two or more gels: ``contact_gap`` at the start and at the end (:func:`contact_gap`)
+    and the repulsion range ``repulsion_cutoff``, Δ0: gels in contact are held at a gap of
+    about the range (a little less under load)."""
+    if len(built.world.gels) < 2:
+        return {}
+    gaps = [
+        contact_gap(built.world.gels, [gel.positions for gel in frame])
+        for frame in (data.frames[0], data.frames[-1])
+    ]
+    return {
+        "contact_gap_initial": gaps[0],
+        "contact_gap": gaps[1],
+        "repulsion_cutoff": config.repulsion.cutoff,
+    }
+
+
+def headline(config) -> str:
+    """``contact_gap`` with several gels, else ``mean_stretch``."""
+    return "contact_gap" if len(config.gels) > 1 else "mean_stretch"
 
 
 PLUGIN = ScenarioPlugin(
     table=CustomScenario,
-    headline="mean_stretch",
+    headline=headline,
     build=build_gels,
-    summarize=no_metrics,
+    summarize=contact_metrics,
     figures=lambda config, built, data, summary: [
         *stretch_figure(config, built, data),
         *field_figure(config, built, data),
     ],
 )
 
-__all__ = ["PLUGIN", "CustomScenario", "build_gel", "build_gels", "no_metrics"]
+__all__ = [
+    "PLUGIN",
+    "CustomScenario",
+    "build_gel",
+    "build_gels",
+    "contact_gap",
+    "contact_metrics",
+    "headline",
+]

@@ -47,11 +47,19 @@ from gelbots.config import (
 )
 from gelbots.contact import Plates, make_plate_hooks
 from gelbots.equilibrium import free_swelling_stretch
-from gelbots.io import read_frames
+from gelbots.io import DEFAULT_COMPRESSION, read_frames
 from gelbots.memory import memory_problem
 from gelbots.physics.light import PhotoParameters
 from gelbots.physics.material import GelMaterial
-from gelbots.protocol import SETTLE_TIME, Protocol, step_schedule, walking_gait
+from gelbots.protocol import (
+    SETTLE_TIME,
+    WALKING_REST_CHECK,
+    WALKING_SPEED_TOL,
+    WALKING_STEP_CAP,
+    Protocol,
+    step_schedule,
+    walking_gait,
+)
 from gelbots.run.directory import run_in_directory
 from gelbots.run.loop import StepRecord, protocol_phases
 from gelbots.run.sinks import LogSink, run_log
@@ -81,9 +89,10 @@ SERIES_NODE_AUX = MappingProxyType(
 #: Simulated time between two checkpoints of a walking run, τ0 (about 4 per gait cycle: every
 #: checkpoint flushes the series, whose atomic rewrite costs the size of the file).
 CHECKPOINT_EVERY = 10000.0
-#: Rest criterion of the gait steps, Δ0/τ0, and the longest step, τ0 (see docs/walking.md).
-SPEED_TOL = 3e-5
-STEP_CAP = 20000.0
+#: Plate friction ξ_f of the bot, τ0/Δ0 (drag law): the default of :class:`GelBotDesign`, of
+#: ``gelbots walk`` and of a gelbot scenario file whose [plates] table sets no friction. With
+#: the 1e3 of docs/model.md §11 the anchors slip back (docs/walking.md).
+FRICTION = 1e5
 
 
 class GelBotBody(StrictModel):
@@ -178,7 +187,7 @@ class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
 
     strand_model: StrandModel = "shared-end-to-end"
     plate_gap: PositiveFloat | None = None
-    friction: NonNegativeFloat = 1e5
+    friction: NonNegativeFloat = FRICTION
     friction_law: FrictionLaw = "drag"
     coulomb_v_eps: PositiveFloat = 1e-4
     bottom_plate: bool = True
@@ -370,8 +379,8 @@ def build_gelbot(design: GelBotDesign) -> tuple[lattice.World, Plates, GelBotInf
 def default_protocol(
     design: GelBotDesign,
     cycles: int = 4,
-    speed_tol: float = SPEED_TOL,
-    step_cap: float = STEP_CAP,
+    speed_tol: float = WALKING_SPEED_TOL,
+    step_cap: float = WALKING_STEP_CAP,
     reverse: bool = False,
 ) -> Protocol:
     """The walking gait (docs/model.md §8.2) with until-rest steps, for a design's temperatures.
@@ -385,7 +394,8 @@ def default_protocol(
     speed_tol : float
         Rest criterion max |v| < speed_tol, Δ0/τ0.
     step_cap : float
-        Longest step, τ0 (docs/model.md §8.2: 3-5 τ1 ≈ 50-100 τ0 for 4-element blocks).
+        Longest step, τ0 (a free end block is dragged through the solvent with a
+        relaxation time of about 5000 τ0, docs/walking.md).
     reverse : bool
         Mirror the gait (L <-> R): the bot walks towards -x.
 
@@ -413,8 +423,9 @@ class GelBotScenario(GelBotBody, ScenarioTable):
 
     The bot is generated (leave [[gels]] and [materials] out): blocks L, M, R with the
     material below (loops only in ``loop_blocks``), between a bottom plate at z = 0 and the top
-    plate of [plates] (``gap = "rule"`` by default), under the walking gait of [protocol]
-    (its cold and hot temperatures set the gap rule). [[boundaries]] name the gel "gelbot".
+    plate of [plates] (``gap = "rule"`` and friction :data:`FRICTION` = 1e5 unless set), under
+    the walking gait of [protocol] (its cold and hot temperatures set the gap rule; its step
+    defaults are those of ``gelbots walk``). [[boundaries]] name the gel "gelbot".
     """
 
     kind: Literal["gelbot"] = "gelbot"
@@ -455,8 +466,19 @@ class GelBotScenario(GelBotBody, ScenarioTable):
         return WalkingProtocol()
 
     def resolved_changes(self, config: ScenarioConfig) -> dict[str, Any]:
-        """Plates with the gap rule when the file has none."""
-        return {"plates": PlatesConfig(gap="rule")} if config.plates is None else {}
+        """Plates with the gap rule when the file has none, the bot's :data:`FRICTION` when
+        [plates] sets none, and the walking gait's rest-check grid when [numerics] sets none
+        (:data:`gelbots.protocol.WALKING_REST_CHECK`)."""
+        changes: dict[str, Any] = {}
+        if config.plates is None:
+            changes["plates"] = PlatesConfig(gap="rule", friction=FRICTION)
+        elif "friction" not in config.plates.model_fields_set:
+            changes["plates"] = config.plates.model_copy(update={"friction": FRICTION})
+        if config.numerics.rest_check_every is None:
+            changes["numerics"] = config.numerics.model_copy(
+                update={"rest_check_every": WALKING_REST_CHECK}
+            )
+        return changes
 
     def describe_gels(self, config: ScenarioConfig) -> str:
         """The bot is generated."""
@@ -625,6 +647,26 @@ class WalkResult:
         """Stride of every cycle (bot centroid), shape (C,), Δ0."""
         return analysis.stride_per_cycle(self.times, self.centroid[:, 0], self.steps)
 
+    @property
+    def stride_mean(self) -> float:
+        """Mean stride of cycles 2.. (cycle 1 alone for one cycle;
+        :func:`gelbots.analysis.mean_stride`), Δ0."""
+        return analysis.mean_stride(self.strides)
+
+    def warnings(self, metrics: analysis.WalkMetrics | None = None) -> list[str]:
+        """One line per step that ran to its cap without coming to rest (its result is not
+        converged) and one if an anchor slid (:func:`gelbots.analysis.anchor_slip_warning`).
+
+        Parameters
+        ----------
+        metrics : WalkMetrics, optional
+            :meth:`metrics` if already computed.
+        """
+        metrics = self.metrics() if metrics is None else metrics
+        lines = [record.cap_warning() for record in self.records]
+        lines.append(analysis.anchor_slip_warning(metrics))
+        return [line for line in lines if line]
+
     def block_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """Whether each block touches the bottom / top plate at every step end, (S, 3) each."""
         return analysis.plate_contacts(
@@ -742,6 +784,8 @@ def run_gelbot(
     checkpoint_every: float = CHECKPOINT_EVERY,
     settle_time: float = SETTLE_TIME,
     on_step_end: Callable[[StepRecord, engine.State], Any] | None = None,
+    compression: str | None = DEFAULT_COMPRESSION,
+    rest_check_every: float | None = WALKING_REST_CHECK,
 ) -> WalkResult:
     """Build a bot, run a protocol on it in a run directory, and return its time series.
 
@@ -779,6 +823,12 @@ def run_gelbot(
         Time an until-rest step runs before its first rest check, τ0.
     on_step_end : callable, optional
         ``on_step_end(record, state)`` after every step run by this call.
+    compression : {"gzip", "lzf", None}
+        HDF5 filter of the series frames (:class:`gelbots.io.SeriesWriter`).
+    rest_check_every : float or None
+        Rest-check grid of the until-rest steps, τ0 (:class:`gelbots.run.loop.Phase`): with
+        it the strides do not depend on ``observe_every`` (but for the landing of time steps
+        on the frame times); None: after every compiled chunk.
 
     Returns
     -------
@@ -798,7 +848,7 @@ def run_gelbot(
     numerics = default_numerics() if numerics is None else numerics
     world, _, info = build_gelbot(design)
     state = engine.init_state(world, numerics, positions=[info.initial_positions])
-    plan = protocol_phases(world, protocol, observe_every, settle_time)
+    plan = protocol_phases(world, protocol, observe_every, settle_time, rest_check_every)
     frames = _Frames(info)
     if not resume:
         frames(float(state.t), state, engine.observe(plan.phases[0].world, state))
@@ -818,6 +868,7 @@ def run_gelbot(
             keep=2,
             node_aux=SERIES_NODE_AUX,
             on_step_end=on_step_end,
+            compression=compression,
         )
     if resume:  # the frames before the checkpoint are in the series only
         frames.read(outcome.series_path)
@@ -845,6 +896,7 @@ __all__ = [
     "BLOCKS",
     "CHECKPOINT_EVERY",
     "FRAME_FIELDS",
+    "FRICTION",
     "GEL_NAME",
     "PLUGIN",
     "SCENARIO",

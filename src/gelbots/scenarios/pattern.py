@@ -41,6 +41,7 @@ from gelbots.memory import memory_problem
 from gelbots.physics.material import GelMaterial
 from gelbots.plotting.shapes3d import Gel3DPanel, gel_3d_figure
 from gelbots.plotting.timeseries import plot_stretch_history, save_stacked
+from gelbots.plotting.walk import LOOP_COLORS
 from gelbots.run.directory import RunOutcome
 from gelbots.run.loop import Phase
 from gelbots.scenarios._common import run_spec, run_statistics, write_summary
@@ -426,6 +427,10 @@ def run(
             ),
         },
         seconds_per_tau0=spec.tau0_seconds,
+        colors={
+            "sections with loops": LOOP_COLORS["loops"],
+            "sections without loops": LOOP_COLORS["no loops"],
+        },
         ylabel="section length / reference length",
         title=f"patterned gel, {spec.sections} sections, {spec.t0_c:g} → {spec.t1_c:g} °C",
     )

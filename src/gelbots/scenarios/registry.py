@@ -140,6 +140,13 @@ class ScenarioConfig(StrictModel):
         return self.model_copy(update=changes)
 
 
+#: summary.json ``status`` of a finished run whose until-rest steps all came to rest, and of
+#: one where some step ran to its cap (its result is not converged; see ``warnings``).
+COMPLETE = "complete"
+NOT_CONVERGED = "not converged"
+FINISHED = (COMPLETE, NOT_CONVERGED)
+
+
 def plugin(kind: str) -> ScenarioPlugin:
     """The plug-in of a scenario kind (a validated file's ``scenario.kind``)."""
     return PLUGINS[kind]
@@ -235,30 +242,36 @@ def run_data(outcome) -> RunData:
 
 
 def summarize(cfg: ScenarioConfig, built: Built, data: RunData, outcome) -> dict[str, Any]:
-    """The summary.json content: run statistics, per-region stretch, the kind's metrics and
-    its headline (``headline_metric``, ``headline``)."""
+    """The summary.json content: run statistics, the steps as run (``protocol_steps``, with
+    ``at_rest``, ``reached_cap``, ``end_speed``), per-region stretch, the kind's metrics and
+    its headline (``headline_metric``, ``headline``).
+
+    ``status`` is :data:`COMPLETE` when every until-rest step met its rest criterion and
+    :data:`NOT_CONVERGED` when one ran to its cap; ``warnings`` holds one line for each such
+    step and those of the kind's metrics (its ``warnings`` key, e.g. anchor slip)."""
     final = region_stretch(built.world, data.frames[-1])
     state = outcome.state
     kind = plugin(cfg.scenario.kind)
+    warnings = [w for w in (record.cap_warning() for record in outcome.records) if w]
     summary = {
         "title": cfg.title,
         "scenario": cfg.scenario.kind,
-        "status": "complete",
+        "status": NOT_CONVERGED if warnings else COMPLETE,
+        "warnings": warnings,
         "t_final": float(state.t),
         "accepted_steps": int(state.steps),
         "rejected_steps": int(state.rejections),
         "n_frames": len(data.times),
         "region_stretch": final,
         "mean_stretch": float(np.mean(list(final.values()))),
-        "steps": [
-            {"name": s[2], "cycle": s[4], "t_start": s[0], "t_end": s[1], "temperatures": s[3]}
-            for s in data.steps
-        ],
+        "protocol_steps": [record.to_dict() for record in outcome.records],
         "resumed_from": outcome.resumed_from,
     }
-    summary.update(kind.summarize(cfg, built, data))
-    summary["headline_metric"] = kind.headline
-    summary["headline"] = summary[kind.headline]
+    metrics = kind.summarize(cfg, built, data)
+    summary["warnings"] += metrics.pop("warnings", [])
+    summary.update(metrics)
+    summary["headline_metric"] = kind.headline_of(cfg)
+    summary["headline"] = summary[summary["headline_metric"]]
     return summary
 
 
@@ -268,6 +281,9 @@ def write_figures(cfg: ScenarioConfig, built: Built, data: RunData, summary: dic
 
 
 __all__ = [
+    "COMPLETE",
+    "FINISHED",
+    "NOT_CONVERGED",
     "PLUGINS",
     "ScenarioConfig",
     "ScenarioKind",
