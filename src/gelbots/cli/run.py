@@ -106,6 +106,7 @@ def run(
     the run cleanly within about a second with a checkpoint; --resume continues it.
     """
     from gelbots import scenario_run
+    from gelbots.scenarios import registry
 
     if resume is not None:
         if file is not None or set_:

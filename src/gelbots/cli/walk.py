@@ -493,7 +493,13 @@ def walk(
         )
         with progress:
             outcomes = _run_all(
-                designs, protocols, out, settings, progress, stop, SeriesCompression(compression).value
+                designs,
+                protocols,
+                out,
+                settings,
+                progress,
+                stop,
+                SeriesCompression(compression).value,
             )
         for name, (result, entry) in outcomes.items():
             if isinstance(result, Exception):
