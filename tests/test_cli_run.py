@@ -178,7 +178,7 @@ def test_a_step_stopped_at_its_cap_is_reported(tmp_path, capsys):
     assert cool["reached_cap"] and not cool["at_rest"] and cool["end_speed"] > 1e-5
     warnings = [line for line in stderr.splitlines() if line.startswith("warning: ")]
     assert warnings == [f"warning: {w}" for w in summary["warnings"]]
-    assert any(w.startswith("step 1 'cool' stopped at its cap") for w in summary["warnings"])
+    assert any(w.startswith("step 'cool' stopped at its cap (2 τ0)") for w in summary["warnings"])
 
 
 @pytest.mark.slow

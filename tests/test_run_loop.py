@@ -9,7 +9,7 @@ from gelbots import engine, lattice
 from gelbots.errors import GelbotsInputError
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import Protocol, ProtocolStep
-from gelbots.run.loop import StepRecord, enter_world, protocol_phases, run_phases
+from gelbots.run.loop import StepRecord, cap_warnings, enter_world, protocol_phases, run_phases
 
 MATERIAL = GelMaterial(n=float("inf"))  # docs/model.md §3: phi0 = 0.1, c0 v0 = 1e-3, neo-Hookean
 NUMERICS = engine.Numerics(dt=0.5, dt_max=2.0)
@@ -154,7 +154,10 @@ def test_rest_checks_on_their_own_grid_do_not_follow_the_frames(world):
         cool, cap = records
         assert cool.at_rest and cool.duration % 10.0 == pytest.approx(0.0, abs=1e-9)
         assert cap.reached_cap and cap.duration == pytest.approx(25.0)  # the cap is checked
-        assert "not converged" in cap.cap_warning() and cool.cap_warning() is None
+        assert cap_warnings(records) == [
+            "step 'cap' stopped at its cap (25 τ0), not at rest (max node speed up to "
+            f"{cap.end_speed:.2g} >= tol 1e-12 Δ0/τ0): not converged"
+        ]
         assert cap.end_speed > cap.rest_speed == 1e-12
         ends.append([r.t_end for r in records])
         states.append(np.asarray(state.positions[0]))

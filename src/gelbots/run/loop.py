@@ -162,19 +162,6 @@ class StepRecord:
         """Whether the step has a rest criterion and ended at its cap without meeting it."""
         return self.at_rest is False
 
-    def cap_warning(self) -> str | None:
-        """One line saying that the step ran to its cap without meeting its rest criterion
-        (None when it met it or has none): its result is not converged."""
-        if not self.reached_cap:
-            return None
-        where = "" if self.cycle < 0 else f" (cycle {self.cycle + 1})"
-        speed = "" if self.end_speed is None else f"max node speed {self.end_speed:.2g}"
-        tol = "" if self.rest_speed is None else f" >= tol {self.rest_speed:.2g} Δ0/τ0"
-        return (
-            f"step {self.index} {self.name!r}{where} stopped at its cap after "
-            f"{self.duration:g} τ0, not at rest ({speed}{tol}): its result is not converged"
-        )
-
     def interval(self) -> tuple:
         """``(t_start, t_end, name, temperatures, cycle)``, the step format of
         :mod:`gelbots.analysis` and :mod:`gelbots.plotting`."""
@@ -204,6 +191,39 @@ class StepRecord:
         if missing:
             raise GelbotsInputError(f"step record {dict(data)!r} lacks {', '.join(missing)}")
         return cls(**{f.name: data[f.name] for f in fields if f.name in data})
+
+
+def cap_warnings(records: Sequence[StepRecord]) -> list[str]:
+    """One line per step name whose steps ran to their cap without meeting the rest
+    criterion (their results are not converged); none when every step came to rest.
+
+    Parameters
+    ----------
+    records : sequence of StepRecord
+
+    Returns
+    -------
+    list of str
+        E.g. ``"step 'cool M' stopped at its cap (20000 τ0) in cycles 1, 2, not at rest
+        (max node speed up to 9.5e-05 >= tol 3e-05 Δ0/τ0): not converged"``.
+    """
+    capped: dict[str, list[StepRecord]] = {}
+    for record in records:
+        if record.reached_cap:
+            capped.setdefault(record.name, []).append(record)
+    lines = []
+    for name, steps in capped.items():
+        cycles = [r.cycle + 1 for r in steps if r.cycle >= 0]
+        where = f" in cycle{'s' if len(cycles) > 1 else ''} {', '.join(map(str, cycles))}"
+        speeds = [r.end_speed for r in steps if r.end_speed is not None]
+        speed = f"max node speed up to {max(speeds):.2g}" if speeds else "moving"
+        tol = steps[0].rest_speed
+        tol_text = "" if tol is None else f" >= tol {tol:.2g} Δ0/τ0"
+        lines.append(
+            f"step {name!r} stopped at its cap ({max(r.duration for r in steps):g} τ0)"
+            f"{where if cycles else ''}, not at rest ({speed}{tol_text}): not converged"
+        )
+    return lines
 
 
 # ---------------------------------------------------------------------------------------------
@@ -869,6 +889,7 @@ __all__ = [
     "advance_program",
     "advance_to",
     "advance_to_rest",
+    "cap_warnings",
     "drive",
     "enter_world",
     "next_on_grid",

@@ -61,7 +61,7 @@ from gelbots.protocol import (
     walking_gait,
 )
 from gelbots.run.directory import run_in_directory
-from gelbots.run.loop import StepRecord, protocol_phases
+from gelbots.run.loop import StepRecord, cap_warnings, protocol_phases
 from gelbots.run.sinks import LogSink, run_log
 from gelbots.scenarios.base import (
     Built,
@@ -663,9 +663,8 @@ class WalkResult:
             :meth:`metrics` if already computed.
         """
         metrics = self.metrics() if metrics is None else metrics
-        lines = [record.cap_warning() for record in self.records]
-        lines.append(analysis.anchor_slip_warning(metrics))
-        return [line for line in lines if line]
+        slip = analysis.anchor_slip_warning(metrics)
+        return cap_warnings(self.records) + ([slip] if slip else [])
 
     def block_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """Whether each block touches the bottom / top plate at every step end, (S, 3) each."""

@@ -44,6 +44,7 @@ from gelbots.config import (
 )
 from gelbots.errors import GelbotsInputError
 from gelbots.memory import memory_problem
+from gelbots.run.loop import cap_warnings
 from gelbots.scenarios import custom, free_swelling, gelbot, light, pattern
 from gelbots.scenarios.base import (
     Built,
@@ -252,7 +253,7 @@ def summarize(cfg: ScenarioConfig, built: Built, data: RunData, outcome) -> dict
     final = region_stretch(built.world, data.frames[-1])
     state = outcome.state
     kind = plugin(cfg.scenario.kind)
-    warnings = [w for w in (record.cap_warning() for record in outcome.records) if w]
+    warnings = cap_warnings(outcome.records)
     summary = {
         "title": cfg.title,
         "scenario": cfg.scenario.kind,
