@@ -125,7 +125,7 @@ HEADLINES = {
     "light_raster.toml": ("displacement_per_sweep", None),
     # not checked here (4 τ0 steps do not walk): the light-driven gait is issue #13's
     "light_bot.toml": ("stride_mean", None),
-    "light_gradient.toml": ("mean_stretch", None),
+    "light_gradient.toml": ("mean_stretch", None),  # not checked here either (issue #13's)
 }
 
 
