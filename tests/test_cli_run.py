@@ -153,7 +153,8 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     capped = [step for step in summary["protocol_steps"] if step["reached_cap"]]
     assert summary["status"] == ("not converged" if capped else "complete")
     assert len(summary["warnings"]) >= len(capped)
-    assert stderr.count("warning: ") == len(summary["warnings"])
+    stability = summary.get("stability", {}).get("warning")  # steps beyond dt_stable
+    assert stderr.count("warning: ") == len(summary["warnings"]) + (stability is not None)
     figure = "walk.png" if "bot" in name and "band" not in name else "stretch.png"
     assert (out / figure).is_file()
     assert latest_checkpoint(out / CHECKPOINT_DIR) is not None
