@@ -253,6 +253,7 @@ def test_bad_file_in_a_subprocess_has_no_traceback(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_validate_ok_and_show_round_trip(tmp_path, capsys):
     path = write(tmp_path, CUBE)
     code, out, _ = cli(["validate", str(path)], capsys)
@@ -359,6 +360,7 @@ def test_models_are_frozen():
 
 
 @pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
+@pytest.mark.slow
 def test_examples_validate(example, capsys):
     if example.name.startswith("sweep"):
         from gelbots.sweep import load_sweep

@@ -332,6 +332,7 @@ def test_repulsion_is_symmetric_and_gradient_pushes_apart():
     np.testing.assert_allclose(force_a + force_b, 0.0, atol=1e-12)  # action = reaction
 
 
+@pytest.mark.slow
 def test_crossed_nodes_are_pushed_back_harder_the_deeper_they_go():
     b = box_nodes((1, 1, 1))
     # corners of a (at y = z = 0.5) and of b (at 1, 1, 1) are the nodes that cross

@@ -114,6 +114,7 @@ def test_uniaxially_constrained_swelling(cubes):
         np.testing.assert_allclose(x[2, :, :, -1] / height, 1.3995, rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_split_run_is_bit_identical(cubes):
     numerics = dataclasses.replace(NUMERICS, grow_after=3, growth=1.5, chunk_steps=7)
     start = engine.init_state(cubes, numerics)
@@ -272,6 +273,7 @@ def test_hooks_extra_energy_projection_and_velocity():
     )
 
 
+@pytest.mark.slow
 def test_numerics_and_inputs_are_validated(bar):
     with pytest.raises(GelbotsInputError, match="numerics.dt_min"):
         engine.Numerics(dt=0.1, dt_min=1.0)

@@ -23,6 +23,7 @@ def test_chi0_closed_form():
     np.testing.assert_allclose(fh.chi0(t), 3.4165 - 902.6 / (t + 273.15), atol=2e-4)
 
 
+@pytest.mark.slow
 def test_osmotic_pressure_is_phi_df_minus_f():
     phi = jnp.linspace(0.01, 0.9, 50)
     t = 22.0

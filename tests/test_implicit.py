@@ -57,6 +57,7 @@ def test_free_cube_equilibrium_equals_the_root_and_the_explicit_one(cube):
     np.testing.assert_allclose(stretches["implicit"], stretches["explicit"], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_end_state_mode_jumps_to_the_equilibrium_in_one_step(cube):
     # error_tol = inf: no error control; a step far beyond the relaxation time (a few tau0
     # for this cube) damps every mode by about tau/dt, and Newton solves v(r) = 0
