@@ -1,7 +1,8 @@
 """Run helpers of the commands that run simulations (``gelbots run``, ``walk``, ``swell-cube``,
 ``pattern``): where progress goes (:func:`progress_output`: a bar on a terminal, log lines
 otherwise), clean SIGINT/SIGTERM and failure handling (:func:`guarded_run`), ``--resume``
-from ``meta.json``, and the run-directory options."""
+from ``meta.json``, the errors of a command's spec model in the words of its options
+(:func:`in_option_words`), and the run-directory options."""
 
 from __future__ import annotations
 
