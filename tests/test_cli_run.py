@@ -164,6 +164,7 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     assert resolved == registry.load_scenario(EXAMPLES / name, SHORT[name])
 
 
+@pytest.mark.slow
 def test_a_step_stopped_at_its_cap_is_reported(tmp_path, capsys):
     """The free cube cooled for 2 τ0 only (its slowest mode decays in about 2 τ0, so the
     speed is far above 1e-5): status "not converged", the step's record and its warning."""

@@ -71,6 +71,7 @@ def test_end_state_mode_jumps_to_the_equilibrium_in_one_step(cube):
     np.testing.assert_allclose(stretch, LAMBDA_15C, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_trajectory_agrees_with_the_explicit_integrator(cube):
     world, hot = cube
     times = [2.0, 5.0, 10.0, 20.0, 40.0]
