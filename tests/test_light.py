@@ -132,8 +132,12 @@ def test_full_light_at_room_temperature_switches_swollen_to_collapsed():
 
 
 def _slab_intensity(world, positions=None, t=0.0):
-    state = engine.init_state(world, NUMERICS, positions=positions)
-    return np.asarray(engine.environment(world, state.positions, t, state.stimulus_state)[0][LIGHT])
+    """Local intensity of every element of the first gel (no compiled step needed)."""
+    if positions is None:
+        positions = tuple(jnp.asarray(g.reference_positions) for g in world.gels)
+    positions = tuple(jnp.asarray(x) for x in positions)
+    states = engine.initial_stimulus_state(world, positions)
+    return np.asarray(engine.environment(world, positions, t, states)[0][LIGHT])
 
 
 @pytest.mark.slow
