@@ -310,6 +310,7 @@ def test_infinite_error_tol_is_read_and_written_back(tmp_path):
         registry.load_scenario(write(tmp_path, text.replace("= inf", "= nan")))
 
 
+@pytest.mark.slow
 def test_implicit_table_is_allowed_with_the_explicit_integrator(tmp_path, capsys):
     path = write(tmp_path, CUBE + "[numerics]\nintegrator = 'explicit'\n[numerics.implicit]\n")
     code, out, err = cli(

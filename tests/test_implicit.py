@@ -96,6 +96,7 @@ def test_trajectory_agrees_with_the_explicit_integrator(cube):
     np.testing.assert_allclose(backward, explicit, rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_newton_failure_cuts_the_step_and_retries(cube):
     world, hot = cube
     numerics = _implicit(
