@@ -11,6 +11,7 @@ import pytest
 from gelbots.analysis import (
     GelLayout,
     StepInterval,
+    anchor_slip_warning,
     anchor_state,
     as_step_intervals,
     bot_centroid,
@@ -171,6 +172,26 @@ def test_walk_metrics_mean_stride_and_speed_use_cycles_2_on():
     assert metrics.stride_std == pytest.approx(0.0, abs=1e-12)
     assert metrics.speed == pytest.approx(3.0 / 60.0)
     assert metrics.to_dict()["stride_mean_cycles"] == [2, 3]
+
+
+def test_anchor_slip_is_warned_about_above_the_limit():
+    """A gel sliding rigidly by 0.5 per gait step while every node touches the bottom plate
+    slips 0.5 per step; 0.05 per step stays below the 0.1 limit."""
+    layout = three_blocks()
+    steps = protocol(n_cycles=1)
+    lines = []
+    for per_step in (0.05, 0.5):
+        times, positions = translated_series(
+            layout, steps, lambda s, step, d=per_step: 0.0 if step.cycle < 0 else d
+        )
+        touching = np.ones((times.size, *layout.node_shape), dtype=bool)
+        metrics = walk_metrics(
+            times, positions, layout, steps, on_bottom=touching, on_top=~touching
+        )
+        lines.append(anchor_slip_warning(metrics))
+    assert lines[0] is None
+    assert lines[1].startswith("block L slid 0.50 Δ0 along a plate during step ")
+    assert "(cycle 1) (limit 0.1 Δ0)" in lines[1]
 
 
 def test_mismatched_positions_are_rejected():
