@@ -18,7 +18,8 @@ Measures, for the bot without and with loops (l = 4 in M) and for every integrat
 * ``main_job_cold_s``, ``main_job_warm_s``: the whole default main job ``gelbots walk`` (both
   runs, ``--cycles`` cycles, figures, animation, series; explicit, its default) in a fresh
   process, first with an empty JAX compilation cache, then with the cache it filled (skip both
-  with ``--no-main``).
+  with ``--no-main``); ``main_job_strides`` (per run and cycle, Δ0) and ``main_job_series_mb``
+  of the warm job.
 
 Implicit settings (``--dt-max``, ``--error-tol``, ``--newton-tol``, ``--preconditioner``); the
 defaults keep the stride within 0.5 % of the explicit one on the default bot:
@@ -38,8 +39,11 @@ averages before and after) and, last, one JSON line: the explicit run of a desig
 name ("noloops", "loops"), other integrators under "<design>_<integrator>"; every run has an
 ``integrator`` field.
 
-Usage: ``python benchmarks/walk.py [--no-main] [--cycles N] [--integrators explicit implicit]
-[--bot default|small] [--error-tol E] [--dt-max T] [--newton-tol N] [--preconditioner P]``.
+Usage: ``python benchmarks/walk.py [--no-main | --main-only] [--cycles N] [--integrators
+explicit implicit] [--bot default|small] [--error-tol E] [--dt-max T] [--newton-tol N]
+[--preconditioner P]``. The main job runs the ``gelbots`` of the interpreter's ``PYTHONPATH``,
+so ``PYTHONPATH=<old checkout>/src python benchmarks/walk.py --main-only`` measures an older
+version in the same session (its strides and series size are printed too).
 """
 
 from __future__ import annotations
@@ -80,7 +84,7 @@ BOTS = {
 IMPLICIT_CHUNK_STEPS = 1
 
 
-def main_job(cycles: int) -> tuple[float, float]:
+def main_job(cycles: int) -> dict:
     """Wall times of ``gelbots walk`` with default options in a fresh process.
 
     Parameters
@@ -90,9 +94,11 @@ def main_job(cycles: int) -> tuple[float, float]:
 
     Returns
     -------
-    cold, warm : float
-        Seconds with an empty JAX compilation cache, and again with the cache the first run
-        filled.
+    dict
+        ``main_job_cold_s``, ``main_job_warm_s``: seconds with an empty JAX compilation
+        cache, and again with the cache the first run filled; ``main_job_strides``: the
+        stride per cycle of both runs of the warm job (its summary.json), Δ0;
+        ``main_job_series_mb``: the size of its two series.h5 files, MB.
     """
     times = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -104,7 +110,15 @@ def main_job(cycles: int) -> tuple[float, float]:
             started = time.perf_counter()
             subprocess.run(command, check=True, env=env)
             times.append(time.perf_counter() - started)
-    return times[0], times[1]
+        with open(f"{tmp}/walk1/summary.json", encoding="utf-8") as file:
+            runs = json.load(file)["runs"]
+        series = sum(os.path.getsize(f"{tmp}/walk1/{name}/series.h5") for name in runs)
+    return {
+        "main_job_cold_s": times[0],
+        "main_job_warm_s": times[1],
+        "main_job_strides": {name: run["stride_per_cycle"] for name, run in runs.items()},
+        "main_job_series_mb": series / 1e6,
+    }
 
 
 def integrator_numerics(
@@ -281,8 +295,11 @@ def print_table(result: dict, designs, integrators, bot: str, cycles: int) -> No
     if "main_job_cold_s" in result:
         console.print(
             f"main job (gelbots walk, {cycles} cycles): {result['main_job_cold_s']:.1f} s cold "
-            f"cache, {result['main_job_warm_s']:.1f} s warm cache"
+            f"cache, {result['main_job_warm_s']:.1f} s warm cache; series "
+            f"{result['main_job_series_mb']:.1f} MB"
         )
+        for name, strides in result["main_job_strides"].items():
+            console.print(f"  {name}: strides {', '.join(f'{s:.4f}' for s in strides)} Δ0")
     console.print(
         f"load average (1, 5, 15 min): {result['load_before']} before, {result['load_after']} after"
     )
@@ -294,6 +311,9 @@ def main() -> None:
     defaults = ImplicitOptions()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-main", action="store_true", help="skip the full main job")
+    parser.add_argument(
+        "--main-only", action="store_true", help="only the main job (no per-cycle runs)"
+    )
     parser.add_argument("--cycles", type=int, default=4, help="cycles of the main job")
     parser.add_argument(
         "--integrators",
@@ -327,9 +347,11 @@ def main() -> None:
     if "implicit" in integrators:
         result["implicit_options"] = {"dt_max": args.dt_max} | dataclasses.asdict(options)
     if not args.no_main:
-        result["main_job_cold_s"], result["main_job_warm_s"] = main_job(args.cycles)
+        result |= main_job(args.cycles)
     base = BOTS[args.bot]
     designs = {"noloops": base.with_(loop_blocks=()), "loops": base.with_(loop_blocks=("M",))}
+    if args.main_only:
+        designs, integrators = {}, []
     for name, design in designs.items():
         for integrator in integrators:
             numerics = integrator_numerics(integrator, options, args.dt_max)
