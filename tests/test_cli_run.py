@@ -14,7 +14,10 @@ from cli_helpers import interrupt_after_checkpoint, run_gelbots, start_gelbots
 from test_config import CUBE, cli, write
 
 from gelbots import scenario_run
+from gelbots.equilibrium import free_swelling_stretch
 from gelbots.io import latest_checkpoint, load_checkpoint, read_times
+from gelbots.physics.light import PhotoParameters
+from gelbots.physics.material import GelMaterial
 from gelbots.run.directory import CHECKPOINT_DIR
 from gelbots.scenarios import registry
 
@@ -60,16 +63,10 @@ SHORT = {
         *QUICK,
     ],
     "light_raster.toml": ["gels.0.size=[6, 2, 1]", "protocol.steps.1.duration=300", *QUICK],
-    "light_bot.toml": [
-        "scenario.end_size=[2, 2, 4]",
-        "scenario.middle_size=[2, 2, 2]",
-        "protocol.cycles=1",
-        "protocol.step_time=4",
-        *QUICK,
-    ],
+    "light_bot.toml": BOT,
     "light_gradient.toml": [
         "gels.0.size=[4, 1, 1]",
-        "protocol.steps.0.until_rest.cap=10",
+        "protocol.steps.0.until_rest.cap=400",
         *QUICK,
     ],
     # 2-element cubes 0.7 apart: swelling alone (stretch 1.18) would close the gap to about
@@ -92,6 +89,19 @@ def _walks_forwards(summary) -> bool:
     length = bot["design"]["middle_size"][0]
     estimate = length * (bot["stretch_cold"]["M"] - bot["stretch_hot"]["M"])
     return 0.8 * estimate < summary["stride_mean"] < 1.3 * estimate
+
+
+def _lit_bar_follows_the_shifted_roots(summary) -> bool:
+    """The short light_gradient bar (4 elements at 14.5-17.5 °C under the file's light) ends
+    within 2 % of the mean of its elements' free roots with chi0 + chi_SP Z_ss; the dark
+    roots are about 10 % more swollen, so a bar the light does not reach fails."""
+    example = tomllib.loads((EXAMPLES / "light_gradient.toml").read_text())
+    material = GelMaterial(**example["materials"]["gel"])
+    shift = PhotoParameters().steady_chi_shift(example["light"]["sources"][0]["intensity"])
+    base = example["protocol"]["steps"][0]["temperature"]
+    temperatures = base + np.arange(4) + 0.5  # 1 °C per Δ0 at the element centres
+    lit = np.mean([free_swelling_stretch(material, t, chi_shift=shift) for t in temperatures])
+    return abs(summary["mean_stretch"] / lit - 1.0) < 0.02
 
 
 #: Per example: the headline metric and a check of the shortened run's value (with the
@@ -123,9 +133,8 @@ HEADLINES = {
     # checked on longer runs in tests/test_light_scenarios.py
     "light_photomask.toml": ("lit_dark_ratio", None),
     "light_raster.toml": ("displacement_per_sweep", None),
-    # not checked here (4 τ0 steps do not walk): the light-driven gait is issue #13's
-    "light_bot.toml": ("stride_mean", None),
-    "light_gradient.toml": ("mean_stretch", None),  # not checked here either (issue #13's)
+    "light_bot.toml": ("stride_mean", _walks_forwards),
+    "light_gradient.toml": ("mean_stretch", _lit_bar_follows_the_shifted_roots),
 }
 
 
