@@ -10,20 +10,7 @@ from pathlib import Path
 
 import pytest
 from cli_helpers import GELBOTS, invoke_cli
-
-CUBE = """
-title = "cube"
-[materials.gel]
-phi0 = 0.1
-[[gels]]
-name = "cube"
-size = [2, 2, 2]
-material = "gel"
-[protocol]
-[[protocol.steps]]
-temperatures = { cube = 15 }
-duration = 10
-"""
+from test_config import CUBE
 
 SWEEP = """
 base = "cube.toml"

@@ -6,24 +6,13 @@ from __future__ import annotations
 import json
 
 import pytest
+import test_config
 from cli_helpers import invoke_cli
 
-CUBE = """
-title = "cube"
-[materials.gel]
-phi0 = 0.1
-[[gels]]
-name = "cube"
-size = [2, 2, 2]
-material = "gel"
-[protocol]
-[[protocol.steps]]
-temperatures = { cube = 15 }
-duration = 200
-[outputs]
-figures = false
-series_every = 50
-"""
+#: The cube of tests/test_config.py, cooled for 200 τ0 with frames every 50 τ0.
+CUBE = test_config.CUBE.replace("duration = 10", "duration = 200") + (
+    "[outputs]\nfigures = false\nseries_every = 50\n"
+)
 
 UNSAFE = '[numerics]\nsafety = "off"\ndt = 50.0\ndt_max = 50.0\n'
 
