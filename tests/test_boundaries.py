@@ -9,7 +9,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from test_config import assert_one_error_line, cli, write
+from test_config import assert_file_refused, write
 
 from gelbots import lattice, scenario_run
 from gelbots.equilibrium import uniaxial_stress_state
@@ -220,9 +220,4 @@ BAD_BOUNDARIES = [
 @pytest.mark.parametrize("case, text, words", BAD_BOUNDARIES, ids=[b[0] for b in BAD_BOUNDARIES])
 def test_bad_boundaries_are_one_line_exit_2(tmp_path, capsys, command, case, text, words):
     path = write(tmp_path, text)
-    argv = [command, str(path)]
-    if command == "run":
-        argv += ["--out", str(tmp_path / "run"), "--quiet"]
-    code, out, err = cli(argv, capsys)
-    assert_one_error_line(code, out, err, f"error: {path}", words)
-    assert not (tmp_path / "run").exists()
+    assert_file_refused(command, path, tmp_path, capsys, words)

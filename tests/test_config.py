@@ -72,6 +72,17 @@ def assert_one_error_line(code: int, out: str, err: str, prefix: str, words) -> 
     assert "Traceback" not in err and out == ""
 
 
+def assert_file_refused(command: str, path: Path, tmp_path: Path, capsys, words) -> None:
+    """``gelbots validate PATH`` or ``gelbots run PATH`` refuses the file in one error line
+    holding every word (:func:`assert_one_error_line`), and ``run`` makes no run directory."""
+    argv = [command, str(path)]
+    if command == "run":
+        argv += ["--out", str(tmp_path / "run"), "--quiet"]
+    code, out, err = cli(argv, capsys)
+    assert_one_error_line(code, out, err, f"error: {path}", words)
+    assert not (tmp_path / "run").exists()
+
+
 def write(tmp_path: Path, text: str, name: str = "scenario.toml") -> Path:
     path = tmp_path / name
     path.write_text(text, encoding="utf-8")

@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 import pytest
 from PIL import Image
-from test_config import CUBE, assert_one_error_line, cli, write
+from test_config import CUBE, assert_file_refused, assert_one_error_line, cli, write
 
 from gelbots import engine, scenario_run
 from gelbots.physics import light as photo
@@ -214,11 +214,7 @@ BAD_LIGHT = [
 @pytest.mark.parametrize("case, text, words", BAD_LIGHT, ids=[b[0] for b in BAD_LIGHT])
 def test_bad_light_is_one_line_exit_2(tmp_path, capsys, command, case, text, words):
     path = write(tmp_path, text)
-    argv = [command, str(path)]
-    if command == "run":
-        argv += ["--out", str(tmp_path / "run"), "--quiet"]
-    code, out, err = cli(argv, capsys)
-    assert_one_error_line(code, out, err, f"error: {path}", words)
+    assert_file_refused(command, path, tmp_path, capsys, words)
 
 
 @pytest.mark.parametrize(

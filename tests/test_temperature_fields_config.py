@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_config import CUBE, assert_one_error_line, cli, write
+from test_config import CUBE, assert_file_refused, assert_one_error_line, cli, write
 
 from gelbots import engine
 from gelbots.scenarios import registry
@@ -77,11 +77,7 @@ BAD_FIELDS = [
 @pytest.mark.parametrize("case, text, words", BAD_FIELDS, ids=[b[0] for b in BAD_FIELDS])
 def test_bad_fields_are_one_line_exit_2(tmp_path, capsys, command, case, text, words):
     path = write(tmp_path, _field(text))
-    argv = [command, str(path)]
-    if command == "run":
-        argv += ["--out", str(tmp_path / "run"), "--quiet"]
-    code, out, err = cli(argv, capsys)
-    assert_one_error_line(code, out, err, f"error: {path}", words)
+    assert_file_refused(command, path, tmp_path, capsys, words)
 
 
 @pytest.mark.parametrize(
