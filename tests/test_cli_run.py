@@ -224,7 +224,10 @@ def test_implicit_integrator_reaches_the_explicit_equilibrium(tmp_path):
         assert cfg.numerics.integrator == name
         summaries[name] = scenario_run.run_scenario(cfg, tmp_path / name).summary
     explicit, implicit = summaries["explicit"], summaries["implicit"]
-    assert explicit["status"] == implicit["status"] == "complete"
+    # the shortened equilibrate step stops at its cap; the cooling step is the one compared
+    for summary in (explicit, implicit):
+        cool = summary["protocol_steps"][-1]
+        assert cool["name"] == "cool" and cool["at_rest"] and not cool["reached_cap"], cool
     assert implicit["lam_final"] == pytest.approx(explicit["lam_final"], rel=1e-6)
     assert abs(implicit["relative_difference"]) < 1e-6
     assert implicit["accepted_steps"] < explicit["accepted_steps"]  # large implicit steps
