@@ -208,9 +208,10 @@ class State:
         Node velocities at ``positions`` and ``t`` (Delta0/tau0): the next Euler increment.
     p_u : tuple of arrays (Nx, Ny, Nz)
         Unfolded fraction of the looped strands (0 without loops).
-    stimulus_state : dict of str to tuple of arrays (Nx, Ny, Nz)
-        Per-element state of every stimulus that has one (:mod:`gelbots.stimuli.base`), by
-        stimulus name, one array per gel ({} when none has).
+    stimulus_state : dict of str to tuple of arrays
+        State of every stimulus that has one (:mod:`gelbots.stimuli.base`), by stimulus name:
+        one array (Nx, Ny, Nz) per gel, or for a shared stimulus (the solution box of
+        :mod:`gelbots.stimuli.chemistry`) its own tuple of arrays ({} when none has).
     dt_stable : scalar
         Stability estimate of docs/model.md §4.6 at ``positions`` (tau0).
     steps, rejections, streak : int scalars
@@ -346,29 +347,48 @@ def _stiffness_sum(response, gel, environment):
 def element_site(world: World, g: int, positions) -> stimulus_base.ElementSite:
     """Where the elements of gel ``g`` are at ``positions`` (active nodes), for the stimuli."""
     frozen = jax.lax.stop_gradient(positions)
+    kinematics = kin.element_kinematics(frozen)
     return stimulus_base.ElementSite(
         region_index=world.region_index[g],
         centroids=kin.element_centroids(frozen),
-        cofactors=kin.element_kinematics(frozen).cofactors,
+        cofactors=kinematics.cofactors,
         element_mask=world.gels[g].element_mask,
+        volumes=kinematics.volume,
         gel_index=g,
     )
 
 
-def gel_states(stimulus_state, g: int) -> dict:
-    """The stimulus states of gel ``g`` (name -> array) from a state's per-gel tuples."""
-    return {name: per_gel[g] for name, per_gel in stimulus_state.items()}
+def _sites(world: World, positions) -> tuple:
+    """:func:`element_site` of every gel at ``positions`` (all nodes; the active ones used)."""
+    return tuple(
+        element_site(world, g, frc.active_positions(x, gel))
+        for g, (gel, x) in enumerate(zip(world.gels, positions, strict=True))
+    )
 
 
-def _element_stage(world: World, numerics, mode, g, positions, previous, dt, t, model):
+def _split_states(world: World, stimulus_state) -> tuple[dict, dict]:
+    """(per-gel states, shared world states) of :attr:`State.stimulus_state`."""
+    per_gel = {n: s for n, s in stimulus_state.items() if not world.stimuli[n].shared}
+    shared = {n: s for n, s in stimulus_state.items() if world.stimuli[n].shared}
+    return per_gel, shared
+
+
+def gel_states(world: World, stimulus_state, g: int) -> dict:
+    """The stimulus states gel ``g`` sees (name -> array, or the whole tuple of a shared
+    stimulus) from :attr:`State.stimulus_state`."""
+    per_gel, shared = _split_states(world, stimulus_state)
+    return {name: states[g] for name, states in per_gel.items()} | shared
+
+
+def _element_stage(world: World, numerics, mode, g, site, positions, previous, dt, t, model):
     """Step 1 of docs/model.md §4.8 for gel g: stimulus states and environment, p_U, failure
-    codes, and what the node stage needs."""
+    codes, and what the node stage needs; ``previous`` = (p_U, per-gel stimulus states at
+    the step start, shared stimulus states already advanced)."""
     gel = world.gels[g]
-    p_previous, states_previous = previous
+    p_previous, states_previous, shared = previous
     x = frc.active_positions(positions, gel)
-    site = element_site(world, g, x)
     states = stimulus_base.advance_states(world.stimuli, states_previous, t, dt, site)
-    environment = stimulus_base.gel_environment(world.stimuli, t, site, states)
+    environment = stimulus_base.gel_environment(world.stimuli, t, site, states | shared)
     kinematics = kin.element_kinematics(x)
     p = _unfolded_fraction(kinematics, gel, p_previous, dt, mode, numerics, model)
     response = frc.element_response(kinematics, gel, p, environment, model)
@@ -445,14 +465,18 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, previou
     """
     model = frc.elastic_model(world)
     p_previous, stimulus_previous = previous
+    per_gel_previous, shared_previous = _split_states(world, stimulus_previous)
+    sites = _sites(world, positions)
+    shared = stimulus_base.advance_world_states(world.stimuli, shared_previous, t, dt, sites)
     stages = [
         _element_stage(
             world,
             numerics,
             mode,
             g,
+            sites[g],
             positions[g],
-            (p_previous[g], gel_states(stimulus_previous, g)),
+            (p_previous[g], {n: s[g] for n, s in per_gel_previous.items()}, shared),
             dt,
             t,
             model,
@@ -482,7 +506,7 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, previou
     return _Evaluation(
         velocities,
         tuple(s[1][0] for s in stages),
-        {name: tuple(s[1][1][name] for s in stages) for name in stimulus_previous},
+        {name: tuple(s[1][1][name] for s in stages) for name in per_gel_previous} | shared,
         stable,
         code,
         fail_gel.astype(jnp.int32),
@@ -593,7 +617,7 @@ def init_state(
         name: tuple(jnp.asarray(a, dtype=jnp.float64) for a in per_gel)
         for name, per_gel in stimulus_state.items()
     }
-    for name, per_gel in stimulus_state.items():
+    for name, per_gel in _split_states(world, stimulus_state)[0].items():
         _check_shapes(f"stimulus_state[{name!r}]", per_gel, [g.shape for g in gels])
     t0 = jnp.asarray(float(t0), dtype=jnp.float64)
     # A zero-length step through the compiled chunk evaluates the initial state (velocities,
@@ -627,20 +651,18 @@ def init_state(
 
 
 def initial_stimulus_state(world: World, positions) -> dict:
-    """Initial per-element state of every stimulus that has one, at ``positions``.
+    """Initial state of every stimulus that has one, at ``positions``.
 
     Returns
     -------
-    dict of str to tuple of arrays (Nx, Ny, Nz)
-        By stimulus name, one array per gel ({} when no stimulus has a state).
+    dict of str to tuple of arrays
+        By stimulus name: one array (Nx, Ny, Nz) per gel, or for a shared stimulus its own
+        tuple of arrays ({} when no stimulus has a state).
     """
-    per_gel = [
-        stimulus_base.initial_states(
-            world.stimuli, element_site(world, g, frc.active_positions(x, gel))
-        )
-        for g, (gel, x) in enumerate(zip(world.gels, positions, strict=True))
-    ]
-    return {name: tuple(states[name] for states in per_gel) for name in per_gel[0]}
+    sites = _sites(world, positions)
+    per_gel = [stimulus_base.initial_states(world.stimuli, site) for site in sites]
+    states = {name: tuple(states[name] for states in per_gel) for name in per_gel[0]}
+    return states | stimulus_base.initial_world_states(world.stimuli, sites)
 
 
 @jax.jit
@@ -818,13 +840,8 @@ def environment(world: World, positions, t, stimulus_state) -> tuple:
         Per gel, field name -> array (Nx, Ny, Nz) (e.g. ``"temperature"`` in °C).
     """
     return tuple(
-        stimulus_base.gel_environment(
-            world.stimuli,
-            t,
-            element_site(world, g, frc.active_positions(x, gel)),
-            gel_states(stimulus_state, g),
-        )
-        for g, (gel, x) in enumerate(zip(world.gels, positions, strict=True))
+        stimulus_base.gel_environment(world.stimuli, t, site, gel_states(world, stimulus_state, g))
+        for g, site in enumerate(_sites(world, positions))
     )
 
 

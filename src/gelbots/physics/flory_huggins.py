@@ -13,6 +13,7 @@ are in degrees Celsius at this interface and converted to kelvin inside chi0.
 from __future__ import annotations
 
 from gelbots.physics._xp import array_namespace
+from gelbots.physics.chemistry import SIGNAL_CHI, local_temperature
 from gelbots.physics.light import PHOTO_CHI
 
 BOLTZMANN = 1.380649e-23  # J/K
@@ -64,9 +65,11 @@ def chi(phi, temperature_c, chi1=CHI1):
 
 def chi_zero(environment):
     """chi0 of every element from its environment (report eq. 8): the sum of the chi terms of
-    the stimulus fields it holds: chi0(T) of the ``"temperature"`` field (°C), plus chi_SP Z of
-    the ``"photo_chi"`` field of a light stimulus where there is one
-    (:mod:`gelbots.physics.light`, light eq. 2).
+    the stimulus fields it holds: chi0(T) of the local temperature (the ``"temperature"``
+    field, °C, plus the reaction's ``"heating"`` where a chemistry stimulus gives one,
+    chemistry eq. 5), plus chi_SP Z of the ``"photo_chi"`` field of a light stimulus
+    (:mod:`gelbots.physics.light`, light eq. 2), plus the ``"signal_chi"`` of a signal
+    species (:mod:`gelbots.physics.chemistry`, chemistry eq. 6).
 
     Parameters
     ----------
@@ -78,9 +81,11 @@ def chi_zero(environment):
     array
         chi0, dimensionless, the fields' shape.
     """
-    value = chi0(environment["temperature"])
+    value = chi0(local_temperature(environment))  # chemistry eq. 5
     if PHOTO_CHI in environment:
         value = value + environment[PHOTO_CHI]  # light eq. 2
+    if SIGNAL_CHI in environment:
+        value = value + environment[SIGNAL_CHI]  # chemistry eq. 6
     return value
 
 

@@ -13,6 +13,13 @@ photo-switched chromophores of a light-responsive gel: :meth:`Stimulus.initial_s
 environment and stores the result in :attr:`gelbots.engine.State.stimulus_state`), and
 :meth:`Stimulus.fields` may expose it in the environment.
 
+A stimulus whose state belongs to the whole world rather than to each gel (the solution box of
+:mod:`gelbots.stimuli.chemistry`: one grid that all gels exchange with) sets
+:attr:`Stimulus.shared`; its :meth:`Stimulus.initial_world_state` and
+:meth:`Stimulus.advance_world` see the sites of every gel at once, its state is one tuple of
+arrays (of its own shapes) in :attr:`gelbots.engine.State.stimulus_state`, and
+:meth:`Stimulus.fields` receives that whole state for every gel.
+
 Every stimulus is a frozen dataclass registered as a JAX pytree: its numbers are leaves, so
 replacing a stimulus by one with other values between protocol steps does not recompile the
 engine's compiled chunk.
@@ -24,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import jax
 
@@ -48,6 +56,9 @@ class ElementSite:
         attenuation, :mod:`gelbots.stimuli.light`).
     element_mask : bool array, shape (Nx, Ny, Nz) or None
         Which elements hold gel.
+    volumes : array, shape (Nx, Ny, Nz) or None
+        Current element volumes, Delta0^3 (gradient stopped), for fields that depend on the
+        polymer fraction phi = phi0 / volume (:mod:`gelbots.stimuli.chemistry`).
     gel_index : int
         Which gel of the world (static).
     """
@@ -56,6 +67,7 @@ class ElementSite:
     centroids: jax.Array
     cofactors: tuple | None = None
     element_mask: jax.Array | None = None
+    volumes: jax.Array | None = None
     gel_index: int = field(default=0, metadata={"static": True})
 
 
@@ -63,8 +75,12 @@ class Stimulus:
     """Base of every stimulus (subclasses are frozen pytree dataclasses).
 
     Subclasses implement :meth:`fields`; a stimulus with a per-element state also overrides
-    :meth:`initial_state` and :meth:`advance`.
+    :meth:`initial_state` and :meth:`advance`, one with a state of the whole world sets
+    :attr:`shared` and overrides :meth:`initial_world_state` and :meth:`advance_world`.
     """
+
+    #: The state is one tuple of arrays for the whole world, not one array per gel.
+    shared: ClassVar[bool] = False
 
     def fields(self, t, site: ElementSite, state) -> dict[str, jax.Array]:
         """Named per-element fields of this stimulus at time ``t``.
@@ -93,6 +109,15 @@ class Stimulus:
         """The state after a step of ``dt`` ending at ``t`` (exact update; None: no state)."""
         del t, dt, site
         return state
+
+    def initial_world_state(self, sites: tuple[ElementSite, ...]) -> tuple:
+        """The world state at the start of a run, from the sites of every gel (shared only)."""
+        raise NotImplementedError
+
+    def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
+        """The world state after a step of ``dt`` ending at ``t``, with the gels at ``sites``
+        (shared only; ``dt`` may be 0: the state is then returned unchanged)."""
+        raise NotImplementedError
 
 
 def gel_environment(
@@ -129,9 +154,11 @@ def gel_environment(
 
 
 def initial_states(stimuli: Mapping[str, Stimulus], site: ElementSite) -> dict:
-    """Per-element state of one gel for every stimulus that has one (name -> array)."""
+    """Per-element state of one gel for every per-gel stimulus that has one (name -> array)."""
     states = {}
     for name, stimulus in stimuli.items():
+        if stimulus.shared:
+            continue
         state = stimulus.initial_state(site)
         if state is not None:
             states[name] = state
@@ -139,8 +166,33 @@ def initial_states(stimuli: Mapping[str, Stimulus], site: ElementSite) -> dict:
 
 
 def advance_states(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt, site) -> dict:
-    """Every stimulus state of one gel after a step of ``dt`` ending at ``t``."""
+    """Every per-gel stimulus state of one gel after a step of ``dt`` ending at ``t``."""
     return {name: stimuli[name].advance(state, t, dt, site) for name, state in states.items()}
 
 
-__all__ = ["ElementSite", "Stimulus", "advance_states", "gel_environment", "initial_states"]
+def initial_world_states(stimuli: Mapping[str, Stimulus], sites: tuple) -> dict:
+    """The state of every shared stimulus at the start of a run (name -> tuple of arrays)."""
+    return {
+        name: tuple(stimulus.initial_world_state(sites))
+        for name, stimulus in stimuli.items()
+        if stimulus.shared
+    }
+
+
+def advance_world_states(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt, sites) -> dict:
+    """Every shared stimulus state after a step of ``dt`` ending at ``t``."""
+    return {
+        name: tuple(stimuli[name].advance_world(state, t, dt, sites))
+        for name, state in states.items()
+    }
+
+
+__all__ = [
+    "ElementSite",
+    "Stimulus",
+    "advance_states",
+    "advance_world_states",
+    "gel_environment",
+    "initial_states",
+    "initial_world_states",
+]

@@ -1,0 +1,356 @@
+"""The solution box: a fixed regular grid of cells around the gels (finite volumes), its
+boundary faces, and the backward-Euler step of a diffusing, reacting scalar on it.
+
+A scalar u (a concentration in the solvent, or a temperature rise) with a storage capacity s
+per cell (its content per unit volume is c = s u) obeys in every cell i of volume V
+
+    dc_i/dt = -(1/V) sum_faces F_f - k_i u_i + q_i
+
+with the flux out through a face between cells i and j F_f = K_f A_f (u_i - u_j) / h_f, the
+face conductivity the harmonic mean K_f = 2 K_i K_j / (K_i + K_j) (flux continuity across a
+jump of K), A_f the face area, h_f the distance between the centres. A box face lets through
+
+    F_b = A_f (u_i - u_b) / (h/(2 K_i) + R)                             (solution eq. 1)
+
+(half a cell of conduction in series with a transfer resistance R to the outside value u_b):
+R = 0 holds u_b on the face (a reservoir, or a bath at fixed temperature), R = inf is no flux,
+and 0 < R < inf a heat-transfer coefficient 1/R to a bath.
+
+One step of dt by backward Euler (unconditionally stable, so the step of the gel mechanics is
+used whatever the diffusivities; for heat, whose diffusion time over the box is far below the
+gel's time scales, it tends to the quasi-static solution of MODEL §10.4):
+
+    (s_i^new/dt + k_i) u_i^new + (1/V) sum_faces F_f(u^new) = c_i^old/dt + q_i      (solution eq. 2)
+
+The operator is symmetric positive definite, solved matrix-free by conjugate gradients
+(``jax.scipy.sparse.linalg.cg``, Jacobi-preconditioned, started from the old values). What
+crosses the faces, what the sink removes and what the source adds over the step are returned
+with the solution: content_new - content_old = inflow - consumed + produced holds to the
+solver's tolerance (tested to 1e-10 relative).
+
+Coupling to the gel elements (:func:`cell_weights`): an element's amount (polymer, catalyst) is
+spread onto the 8 cells around its centre with trilinear weights, and the element reads the
+cell values back with the same weights; both are conservative (weights sum to 1, cells past
+the box edge fold onto the edge cell).
+
+Units: lengths in Delta0, time in tau0, conductivities in Delta0^2/tau0 (times capacity).
+Faces in the order x-, x+, y-, y+, z-, z+.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.sparse.linalg import cg
+
+#: Face names in the order of every per-face array.
+FACES = ("x-", "x+", "y-", "y+", "z-", "z+")
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class SolutionBox:
+    """The grid: cell-centred, ``shape`` cells between ``lower`` and ``lower + shape*spacing``.
+
+    Attributes
+    ----------
+    lower : array (3,)
+        Lower corner, Delta0 (lab frame).
+    spacing : array (3,)
+        Cell size along x, y, z, Delta0.
+    shape : (int, int, int)
+        Cells along x, y, z (static).
+    """
+
+    lower: jax.Array
+    spacing: jax.Array
+    shape: tuple[int, int, int] = field(metadata={"static": True})
+
+    @property
+    def cell_volume(self):
+        """Volume of a cell, Delta0^3."""
+        return jnp.prod(self.spacing)
+
+    def centres(self) -> jax.Array:
+        """Cell centres, shape (3, nx, ny, nz), Delta0."""
+        axes = [
+            self.lower[a] + (jnp.arange(n) + 0.5) * self.spacing[a]
+            for a, n in enumerate(self.shape)
+        ]
+        return jnp.stack(jnp.meshgrid(*axes, indexing="ij"))
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class FaceConditions:
+    """Per box face: the outside value and the transfer resistance of solution eq. 1.
+
+    Attributes
+    ----------
+    value : array (6,)
+        u_b (ignored where no flux).
+    resistance : array (6,)
+        R: 0 = fixed value, inf = no flux, else 1/(transfer coefficient), tau0/Delta0
+        (per unit capacity).
+    """
+
+    value: jax.Array
+    resistance: jax.Array
+
+
+def _face_slices(axis: int, side: int):
+    index = [slice(None)] * 3
+    index[axis] = 0 if side == 0 else -1
+    return tuple(index)
+
+
+def _pad(array, axis: int, before: int, after: int):
+    widths = [(0, 0)] * 3
+    widths[axis] = (before, after)
+    return jnp.pad(array, widths)
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Stencil:
+    """The face couplings of solution eq. 2 for one conductivity field.
+
+    Attributes
+    ----------
+    interior : tuple of 3 arrays
+        K_f / h^2 of the faces between neighbours along x, y, z (shape one less along that
+        axis), 1/tau0 x capacity.
+    boundary : tuple of 6 arrays
+        g / h of the cells on each box face (solution eq. 1), same units.
+    """
+
+    interior: tuple
+    boundary: tuple
+
+
+def stencil(box: SolutionBox, conductivity, faces: FaceConditions) -> Stencil:
+    """The :class:`Stencil` of a conductivity field K (nx, ny, nz), K > 0."""
+    interior, boundary = [], []
+    for axis in range(3):
+        h = box.spacing[axis]
+        k_lo = jax.lax.slice_in_dim(conductivity, 0, -1, axis=axis)
+        k_hi = jax.lax.slice_in_dim(conductivity, 1, None, axis=axis)
+        interior.append(2.0 * k_lo * k_hi / (k_lo + k_hi) / (h * h))
+        for side in range(2):
+            k = conductivity[_face_slices(axis, side)]
+            g = 1.0 / (h / (2.0 * k) + faces.resistance[2 * axis + side])
+            boundary.append(g / h)
+    return Stencil(tuple(interior), tuple(boundary))
+
+
+def diffusion_operator(couplings: Stencil, u):
+    """(1/V) sum of the fluxes out of every cell for the values u (outside values taken as 0).
+
+    Parameters
+    ----------
+    couplings : Stencil
+    u : array (nx, ny, nz)
+
+    Returns
+    -------
+    array (nx, ny, nz)
+        Rate of loss of content per unit volume (symmetric positive semi-definite in u).
+    """
+    out = jnp.zeros_like(u)
+    for axis in range(3):
+        flux = couplings.interior[axis] * jnp.diff(u, axis=axis)  # from cell i+1 into i
+        out = out - _pad(flux, axis, 0, 1) + _pad(flux, axis, 1, 0)
+        for side in range(2):
+            index = _face_slices(axis, side)
+            out = out.at[index].add(couplings.boundary[2 * axis + side] * u[index])
+    return out
+
+
+def _diagonal(couplings: Stencil, shape):
+    diagonal = jnp.zeros(shape)
+    for axis in range(3):
+        k = couplings.interior[axis]
+        diagonal = diagonal + _pad(k, axis, 0, 1) + _pad(k, axis, 1, 0)
+        for side in range(2):
+            index = _face_slices(axis, side)
+            diagonal = diagonal.at[index].add(couplings.boundary[2 * axis + side])
+    return diagonal
+
+
+def _boundary_source(couplings: Stencil, faces: FaceConditions, shape):
+    """The outside values' part of the right-hand side of solution eq. 2 (per unit volume)."""
+    source = jnp.zeros(shape)
+    for f in range(6):
+        index = _face_slices(*divmod(f, 2))
+        source = source.at[index].add(couplings.boundary[f] * faces.value[f])
+    return source
+
+
+def boundary_inflow(box: SolutionBox, couplings: Stencil, faces: FaceConditions, u):
+    """What enters through each box face per unit time at the values u, shape (6,)
+    (content x Delta0^3 / tau0; negative: leaves)."""
+    rates = []
+    for f in range(6):
+        u_face = u[_face_slices(*divmod(f, 2))]
+        rates.append(box.cell_volume * jnp.sum(couplings.boundary[f] * (faces.value[f] - u_face)))
+    return jnp.stack(rates)
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class StepBalance:
+    """What one step moved, in content x Delta0^3 (scalars).
+
+    Attributes
+    ----------
+    inflow : scalar
+        Entered through the box faces.
+    consumed : scalar
+        Removed by the sink term k u.
+    produced : scalar
+        Added by the source q.
+    """
+
+    inflow: jax.Array
+    consumed: jax.Array
+    produced: jax.Array
+
+
+def implicit_step(
+    box: SolutionBox,
+    faces: FaceConditions,
+    conductivity,
+    capacity,
+    content,
+    dt,
+    sink=0.0,
+    source=0.0,
+    guess=None,
+    tol: float = 1e-13,
+    maxiter: int = 500,
+):
+    """One backward-Euler step of solution eq. 2.
+
+    Parameters
+    ----------
+    box : SolutionBox
+    faces : FaceConditions
+    conductivity : array (nx, ny, nz)
+        K per cell at the new time (> 0).
+    capacity : array (nx, ny, nz) or scalar
+        s per cell at the new time (> 0): content = s u.
+    content : array (nx, ny, nz)
+        c at the old time (per unit volume).
+    dt : scalar
+        Step, tau0 (> 0).
+    sink : array (nx, ny, nz) or scalar
+        k per cell (>= 0, 1/tau0 x capacity): removes k u per unit volume.
+    source : array (nx, ny, nz) or scalar
+        q per cell (content per unit volume and tau0).
+    guess : array (nx, ny, nz), optional
+        Start of the iteration (default: content / capacity).
+    tol : float
+        Relative residual of conjugate gradients.
+    maxiter : int
+        Most iterations.
+
+    Returns
+    -------
+    u : array (nx, ny, nz)
+        Values at the new time.
+    balance : StepBalance
+    """
+    capacity = jnp.broadcast_to(jnp.asarray(capacity, dtype=float), box.shape)
+    sink = jnp.broadcast_to(jnp.asarray(sink, dtype=float), box.shape)
+    source = jnp.broadcast_to(jnp.asarray(source, dtype=float), box.shape)
+    couplings = stencil(box, conductivity, faces)
+    diagonal_local = capacity / dt + sink
+
+    def operator(u):
+        return diagonal_local * u + diffusion_operator(couplings, u)
+
+    inverse_diagonal = 1.0 / (diagonal_local + _diagonal(couplings, box.shape))
+    rhs = content / dt + source + _boundary_source(couplings, faces, box.shape)
+    start = content / capacity if guess is None else guess
+    u, _ = cg(
+        operator,
+        rhs,
+        x0=start,
+        tol=tol,
+        atol=0.0,
+        maxiter=maxiter,
+        M=lambda r: inverse_diagonal * r,
+    )
+    volume = box.cell_volume
+    balance = StepBalance(
+        inflow=dt * jnp.sum(boundary_inflow(box, couplings, faces, u)),
+        consumed=dt * volume * jnp.sum(sink * u),
+        produced=dt * volume * jnp.sum(source),
+    )
+    return u, balance
+
+
+def cell_weights(box: SolutionBox, points):
+    """The 8 cells around each point and their trilinear weights (conservative coupling).
+
+    Parameters
+    ----------
+    box : SolutionBox
+    points : array (3, ...)
+        Points in the lab frame, Delta0.
+
+    Returns
+    -------
+    index : tuple of 3 int arrays (8, ...)
+        Cell indices along x, y, z (clipped into the box: weight past an edge folds onto the
+        edge cell).
+    weight : array (8, ...)
+        Weights, summing to 1 over the 8 cells.
+    """
+    shape = jnp.asarray(box.shape)
+    extra = (1,) * (points.ndim - 1)
+    lower = box.lower.reshape((3, *extra))
+    spacing = box.spacing.reshape((3, *extra))
+    xi = (points - lower) / spacing - 0.5
+    base = jnp.floor(xi)
+    frac = xi - base
+    base = base.astype(jnp.int32)
+    indices, weights = [[], [], []], []
+    for corner in range(8):
+        bits = [(corner >> a) & 1 for a in range(3)]
+        w = 1.0
+        for a, b in enumerate(bits):
+            w = w * (frac[a] if b else 1.0 - frac[a])
+            indices[a].append(jnp.clip(base[a] + b, 0, shape[a] - 1))
+        weights.append(w)
+    return tuple(jnp.stack(i) for i in indices), jnp.stack(weights)
+
+
+def spread(box: SolutionBox, index, weight, amounts):
+    """Amounts at points spread onto the cells, per unit volume, shape ``box.shape``."""
+    grid = jnp.zeros(box.shape)
+    grid = grid.at[index].add(weight * amounts[None])
+    return grid / box.cell_volume
+
+
+def gather(index, weight, values):
+    """Cell values read at the points with their weights, shape of the points."""
+    return jnp.sum(weight * values[index], axis=0)
+
+
+__all__ = [
+    "FACES",
+    "FaceConditions",
+    "SolutionBox",
+    "StepBalance",
+    "Stencil",
+    "boundary_inflow",
+    "cell_weights",
+    "diffusion_operator",
+    "gather",
+    "implicit_step",
+    "spread",
+    "stencil",
+]

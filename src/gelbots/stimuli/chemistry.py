@@ -1,0 +1,360 @@
+"""The chemistry stimulus: a reagent, the heat of its reaction on the gels' catalyst and an
+optional signal species, on the solution box around the gels (:mod:`gelbots.solution`,
+:mod:`gelbots.physics.chemistry`, docs/chemistry.md).
+
+Its state belongs to the whole world (:attr:`Stimulus.shared`): the tuple
+
+    (u, theta, s, sigma, totals)
+
+of the reagent in the solvent u (nx, ny, nz), the temperature rise theta (K), the solvent
+fraction s = 1 - phi of every cell at the last step (its reagent content is s u), the signal in
+the solvent sigma, and the running totals (8,) of what crossed the box faces, reacted, heated
+and was released (:data:`TOTALS`, for the balances). It is stored in
+:attr:`gelbots.engine.State.stimulus_state` ``["chemistry"]``, so it is checkpointed and
+resumed like the mechanics, and it batches.
+
+One step of dt (operator splitting, all backward Euler, :func:`gelbots.solution.implicit_step`):
+
+1. the gels' polymer, catalyst and signal release are spread onto the cells from the element
+   centres (trilinear weights): phi and s of every cell, c_cat = a phi/phi0 (chemistry eq. 2;
+   an element holds the catalyst a V0 of its undeformed cube, V0 = 1 Delta0^3);
+2. the reagent (chemistry eq. 1) with the reaction rate at the old theta (linear in c);
+3. the heat (chemistry eq. 4) with the reaction's heat release at the new c: the heat
+   released is exactly (-dH) times what reacted;
+4. the signal (chemistry eq. 6), when there is one.
+
+Every element reads u, theta and sigma from the cells with the same weights: environment
+fields ``"reagent"``, ``"heating"`` (read by chi0 through
+:func:`gelbots.physics.chemistry.local_temperature`) and, with a signal, ``"signal"`` and
+``"signal_chi"``.
+
+Why backward Euler for heat rather than a quasi-static solve: with alpha ~ 1000 Delta0^2/tau0
+the heat's diffusion time over a box of 50 Delta0 is ~2.5 tau0, short against the gel's
+(~1e2 tau0) but not always against a protocol step; backward Euler is unconditionally stable,
+keeps the heat stored in the solution in the energy balance, and becomes the quasi-static
+solve when dt is long against that time. The reagent (D ~ 7) uses the same scheme for the
+same stability reason: the mechanical step sets dt.
+
+Units: Delta0, tau0, K (theta), °C (reference temperature), bath concentration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import jax
+import jax.numpy as jnp
+
+from gelbots import solution
+from gelbots.physics import chemistry as chem
+from gelbots.stimuli.base import ElementSite, Stimulus
+
+#: Name of the chemistry stimulus (its key in the world's stimuli and the state).
+CHEMISTRY = "chemistry"
+#: The element fields a chemistry stimulus adds to the environment and the series.
+CHEMISTRY_FIELDS = (chem.REAGENT, chem.HEATING, chem.SIGNAL)
+#: The running totals of the state, in order (content x Delta0^3; heat in K Delta0^3).
+TOTALS = (
+    "reagent_in",
+    "reagent_reacted",
+    "heat_in",
+    "heat_released",
+    "signal_in",
+    "signal_released",
+    "signal_decayed",
+    "time",
+)
+#: Largest polymer fraction of a cell (keeps the solvent fraction of a cell positive where
+#: the centres of a collapsed gel crowd).
+MAX_CELL_PHI = 0.9
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Chemistry(Stimulus):
+    """The solution box and its reagent, heat and signal (build with :func:`chemistry_stimulus`).
+
+    Attributes
+    ----------
+    box : gelbots.solution.SolutionBox
+    reagent_faces, heat_faces, signal_faces : gelbots.solution.FaceConditions
+        Per box face: the outside value (bath concentration; theta = temperature above the
+        bath, K; signal) and the transfer resistance.
+    diffusivity, thermal_diffusivity, signal_diffusivity : arrays ()
+        D, alpha, D_s, Delta0^2/tau0 (chemistry eqs. 1, 4, 6).
+    rate : array ()
+        k_ref, 1/tau0 per unit catalyst at ``reference_temperature`` (chemistry eq. 3).
+    activation_energy : array ()
+        E_a, J/mol.
+    reference_temperature : array ()
+        T_ref, °C: the bath temperature at which ``rate`` holds (theta = 0).
+    heat_rise : array ()
+        Q = (-dH)/(rho c_p), K per unit of reagent reacted.
+    signal_decay : array ()
+        mu, 1/tau0.
+    chi_signal : array ()
+        chi_s (chemistry eq. 6).
+    initial_reagent : array ()
+        u everywhere at the start.
+    phi0, loading, release : tuple of arrays (Nx, Ny, Nz)
+        Per gel: as-prepared polymer fraction, catalyst loading a, signal release rate per
+        unit of polymer (q e), 1/tau0; 0 outside the gel's elements.
+    with_signal : bool
+        Solve the signal species (static).
+    tol : float
+        Relative residual of the solves (static).
+    maxiter : int
+        Most conjugate-gradient iterations per solve (static).
+    """
+
+    shared: ClassVar[bool] = True
+
+    box: solution.SolutionBox
+    reagent_faces: solution.FaceConditions
+    heat_faces: solution.FaceConditions
+    signal_faces: solution.FaceConditions
+    diffusivity: jax.Array
+    thermal_diffusivity: jax.Array
+    signal_diffusivity: jax.Array
+    rate: jax.Array
+    activation_energy: jax.Array
+    reference_temperature: jax.Array
+    heat_rise: jax.Array
+    signal_decay: jax.Array
+    chi_signal: jax.Array
+    initial_reagent: jax.Array
+    phi0: tuple
+    loading: tuple
+    release: tuple
+    with_signal: bool = field(default=False, metadata={"static": True})
+    tol: float = field(default=1e-13, metadata={"static": True})
+    maxiter: int = field(default=500, metadata={"static": True})
+
+    # -- coupling to the gels -----------------------------------------------------------------
+
+    def cell_amounts(self, sites: tuple[ElementSite, ...]):
+        """Polymer fraction phi, catalyst c_cat and signal release rate per cell (each
+        (nx, ny, nz)), spread from the elements of every gel (step 1)."""
+        polymer = catalyst = release = jnp.zeros(self.box.shape)
+        for site, phi0, loading, emits in zip(
+            sites, self.phi0, self.loading, self.release, strict=True
+        ):
+            index, weight = solution.cell_weights(self.box, site.centroids)
+            mask = site.element_mask
+            polymer = polymer + solution.spread(self.box, index, weight, jnp.where(mask, phi0, 0.0))
+            # an element holds the catalyst a V0 of its undeformed cube: c_cat = a phi/phi0
+            catalyst = catalyst + solution.spread(
+                self.box, index, weight, jnp.where(mask, loading, 0.0)
+            )
+            release = release + solution.spread(
+                self.box, index, weight, jnp.where(mask, emits * phi0, 0.0)
+            )
+        return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, release
+
+    def fields(self, t, site: ElementSite, state) -> dict[str, jax.Array]:
+        del t
+        u, theta, _, sigma, _ = state
+        index, weight = solution.cell_weights(self.box, site.centroids)
+        values = {
+            chem.REAGENT: solution.gather(index, weight, u),
+            chem.HEATING: solution.gather(index, weight, theta),
+        }
+        if self.with_signal:
+            signal = solution.gather(index, weight, sigma)
+            values[chem.SIGNAL] = signal
+            values[chem.SIGNAL_CHI] = chem.signal_chi(self.chi_signal, signal)
+        return values
+
+    # -- the world state ----------------------------------------------------------------------
+
+    def initial_world_state(self, sites: tuple[ElementSite, ...]) -> tuple:
+        """u = ``initial_reagent`` everywhere, theta = 0, no signal, totals 0."""
+        phi, _, _ = self.cell_amounts(sites)
+        shape = self.box.shape
+        return (
+            jnp.full(shape, self.initial_reagent, dtype=float),
+            jnp.zeros(shape),
+            1.0 - phi,
+            jnp.zeros(shape),
+            jnp.zeros(len(TOTALS)),
+        )
+
+    def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
+        """Steps 1-4 over ``dt`` (backward Euler), with the gels at ``sites``."""
+        del t
+        u, theta, solvent_old, sigma, totals = state
+        moving = dt > 0.0
+        step = jnp.where(moving, dt, 1.0)  # a zero step (the engine's first evaluation) keeps it
+        phi, catalyst, release = self.cell_amounts(sites)
+        solvent = 1.0 - phi
+        factor = chem.arrhenius_factor(theta, self.reference_temperature, self.activation_energy)
+        # r = k(T) c_cat c with c = s u: linear in u, implicit (chemistry eqs. 1-3)
+        sink = chem.reaction_rate(self.rate, factor, catalyst, solvent)
+        u_new, reagent = solution.implicit_step(
+            self.box,
+            self.reagent_faces,
+            chem.gel_diffusivity(self.diffusivity, phi),
+            solvent,
+            solvent_old * u,
+            step,
+            sink=sink,
+            guess=u,
+            tol=self.tol,
+            maxiter=self.maxiter,
+        )
+        heating = chem.heat_release(self.heat_rise, sink * u_new)  # chemistry eq. 4
+        theta_new, heat = solution.implicit_step(
+            self.box,
+            self.heat_faces,
+            jnp.full(self.box.shape, self.thermal_diffusivity),
+            1.0,
+            theta,
+            step,
+            source=heating,
+            guess=theta,
+            tol=self.tol,
+            maxiter=self.maxiter,
+        )
+        sigma_new, signal = sigma, solution.StepBalance(0.0, 0.0, 0.0)
+        if self.with_signal:
+            sigma_new, signal = solution.implicit_step(
+                self.box,
+                self.signal_faces,
+                chem.gel_diffusivity(self.signal_diffusivity, phi),
+                solvent,
+                solvent_old * sigma,
+                step,
+                sink=self.signal_decay * solvent,
+                source=release,
+                guess=sigma,
+                tol=self.tol,
+                maxiter=self.maxiter,
+            )
+        moved = jnp.stack(
+            [
+                reagent.inflow,
+                reagent.consumed,
+                heat.inflow,
+                heat.produced,
+                signal.inflow,
+                signal.produced,
+                signal.consumed,
+                step,
+            ]
+        )
+        new = (u_new, theta_new, solvent, sigma_new, totals + moved)
+        return tuple(jnp.where(moving, a, b) for a, b in zip(new, state, strict=True))
+
+
+def state_totals(state: tuple) -> dict[str, float]:
+    """The running totals of a chemistry state by name (:data:`TOTALS`)."""
+    return {name: float(value) for name, value in zip(TOTALS, state[4], strict=True)}
+
+
+def contents(stimulus: Chemistry, state: tuple) -> dict[str, float]:
+    """What the box holds now: reagent (sum s u V), heat (sum theta V, K Delta0^3) and signal."""
+    u, theta, solvent, sigma, _ = state
+    volume = float(stimulus.box.cell_volume)
+    return {
+        "reagent": volume * float(jnp.sum(solvent * u)),
+        "heat": volume * float(jnp.sum(theta)),
+        "signal": volume * float(jnp.sum(solvent * sigma)),
+    }
+
+
+def face_conditions(specs) -> solution.FaceConditions:
+    """FaceConditions from six (value, resistance) pairs in the order of
+    :data:`gelbots.solution.FACES`."""
+    values, resistances = zip(*specs, strict=True)
+    return solution.FaceConditions(
+        jnp.asarray(values, dtype=float), jnp.asarray(resistances, dtype=float)
+    )
+
+
+def chemistry_stimulus(
+    box: solution.SolutionBox,
+    gels,
+    *,
+    reagent_faces: solution.FaceConditions,
+    heat_faces: solution.FaceConditions,
+    signal_faces: solution.FaceConditions | None = None,
+    loading=None,
+    release=None,
+    diffusivity: float = chem.DIFFUSIVITY,
+    thermal_diffusivity: float = chem.THERMAL_DIFFUSIVITY,
+    rate: float = 0.0,
+    activation_energy: float = chem.ACTIVATION_ENERGY,
+    reference_temperature: float = chem.REFERENCE_TEMPERATURE,
+    heat_rise: float = 0.0,
+    signal_diffusivity: float = chem.DIFFUSIVITY,
+    signal_decay: float = 0.0,
+    chi_signal: float = 0.0,
+    initial_reagent: float = 1.0,
+    tol: float = 1e-13,
+    maxiter: int = 500,
+) -> Chemistry:
+    """A :class:`Chemistry` stimulus for the gels of a world.
+
+    Parameters
+    ----------
+    box : gelbots.solution.SolutionBox
+    gels : sequence of gelbots.lattice.Gel
+        The world's gels (their phi0 per element and masks).
+    reagent_faces, heat_faces, signal_faces : FaceConditions
+        (:func:`face_conditions`; signal default: held at 0 on every face).
+    loading, release : sequence of arrays (Nx, Ny, Nz), optional
+        Per gel: catalyst loading (default 1 everywhere) and signal release rate per unit
+        polymer, 1/tau0 (default none: no signal solved).
+    Other parameters as in :class:`Chemistry`.
+    """
+    masks = [jnp.asarray(g.element_mask) for g in gels]
+    phi0 = tuple(
+        jnp.where(m, jnp.asarray(g.fields.phi0, dtype=float), 0.0)
+        for g, m in zip(gels, masks, strict=True)
+    )
+    if loading is None:
+        loading = [jnp.ones(m.shape) for m in masks]
+    with_signal = release is not None
+    if release is None:
+        release = [jnp.zeros(m.shape) for m in masks]
+    if signal_faces is None:
+        signal_faces = face_conditions([(0.0, 0.0)] * 6)
+
+    def scalar(value):
+        return jnp.asarray(float(value))
+
+    return Chemistry(
+        box=box,
+        reagent_faces=reagent_faces,
+        heat_faces=heat_faces,
+        signal_faces=signal_faces,
+        diffusivity=scalar(diffusivity),
+        thermal_diffusivity=scalar(thermal_diffusivity),
+        signal_diffusivity=scalar(signal_diffusivity),
+        rate=scalar(rate),
+        activation_energy=scalar(activation_energy),
+        reference_temperature=scalar(reference_temperature),
+        heat_rise=scalar(heat_rise),
+        signal_decay=scalar(signal_decay),
+        chi_signal=scalar(chi_signal),
+        initial_reagent=scalar(initial_reagent),
+        phi0=phi0,
+        loading=tuple(jnp.asarray(a, dtype=float) for a in loading),
+        release=tuple(jnp.asarray(a, dtype=float) for a in release),
+        with_signal=with_signal,
+        tol=tol,
+        maxiter=maxiter,
+    )
+
+
+__all__ = [
+    "CHEMISTRY",
+    "CHEMISTRY_FIELDS",
+    "TOTALS",
+    "Chemistry",
+    "chemistry_stimulus",
+    "contents",
+    "face_conditions",
+    "state_totals",
+]

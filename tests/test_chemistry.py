@@ -1,0 +1,193 @@
+"""Fuel and gradients (docs/chemistry.md): the solution box against analytic diffusion and
+conduction, its balances, and the chemistry stimulus coupled to a gel."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gelbots import engine, lattice, solution
+from gelbots.physics import chemistry as chem
+from gelbots.physics import flory_huggins
+from gelbots.physics.material import GelMaterial
+from gelbots.run.loop import advance_to
+from gelbots.stimuli import chemistry
+
+NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
+NUMERICS = engine.Numerics(dt=0.5, dt_max=8.0, chunk_steps=512)
+NO_FLUX = math.inf
+
+
+def _line_box(n, length, axis):
+    """n cells of length/n along ``axis``, one cell across the others."""
+    spacing = np.ones(3)
+    spacing[axis] = length / n
+    shape = [1, 1, 1]
+    shape[axis] = n
+    return solution.SolutionBox(jnp.zeros(3), jnp.asarray(spacing), tuple(shape))
+
+
+def _faces(values, resistances):
+    return solution.FaceConditions(jnp.asarray(values, float), jnp.asarray(resistances, float))
+
+
+# ---------------------------------------------------------------------------------------------
+# the solution box alone
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_step_diffuses_as_the_cosine_series(axis):
+    """A step c = 1 on the left half of a closed box of length L relaxes as
+    c = 1/2 + sum_n 2/(n pi) sin(n pi/2) cos(n pi x/L) exp(-D n^2 pi^2 t/L^2), to 1e-3."""
+    n, length, diffusivity, dt, steps = 400, 20.0, 1.0, 0.01, 2000
+    box = _line_box(n, length, axis)
+    faces = _faces(np.zeros(6), np.full(6, NO_FLUX))
+    x = np.asarray(box.centres()[axis]).ravel()
+    start = jnp.asarray((x < length / 2).astype(float)).reshape(box.shape)
+    conductivity = jnp.full(box.shape, diffusivity)
+
+    @jax.jit
+    def run(c):
+        def body(c, _):
+            return solution.implicit_step(box, faces, conductivity, 1.0, c, dt, guess=c)[0], None
+
+        return jax.lax.scan(body, c, None, length=steps)[0]
+
+    c = np.asarray(run(start)).ravel()
+    t = dt * steps
+    modes = np.arange(1, 4000)[:, None]
+    series = 0.5 + np.sum(
+        2.0
+        / (modes * np.pi)
+        * np.sin(modes * np.pi / 2)
+        * np.cos(modes * np.pi * x / length)
+        * np.exp(-diffusivity * modes**2 * np.pi**2 * t / length**2),
+        axis=0,
+    )
+    error = np.max(np.abs(c - series))
+    assert error < 1e-3
+    assert np.ptp(c) > 0.5  # far from uniform: the comparison can fail
+
+
+def test_steady_conduction_with_a_uniform_source_is_the_parabola():
+    """-alpha theta'' = q in a slab held at theta = 0 on both faces: theta = q x (L - x)/(2 alpha)
+    to 1e-4 of its peak (one backward-Euler step of dt = 1e12 is the steady solve)."""
+    n, length, alpha, q = 200, 20.0, 50.0, 3.0
+    box = _line_box(n, length, 0)
+    faces = _faces(np.zeros(6), [0.0, 0.0, NO_FLUX, NO_FLUX, NO_FLUX, NO_FLUX])
+    theta, balance = jax.jit(solution.implicit_step)(
+        box, faces, jnp.full(box.shape, alpha), 1.0, jnp.zeros(box.shape), 1e12, source=q
+    )
+    x = np.asarray(box.centres()[0]).ravel()
+    parabola = q * x * (length - x) / (2 * alpha)
+    assert np.max(np.abs(np.asarray(theta).ravel() - parabola)) / parabola.max() < 1e-4
+    # at steady state all the heat made leaves through the faces
+    assert float(balance.inflow) == pytest.approx(-float(balance.produced), rel=1e-10)
+
+
+def test_one_step_balances_with_mixed_faces_and_fields():
+    """Content change = inflow - consumed + produced to 1e-10 with random capacity,
+    conductivity, sink and source and every kind of face (fixed, transfer, no flux)."""
+    keys = jax.random.split(jax.random.PRNGKey(0), 5)
+    box = solution.SolutionBox(jnp.array([-1.0, 2.0, 0.5]), jnp.array([0.7, 1.1, 0.9]), (12, 10, 9))
+    faces = _faces([1.0, 0.3, 0.0, 2.0, 0.5, 0.0], [0.0, 0.2, NO_FLUX, 5.0, 0.0, NO_FLUX])
+    conductivity = jax.random.uniform(keys[0], box.shape, minval=0.5, maxval=5.0)
+    capacity = jax.random.uniform(keys[1], box.shape, minval=0.3, maxval=1.0)
+    sink = jax.random.uniform(keys[2], box.shape, maxval=2.0)
+    source = jax.random.uniform(keys[3], box.shape)
+    content = jax.random.uniform(keys[4], box.shape)
+    u, balance = jax.jit(solution.implicit_step)(
+        box, faces, conductivity, capacity, content, 0.3, sink=sink, source=source
+    )
+    volume = float(box.cell_volume)
+    change = volume * float(jnp.sum(capacity * u - content))
+    moved = float(balance.inflow - balance.consumed + balance.produced)
+    assert abs(change - moved) <= 1e-10 * volume * float(jnp.sum(capacity * u))
+    assert min(abs(float(balance.inflow)), float(balance.consumed)) > 1.0  # all terms act
+
+
+def test_cell_weights_spread_and_gather_conservatively():
+    box = solution.SolutionBox(jnp.zeros(3), jnp.array([1.0, 2.0, 0.5]), (5, 4, 6))
+    points = jnp.array([[0.1, 2.5, 4.9, 3.0], [0.2, 4.0, 7.9, 1.0], [0.05, 1.3, 2.9, 1.5]])
+    index, weight = solution.cell_weights(box, points)
+    np.testing.assert_allclose(np.asarray(weight.sum(axis=0)), 1.0, rtol=0, atol=1e-15)
+    amounts = jnp.array([1.0, 2.0, 3.0, 4.0])
+    spread = solution.spread(box, index, weight, amounts)
+    assert float(jnp.sum(spread) * box.cell_volume) == pytest.approx(10.0, rel=1e-14)
+    # a linear field is read back exactly at points inside the centres' hull
+    linear = 2.0 * box.centres()[0] - box.centres()[1] + 0.5 * box.centres()[2]
+    inside = points[:, jnp.array([1, 3])]
+    read = solution.gather(*solution.cell_weights(box, inside), linear)
+    expected = 2.0 * inside[0] - inside[1] + 0.5 * inside[2]
+    np.testing.assert_allclose(np.asarray(read), np.asarray(expected), rtol=1e-13)
+
+
+# ---------------------------------------------------------------------------------------------
+# physics
+
+
+def test_arrhenius_factor_and_local_temperature():
+    e_a, t_ref = 50e3, 25.0
+    factor = float(chem.arrhenius_factor(10.0, t_ref, e_a))
+    k = lambda t_c: math.exp(-e_a / (8.314462618 * (t_c + 273.15)))  # noqa: E731
+    assert factor == pytest.approx(k(35.0) / k(25.0), rel=1e-13)
+    environment = {"temperature": jnp.array([20.0, 30.0]), chem.HEATING: jnp.array([0.0, 4.0])}
+    chi = np.asarray(flory_huggins.chi_zero(environment))
+    np.testing.assert_allclose(chi, np.asarray(flory_huggins.chi0(jnp.array([20.0, 34.0]))))
+
+
+# ---------------------------------------------------------------------------------------------
+# coupled to a gel
+
+
+def _world(rate=0.0, heat_rise=0.0):
+    world = lattice.make_world(lattice.box((3, 3, 3), NEO), temperature=25.0)
+    box = solution.SolutionBox(jnp.full(3, -4.5), jnp.full(3, 1.5), (8, 8, 8))
+    stimulus = chemistry.chemistry_stimulus(
+        box,
+        world.gels,
+        reagent_faces=chemistry.face_conditions([(1.0, 0.0)] * 6),
+        heat_faces=chemistry.face_conditions([(0.0, 0.0)] * 4 + [(0.0, 2.0), (0.0, NO_FLUX)]),
+        rate=rate,
+        heat_rise=heat_rise,
+        thermal_diffusivity=50.0,
+    )
+    return world, world.with_stimulus(chemistry.CHEMISTRY, stimulus)
+
+
+@pytest.mark.slow
+def test_reaction_off_gives_exactly_the_numbers_without_chemistry():
+    plain, with_box = _world()
+    a = advance_to(plain, engine.init_state(plain, NUMERICS), 20.0, NUMERICS)
+    b = advance_to(with_box, engine.init_state(with_box, NUMERICS), 20.0, NUMERICS)
+    assert int(a.steps) == int(b.steps) > 10
+    for x, y in zip(a.positions + a.velocities, b.positions + b.velocities, strict=True):
+        assert bool(jnp.array_equal(x, y))
+    obs = engine.observe(with_box, b)["gels"][0]
+    assert np.all(obs[chem.HEATING] == 0.0)
+    # the reagent is not carried by the solvent the gel takes up: a swelling gel dilutes it
+    # a little until diffusion refills it (docs/chemistry.md)
+    assert np.max(np.abs(obs[chem.REAGENT] - 1.0)) < 1e-2
+
+
+@pytest.mark.slow
+def test_reacting_gel_balances_reagent_and_heat():
+    """Over a run of a reacting, heating gel: reagent in = change in content + reacted, and
+    heat released + heat in = change in stored heat, each to 1e-10 relative."""
+    _, world = _world(rate=0.5, heat_rise=20.0)
+    start = engine.init_state(world, NUMERICS)
+    end = advance_to(world, start, 20.0, NUMERICS)
+    stimulus = world.stimuli[chemistry.CHEMISTRY]
+    totals = chemistry.state_totals(end.stimulus_state[chemistry.CHEMISTRY])
+    before = chemistry.contents(stimulus, start.stimulus_state[chemistry.CHEMISTRY])
+    after = chemistry.contents(stimulus, end.stimulus_state[chemistry.CHEMISTRY])
+    assert totals["reagent_reacted"] > 100.0 and totals["time"] == pytest.approx(20.0)
+    reagent_error = after["reagent"] - before["reagent"] - totals["reagent_in"]
+    assert abs(reagent_error + totals["reagent_reacted"]) < 1e-10 * after["reagent"]
+    heat_error = after["heat"] - before["heat"] - totals["heat_in"] - totals["heat_released"]
+    assert abs(heat_error) < 1e-10 * totals["heat_released"]
+    assert totals["heat_released"] == pytest.approx(20.0 * totals["reagent_reacted"], rel=1e-12)
+    obs = engine.observe(world, end)["gels"][0]
+    assert obs[chem.HEATING].min() > 0.0 and obs[chem.REAGENT].max() < 1.0
