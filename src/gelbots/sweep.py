@@ -39,6 +39,7 @@ scenario, so a changed base is reported. Results, written atomically: ``results.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import itertools
@@ -151,14 +152,17 @@ def _override(key: str, value: Any) -> str:
     return f"{key}={config.toml_value(value)}"
 
 
-def _base_data(spec: SweepConfig, path: Path) -> tuple[dict, str]:
+def base_data(spec: SweepConfig, path: Path) -> tuple[dict, str]:
+    """The base scenario data of a sweep (or design) file whose ``base`` is a scenario file
+    (relative to ``path``) or an inline table, and its source name for error lines."""
     if isinstance(spec.base, dict):
         return spec.base, f"{path} [base]"
     base_path = (path.parent / spec.base).resolve()
     return config.read_toml(base_path), str(base_path)
 
 
-def _scenario(base: dict, overrides: Sequence[str], source: str) -> registry.ScenarioConfig:
+def resolved_scenario(base: dict, overrides: Sequence[str], source: str) -> registry.ScenarioConfig:
+    """The base scenario with ``key.path=value`` overrides applied, validated and resolved."""
     data = copy.deepcopy(base)
     for text in overrides:
         config.apply_override(data, text)
@@ -190,13 +194,13 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
         spec = SweepConfig.model_validate(data)
     except ValidationError as error:
         raise GelbotsInputError(f"{path}: {config.validation_message(error)}") from None
-    base, source = _base_data(spec, path)
+    base, source = base_data(spec, path)
     out = Path(out) if out is not None else Path("gelbots-out") / path.stem
     points, metric = [], spec.metric
     for k, values in enumerate(spec.point_values()):
         overrides = (*spec.set, *(_override(key, v) for key, v in values.items()))
         try:
-            cfg = _scenario(base, overrides, source)
+            cfg = resolved_scenario(base, overrides, source)
         except GelbotsInputError as error:
             raise GelbotsInputError(f"{path}: point {k} {values}: {error}") from None
         if metric is None:
@@ -240,7 +244,7 @@ def _point_program(base: dict, source: str, point: Point):
     """The run program of a point (:func:`gelbots.scenario_run.scenario_program`)."""
     from gelbots.scenario_run import scenario_program
 
-    cfg = _scenario(base, point.overrides, source)
+    cfg = resolved_scenario(base, point.overrides, source)
     return (yield from scenario_program(cfg, point.run_dir, overwrite=True))
 
 
@@ -330,13 +334,28 @@ def _prepare_out(sweep: Sweep) -> None:
     )
 
 
-def _client(scheduler: str | None, workers: int):
+@contextlib.contextmanager
+def dask_client(scheduler: str | None, workers: int):
+    """A dask client of the scheduler at ``scheduler``, or of a new ``LocalCluster`` of
+    ``workers`` single-threaded worker processes (closed on exit); used by the sweeps and by
+    :mod:`gelbots.design`.
+
+    Yields
+    ------
+    dask.distributed.Client
+    """
     from dask.distributed import Client, LocalCluster
 
-    if scheduler is not None:
-        return Client(scheduler), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True)
-    return Client(cluster), cluster
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True)
+    client = Client(cluster if cluster is not None else scheduler)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def plan_batches(points: Sequence[Point], batch_size: int, slots: int) -> list[list[Point]]:
@@ -432,8 +451,7 @@ def run_sweep(
     rows = {p.index: finished_row(p, sweep.metric) for p in sweep.points}
     todo = [p for p in sweep.points if rows[p.index] is None]
     if todo:
-        client, cluster = _client(scheduler, workers)
-        try:
+        with dask_client(scheduler, workers) as client:
             slots = max(1, sum(client.nthreads().values()))
             batches = plan_batches(todo, batch_size, slots)
             futures = client.map(
@@ -445,10 +463,6 @@ def run_sweep(
                 pure=False,
             )
             _collect(futures, rows, len(todo), len(sweep.points) - len(todo))
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
     return write_results(sweep, [rows[p.index] for p in sweep.points])
 
 
@@ -492,12 +506,15 @@ __all__ = [
     "Sweep",
     "SweepConfig",
     "base_changed",
+    "base_data",
     "content_key",
+    "dask_client",
     "finished_row",
     "load_sweep",
     "plan_batches",
     "plot_sweep",
     "recorded_key",
+    "resolved_scenario",
     "run_point",
     "run_points",
     "run_sweep",

@@ -10,6 +10,7 @@ that registering every command (and ``--help``) stays fast."""
 import gelbots.cli.walk  # noqa: F401
 import gelbots.cli.run  # noqa: F401
 import gelbots.cli.sweep  # noqa: F401
+import gelbots.cli.design  # noqa: F401
 import gelbots.cli.examples  # noqa: F401
 import gelbots.cli.swell_cube  # noqa: F401
 import gelbots.cli.pattern  # noqa: F401

@@ -27,23 +27,24 @@ DEFAULT_SCHEDULER_PORT = 8786
 INTERRUPT_EXIT_CODE = 130  # 128 + SIGINT
 
 
-def require_cluster_extra() -> None:
-    """Import the ``cluster`` extra's modules.
+def require_cluster_extra(
+    command: str = "gelbots sweep", modules: tuple[str, ...] = CLUSTER_MODULES
+) -> None:
+    """Import the ``cluster`` extra's modules that ``command`` needs.
 
     Raises
     ------
     GelbotsInputError
-        Naming the missing module and the install command.
+        Naming the command, the missing module and the install command.
     """
     import importlib
 
-    for name in CLUSTER_MODULES:
+    for name in modules:
         try:
             importlib.import_module(name)
         except ImportError:
             raise GelbotsInputError(
-                f"gelbots sweep needs the cluster extra ({name} is not installed): "
-                f"{CLUSTER_INSTALL}"
+                f"{command} needs the cluster extra ({name} is not installed): {CLUSTER_INSTALL}"
             ) from None
 
 

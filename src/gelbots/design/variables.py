@@ -1,0 +1,172 @@
+"""The design variables of a gel bot and their mapping to scenario overrides (one place).
+
+A design variable is a named, bounded knob of the three-block bot of
+:mod:`gelbots.scenarios.gelbot` (docs/design.md lists them): a block size (an integer number of
+elements along one axis), whether a block holds loops (binary: the arrangement of loops), the
+loop length l, the gel's φ0 and c0, the plate gap (through the gap rule's fraction f), the
+cold and hot temperatures, and the step time of the gait (a fixed duration, or the cap of an
+until-rest step) with its rest tolerance. :func:`trial_overrides` turns a trial's values into
+``key.path=value`` overrides of the scenario file (those of ``--set``), so that every
+evaluation is an ordinary scenario run and the best design an ordinary scenario file.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from gelbots import config
+
+#: Variable kinds: an integer in [low, high], a float in [low, high], or a yes/no choice.
+Kind = Literal["int", "float", "binary"]
+
+
+@dataclass(frozen=True)
+class DesignVariable:
+    """One knob of the bot.
+
+    Attributes
+    ----------
+    name : str
+        The name used in a design spec's ``[variables]`` table.
+    kind : {"int", "float", "binary"}
+    key : str
+        The scenario key path it sets (docs/scenario-reference.md).
+    description : str
+        What it is, with its unit.
+    index : int or None
+        The component of a list-valued key (block sizes: 0 = x, 1 = y, 2 = z).
+    block : str or None
+        A binary loop variable: the block that holds loops when it is true
+        (``scenario.loop_blocks``).
+    log : bool
+        Sampled on a log scale by default (rates, tolerances, densities).
+    duration : bool
+        A step duration of the gait (the speed objective needs one).
+    """
+
+    name: str
+    kind: Kind
+    key: str
+    description: str
+    index: int | None = None
+    block: str | None = None
+    log: bool = False
+    duration: bool = False
+
+
+def _sizes(prefix: str, key: str, block: str) -> list[DesignVariable]:
+    return [
+        DesignVariable(
+            f"{prefix}_{axis}", "int", key, f"elements of {block} along {axis} (1 Δ0 each)", k
+        )
+        for k, axis in enumerate("xyz")
+    ]
+
+
+#: Every design variable, by name.
+VARIABLES: Mapping[str, DesignVariable] = {
+    v.name: v
+    for v in (
+        *_sizes("end", "scenario.end_size", "the end blocks L and R"),
+        *_sizes("middle", "scenario.middle_size", "the middle block M"),
+        *(
+            DesignVariable(
+                f"loops_{b}", "binary", "scenario.loop_blocks", f"block {b} holds loops", block=b
+            )
+            for b in ("L", "M", "R")
+        ),
+        DesignVariable("loop_length", "float", "scenario.loop_length", "Kuhn segments l per loop"),
+        DesignVariable("phi0", "float", "scenario.phi0", "as-prepared polymer fraction φ0"),
+        DesignVariable("c0", "float", "scenario.c0", "strand density c0 v0", log=True),
+        DesignVariable(
+            "gap_fraction", "float", "scenario.gap_fraction", "f of the plate-gap rule, (0, 1)"
+        ),
+        DesignVariable("cold", "float", "protocol.cold", "swelling temperature, °C"),
+        DesignVariable("hot", "float", "protocol.hot", "collapse temperature, °C"),
+        DesignVariable(
+            "step_time",
+            "float",
+            "protocol.step_time",
+            "duration of every gait step (cap of an until-rest step), τ0",
+            log=True,
+            duration=True,
+        ),
+        DesignVariable(
+            "speed_tol", "float", "protocol.speed_tol", "rest tolerance, Δ0/τ0", log=True
+        ),
+    )
+}
+
+
+def lookup(data: Mapping[str, Any], key: str) -> Any:
+    """The value at a dotted key path of nested tables (KeyError when absent)."""
+    node: Any = data
+    for part in key.split("."):
+        node = node[part]
+    return node
+
+
+def _set_value(current: Any, variable: DesignVariable, value: Any) -> Any:
+    if variable.index is not None:
+        current = list(current)
+        current[variable.index] = int(value)
+        return current
+    if variable.block is not None:
+        blocks = set(current) - {variable.block} | ({variable.block} if value else set())
+        return [b for b in ("L", "M", "R") if b in blocks]
+    return int(value) if variable.kind == "int" else float(value)
+
+
+def trial_values(names: Sequence[str], base: Mapping[str, Any]) -> dict[str, Any]:
+    """The base scenario's value of every named variable (its baseline trial).
+
+    Parameters
+    ----------
+    names : sequence of str
+        Names of :data:`VARIABLES`.
+    base : mapping
+        The resolved base scenario as data (:func:`gelbots.scenarios.registry.config_dict`).
+    """
+    values = {}
+    for name in names:
+        variable = VARIABLES[name]
+        current = lookup(base, variable.key)
+        if variable.index is not None:
+            values[name] = int(current[variable.index])
+        elif variable.block is not None:
+            values[name] = variable.block in current
+        else:
+            values[name] = current
+    return values
+
+
+def trial_overrides(values: Mapping[str, Any], base: Mapping[str, Any]) -> list[str]:
+    """``key.path=value`` overrides (``--set`` syntax) that give a scenario the values.
+
+    Variables of one list-valued key (block sizes, the loop pattern) are merged into one
+    override of the whole list, starting from the base scenario's list.
+
+    Parameters
+    ----------
+    values : mapping of str to value
+        Variable name -> value (ints for "int", bools for "binary").
+    base : mapping
+        The resolved base scenario as data (:func:`gelbots.scenarios.registry.config_dict`).
+
+    Returns
+    -------
+    list of str
+        One override per key path, in the order of first appearance.
+    """
+    merged: dict[str, Any] = {}
+    for name, value in values.items():
+        variable = VARIABLES[name]
+        current = merged.get(variable.key, copy.deepcopy(lookup(base, variable.key)))
+        merged[variable.key] = _set_value(current, variable, value)
+    return [f"{key}={config.toml_value(value)}" for key, value in merged.items()]
+
+
+__all__ = ["VARIABLES", "DesignVariable", "lookup", "trial_overrides", "trial_values"]
