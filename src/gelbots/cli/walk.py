@@ -54,7 +54,7 @@ from gelbots.errors import GelbotsInputError
 DEFAULT_OUT = Path("gelbots-out/walk")
 RUN_LABELS = {"noloops": "no loops", "loops": "loops"}
 RUN_CHOICES = {"both": ("noloops", "loops"), "noloops": ("noloops",), "loops": ("loops",)}
-OBSERVE_EVERY = 250.0  # τ0 between frames inside a step (frames also at every step end)
+OBSERVE_EVERY = 1000.0  # τ0 between frames inside a step (frames also at every step end)
 ANIMATION_FRAMES = 120
 
 

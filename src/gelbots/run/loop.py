@@ -400,8 +400,9 @@ def advance_program(
     """Program: advance to ``t_end`` or to rest, observing on a grid.
 
     The stop flag is checked before every interval and after every compiled chunk inside
-    one; after an interval the sinks are called (at the grid time, at ``rest_after``, at
-    ``t_end``, or when the rest criterion is met inside an interval).
+    one; after an interval the sinks are called at the grid time, at ``rest_after``, at
+    ``t_end`` and when the rest criterion is met, but not at a rest check between them (a
+    ``rest_check_every`` finer than ``observe_every`` costs no frames).
 
     Parameters
     ----------
@@ -468,6 +469,7 @@ def advance_program(
         target = t_end
         if observe_every is not None:
             target = min(target, next_on_grid(t, origin, observe_every))
+        observed_at = target  # a frame at the grid time, the end or the settle end
         if t < rest_after:
             target = min(target, rest_after)
         elif rest_speed is not None and rest_check_every is not None:
@@ -479,7 +481,9 @@ def advance_program(
         if stopped:
             return state, False, True
         rested = at_rest(state)
-        _observe_into(world, state, sinks)
+        t = float(state.t)
+        if rested or t >= observed_at or math.isclose(t, rest_after):
+            _observe_into(world, state, sinks)  # not at a rest check between frames
     return state, rested, False
 
 
