@@ -119,6 +119,11 @@ def test_variables_become_overrides_of_whole_lists():
         "scenario.loop_length=2.5",
         "protocol.hot=28.0",
     ]
+    assert trial_overrides({"time_cool_M": 5000, "time_heat_L": 300.5, "step_time": 900}, base) == [
+        'protocol.step_times={ "cool M" = 5000.0, "heat L" = 300.5 }',
+        "protocol.step_time=900.0",
+    ]
+    assert trial_values(["time_heat_M"], base) == {"time_heat_M": 20000.0}  # step_time's
     names = list(values)
     assert trial_values(names, base) == {
         "middle_x": 12,

@@ -264,3 +264,17 @@ def test_step_schedule_has_fixed_shapes():
         for s in (step_schedule(placed, 10.0 * k) for k, placed in enumerate(protocol.steps()))
     }
     assert shapes == {((2,), (2, 3), ())}
+
+
+def test_walking_gait_step_times_set_the_named_steps_and_refuse_unknown_names():
+    gait = walking_gait(cycles=1, step_time=100.0, step_times={"cool M": 7.0, "cool L": 3.0})
+    durations = {(s.cycle, s.step.name): s.step.duration for s in gait.steps()}
+    assert durations[(0, "cool M")] == 7.0 and durations[(-1, "cool L")] == 3.0
+    assert durations[(0, "cool L")] == 3.0 and durations[(0, "heat M")] == 100.0
+    assert durations[(-1, "equilibrate")] == 100.0
+    capped = walking_gait(cycles=1, step_time=100.0, until_rest=True, step_times={"heat R": 9.0})
+    assert {s.step.name: s.step.t_cap for s in capped.steps()}["heat R"] == 9.0
+    with pytest.raises(GelbotsInputError, match="cool X"):
+        walking_gait(step_times={"cool X": 1.0})
+    with pytest.raises(GelbotsInputError, match="> 0"):
+        walking_gait(step_times={"cool M": 0.0})

@@ -53,7 +53,7 @@ from gelbots.errors import GelbotsInputError, did_you_mean
 from gelbots.lattice import FACES
 from gelbots.physics.light import ABSORBANCE, CHI_SP, K_DARK, K_LIGHT
 from gelbots.physics.material import STRAND_MODELS
-from gelbots.protocol import SETTLE_TIME, WALKING_SPEED_TOL, WALKING_STEP_CAP
+from gelbots.protocol import SETTLE_TIME, WALKING_SPEED_TOL, WALKING_STEP_CAP, WALKING_STEP_NAMES
 from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
 # ---------------------------------------------------------------------------------------------
@@ -800,6 +800,11 @@ class WalkingProtocol(GaitTemperatures):
     step_time: PositiveFloat = Field(
         WALKING_STEP_CAP, description="Duration (or cap) of every step, τ0."
     )
+    step_times: dict[Literal[WALKING_STEP_NAMES], PositiveFloat] = Field(
+        {},
+        description='Duration (or cap) of named steps, τ0, e.g. { "cool M" = 6000 }; the others '
+        "take step_time.",
+    )
     until_rest: bool = Field(True, description="Stop each step at rest (capped at step_time).")
     speed_tol: PositiveFloat = Field(WALKING_SPEED_TOL, description="Rest tolerance, Δ0/τ0.")
     ramp: NonNegativeFloat = Field(0.0, description="Ramp time of every switch, τ0.")
@@ -817,7 +822,10 @@ class WalkingProtocol(GaitTemperatures):
 
     @model_validator(mode="after")
     def _ramp_within_step(self) -> WalkingProtocol:
-        rule(self.ramp <= self.step_time, "ramp must be <= step_time")
+        rule(
+            self.ramp <= min([self.step_time, *self.step_times.values()]),
+            "ramp must be <= step_time and every step_times value",
+        )
         return self
 
     def region_references(self) -> list[tuple[str, str]]:
@@ -846,6 +854,7 @@ class WalkingProtocol(GaitTemperatures):
             driver=self.driver,
             temperature=self.temperature,
             intensity=self.intensity,
+            step_times=self.step_times,
         )
         return gait.mirrored() if self.reverse else gait
 

@@ -415,6 +415,11 @@ def step_schedule(placed: ScheduledStep, t_start: float) -> schedule.Temperature
     )
 
 
+#: The switching steps of the walking gait (temperature names; a light gait's "darken X" and
+#: "light X" are "cool X" and "heat X"), in cycle order.
+WALKING_STEP_NAMES = ("cool M", "cool R", "heat L", "heat M", "cool L", "heat R")
+
+
 def walking_gait(
     cold: float = 15.0,
     hot: float = 30.0,
@@ -427,6 +432,7 @@ def walking_gait(
     driver: str = "temperature",
     temperature: float = 20.0,
     intensity: float = 1.0,
+    step_times: Mapping[str, float] | None = None,
 ) -> Protocol:
     """The report's 6-step walking gait for a three-block bot (docs/model.md §8.2).
 
@@ -463,6 +469,11 @@ def walking_gait(
         The constant temperature of a light-driven gait, °C.
     intensity : float
         The intensity of a lit block (light-driven gait), > 0.
+    step_times : mapping of str to float, optional
+        Duration (with ``until_rest`` the cap) of the switching steps of the given names
+        (:data:`WALKING_STEP_NAMES`, e.g. ``{"cool M": 6000}``), τ0; the other steps take
+        ``step_time``. A name stands for every step of that name (the initial "cool L" and
+        the cycle's).
 
     Returns
     -------
@@ -477,6 +488,15 @@ def walking_gait(
         raise GelbotsInputError(f"intensity = {intensity!r} must be > 0")
     by_light = driver == "light"
     words = {"cool": "darken", "heat": "light"} if by_light else {}
+    step_times = dict(step_times or {})
+    unknown = sorted(set(step_times) - set(WALKING_STEP_NAMES))
+    if unknown:
+        raise GelbotsInputError(
+            f"step_times names no step of the gait: {', '.join(unknown)}; steps are "
+            + ", ".join(WALKING_STEP_NAMES)
+        )
+    if not all(_positive(t) for t in step_times.values()):
+        raise GelbotsInputError(f"step_times = {step_times!r}: every duration must be > 0")
 
     def step(name: str, temperatures, time: float, step_ramp: float, light=None) -> ProtocolStep:
         light = light or {}
@@ -494,9 +514,10 @@ def walking_gait(
 
     def switch(action: str, block: str) -> ProtocolStep:
         name = f"{words.get(action, action)} {block}"
+        time = step_times.get(f"{action} {block}", step_time)
         if by_light:
-            return step(name, {}, step_time, 0.0, {block: 0.0 if action == "cool" else intensity})
-        return step(name, {block: cold if action == "cool" else hot}, step_time, ramp)
+            return step(name, {}, time, 0.0, {block: 0.0 if action == "cool" else intensity})
+        return step(name, {block: cold if action == "cool" else hot}, time, ramp)
 
     equilibrate = step_time if equilibrate_time is None else equilibrate_time
     if by_light:

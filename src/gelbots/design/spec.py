@@ -111,7 +111,8 @@ class DesignSpec(config.StrictModel):
         if "speed" in objectives:
             config.rule(
                 any(VARIABLES[n].duration for n in self.variables),
-                "objective 'speed' needs a step duration variable (variables.step_time)",
+                "objective 'speed' needs a step duration variable (variables.step_time or "
+                "variables.time_cool_M, ...)",
             )
         config.rule(
             self.sampler != "cmaes" or len(objectives) == 1,

@@ -4,8 +4,9 @@ A design variable is a named, bounded knob of the three-block bot of
 :mod:`gelbots.scenarios.gelbot` (docs/design.md lists them): a block size (an integer number of
 elements along one axis), whether a block holds loops (binary: the arrangement of loops), the
 loop length l, the gel's φ0 and c0, the plate gap (through the gap rule's fraction f), the
-cold and hot temperatures, and the step time of the gait (a fixed duration, or the cap of an
-until-rest step) with its rest tolerance. :func:`trial_overrides` turns a trial's values into
+cold and hot temperatures, and the step times of the gait (a fixed duration, or the cap of
+an until-rest step: of every step, or of one named step such as "cool M") with its rest
+tolerance. :func:`trial_overrides` turns a trial's values into
 ``key.path=value`` overrides of the scenario file (those of ``--set``), so that every
 evaluation is an ordinary scenario run and the best design an ordinary scenario file.
 """
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from gelbots import config
+from gelbots.protocol import WALKING_STEP_NAMES
 
 #: Variable kinds: an integer in [low, high], a float in [low, high], or a yes/no choice.
 Kind = Literal["int", "float", "binary"]
@@ -41,6 +43,8 @@ class DesignVariable:
     block : str or None
         A binary loop variable: the block that holds loops when it is true
         (``scenario.loop_blocks``).
+    item : str or None
+        The entry of a table-valued key (a step of ``protocol.step_times``).
     log : bool
         Sampled on a log scale by default (rates, tolerances, densities).
     duration : bool
@@ -53,6 +57,7 @@ class DesignVariable:
     description: str
     index: int | None = None
     block: str | None = None
+    item: str | None = None
     log: bool = False
     duration: bool = False
 
@@ -94,6 +99,18 @@ VARIABLES: Mapping[str, DesignVariable] = {
             log=True,
             duration=True,
         ),
+        *(
+            DesignVariable(
+                f"time_{step.replace(' ', '_')}",
+                "float",
+                "protocol.step_times",
+                f"duration of the gait's {step!r} steps (cap of an until-rest one), τ0",
+                item=step,
+                log=True,
+                duration=True,
+            )
+            for step in WALKING_STEP_NAMES
+        ),
         DesignVariable(
             "speed_tol", "float", "protocol.speed_tol", "rest tolerance, Δ0/τ0", log=True
         ),
@@ -117,6 +134,8 @@ def _set_value(current: Any, variable: DesignVariable, value: Any) -> Any:
     if variable.block is not None:
         blocks = set(current) - {variable.block} | ({variable.block} if value else set())
         return [b for b in ("L", "M", "R") if b in blocks]
+    if variable.item is not None:
+        return {**current, variable.item: float(value)}
     return int(value) if variable.kind == "int" else float(value)
 
 
@@ -138,6 +157,8 @@ def trial_values(names: Sequence[str], base: Mapping[str, Any]) -> dict[str, Any
             values[name] = int(current[variable.index])
         elif variable.block is not None:
             values[name] = variable.block in current
+        elif variable.item is not None:
+            values[name] = current.get(variable.item, lookup(base, "protocol.step_time"))
         else:
             values[name] = current
     return values
