@@ -139,7 +139,9 @@ HEADLINES = {
 
 
 def test_every_example_has_a_short_form():
-    scenarios = {p.name for p in EXAMPLES.glob("*.toml") if not p.name.startswith("sweep")}
+    scenarios = {
+        p.name for p in EXAMPLES.glob("*.toml") if not p.name.startswith(("sweep", "design"))
+    }
     assert scenarios == set(SHORT) == set(HEADLINES)
 
 

@@ -379,6 +379,11 @@ def test_examples_validate(example, capsys):
 
         assert len(load_sweep(example).points) >= 2
         return
+    if example.name.startswith("design"):  # design specs: run by tests/test_design.py
+        from gelbots.design import load_design
+
+        assert load_design(example).names
+        return
     code, out, err = cli(["validate", str(example)], capsys)
     assert code == 0 and out.startswith("ok: "), err
 

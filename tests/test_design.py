@@ -8,6 +8,7 @@ import sqlite3
 import subprocess
 import time
 
+import pandas as pd
 import pytest
 
 from gelbots.design.evaluation import Task, anchor_slip, evaluate, gel_volume
@@ -16,7 +17,7 @@ from gelbots.design.variables import trial_overrides, trial_values
 from gelbots.scenarios import registry
 from gelbots.sweep import resolved_scenario, scenario_key
 from tests.cli_helpers import GELBOTS, run_gelbots, subprocess_env
-from tests.test_config import assert_one_error_line, cli, write
+from tests.test_config import EXAMPLES, assert_one_error_line, cli, write
 
 #: A small bot (2x2x4 end blocks, 6x2x2 middle block with loops), one short cycle.
 TINY_BASE = """
@@ -94,6 +95,15 @@ def test_bad_spec_is_one_error_line_exit_2(tmp_path, capsys, case, head, variabl
     assert not (tmp_path / "out").exists()
 
 
+def test_run_and_validate_name_a_design_spec_and_its_command(capsys):
+    spec = str(EXAMPLES / "design_stride.toml")
+    for command in ("validate", "run"):
+        code, out, err = cli([command, spec], capsys)
+        assert_one_error_line(
+            code, out, err, "error: ", ["is a design spec", f"gelbots design {spec}"]
+        )
+
+
 def test_design_without_optuna_names_the_extra(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(__import__("sys").modules, "optuna", None)
     code, out, err = cli(["design", str(spec_file(tmp_path))], capsys)
@@ -101,7 +111,7 @@ def test_design_without_optuna_names_the_extra(tmp_path, monkeypatch, capsys):
 
 
 def test_variables_become_overrides_of_whole_lists():
-    cfg = registry.load_scenario("examples/gelbot_loops.toml")
+    cfg = registry.load_scenario(EXAMPLES / "gelbot_loops.toml")
     base = registry.config_dict(cfg)
     values = {
         "middle_x": 16,
@@ -230,8 +240,6 @@ def test_study_killed_resumes_without_repeating_and_best_replays(tmp_path):
     assert "3 evaluations" in done.stdout and "best: trial" in done.stdout
     for path, stamp in stamps.items():  # finished evaluations are not run again
         assert path.stat().st_mtime_ns == stamp
-    import pandas as pd
-
     table = pd.read_csv(out / "evaluations.csv")
     complete = table[table["state"] == "complete"]
     assert len(complete) == 3 and complete["feasible"].all()
@@ -251,3 +259,27 @@ def test_study_killed_resumes_without_repeating_and_best_replays(tmp_path):
     summary = json.loads((tmp_path / "replay" / "summary.json").read_text())
     assert summary["stride_mean"] == pytest.approx(best["stride"], rel=1e-9)
     assert (out / "history.png").stat().st_size > 0 and (out / "parallel.png").exists()
+
+
+#: Design examples: (objective column, the base bot's value in the file's header).
+DESIGN_EXAMPLES = {"design_stride.toml": ("stride", 7.16), "design_speed.toml": ("speed", 1.72)}
+
+
+def test_every_design_example_is_checked():
+    assert {p.name for p in EXAMPLES.glob("design*.toml")} == set(DESIGN_EXAMPLES)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(DESIGN_EXAMPLES))
+def test_design_example_reduced_to_its_baseline_gives_its_headline(name, tmp_path, capsys):
+    objective, headline = DESIGN_EXAMPLES[name]
+    out = tmp_path / "study"
+    code, stdout, err = cli(
+        ["design", str(EXAMPLES / name), "--out", str(out), "--budget", "1", "--quiet"], capsys
+    )
+    assert code == 0, err
+    assert "1 evaluations (1 run now, 1 feasible)" in stdout
+    row = pd.read_csv(out / "evaluations.csv").iloc[0]
+    assert row["baseline"] and row["feasible"]
+    assert row[objective] == pytest.approx(headline, abs=0.005)
+    assert (out / "best.toml").exists()

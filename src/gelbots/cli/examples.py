@@ -52,7 +52,7 @@ def examples(
 ) -> None:
     """List the example scenario files (name and what each shows), or copy them (--copy DIR).
 
-    Run a copied example with: gelbots run DIR/free_cube.toml (sweep files: gelbots sweep).
+    Run a copied example with: gelbots run DIR/free_cube.toml (sweep files: gelbots sweep; design specs: gelbots design).
     """
     found = packaged_examples()
     if copy is None:

@@ -25,8 +25,8 @@ SetOption = Annotated[
 
 
 def load_scenario_file(file: Path, overrides):
-    """:func:`gelbots.scenarios.registry.load_scenario`; a sweep file given instead of a
-    scenario is named as such, with the command that runs it."""
+    """:func:`gelbots.scenarios.registry.load_scenario`; a sweep file or a design spec given
+    instead of a scenario is named as such, with the command that runs it."""
     from gelbots import config
     from gelbots.scenarios import registry
 
@@ -39,6 +39,11 @@ def load_scenario_file(file: Path, overrides):
                 f"{file} is a sweep file (a base scenario with [grid] or [[points]]), not a "
                 f"scenario file: run it with gelbots sweep {file}, or give its base scenario "
                 f"({data['base'] if isinstance(data['base'], str) else 'the [base] table'})"
+            ) from None
+        if "base" in data and "variables" in data:
+            raise GelbotsInputError(
+                f"{file} is a design spec (a base scenario with [variables]), not a scenario "
+                f"file: run it with gelbots design {file}"
             ) from None
         raise
 
