@@ -43,3 +43,31 @@ def test_jvp_of_stride_and_speed_matches_central_differences():
         central = (np.asarray(plus[:2]) - np.asarray(minus[:2])) / (2 * steps[name])
         assert np.asarray(derivative) == pytest.approx(central, rel=1e-3), name
         assert abs(central[0]) > 1e-5  # a derivative that can fail the check
+
+
+@pytest.mark.slow
+def test_refinement_climbs_on_the_path_and_writes_a_runnable_scenario(tmp_path):
+    import pandas as pd
+
+    from gelbots.design.refine import refine
+    from gelbots.design.spec import load_design
+    from gelbots.scenarios import registry
+    from tests.test_config import write
+    from tests.test_design import TINY_BASE
+
+    spec = write(
+        tmp_path,
+        'objective = "speed"\n' + TINY_BASE + "[budget]\nevaluations = 1\n[variables]\n"
+        "time_cool_M = { low = 100, high = 1000 }\ntime_heat_M = { low = 100, high = 1000 }\n",
+        "spec.toml",
+    )
+    design = load_design(spec, tmp_path / "study")
+    design.out.mkdir()
+    row = pd.Series({"trial": 0, "time_cool_M": 300.0, "time_heat_M": 300.0})
+    result = refine(design, row, steps=1, dt=2.0)
+    first, last = result.history[0], result.history[-1]
+    assert set(first["gradient"]) == {"time_cool_M", "time_heat_M"}
+    assert last["objective"] >= first["objective"]
+    cfg = registry.load_scenario(result.path)
+    assert cfg.protocol.step_times["cool M"] == pytest.approx(last["values"]["time_cool_M"])
+    assert 100.0 <= cfg.protocol.step_times["heat M"] <= 1000.0

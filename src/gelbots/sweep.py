@@ -348,7 +348,9 @@ def dask_client(scheduler: str | None, workers: int):
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True)
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
     client = Client(cluster if cluster is not None else scheduler)
     try:
         yield client

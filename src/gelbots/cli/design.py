@@ -41,6 +41,15 @@ def design(
         int | None,
         typer.Option("--budget", min=1, help="Finished evaluations in all (default: the spec's)."),
     ] = None,
+    refine: Annotated[
+        int,
+        typer.Option(
+            "--refine",
+            min=0,
+            help="Projected gradient steps from the best design (durations, temperatures) on "
+            "the differentiable gait; writes refined.toml.",
+        ),
+    ] = 0,
     quiet: Annotated[
         bool, typer.Option("--quiet", help="No progress lines (one per evaluation).")
     ] = False,
@@ -60,7 +69,9 @@ def design(
     spec = load_design(file, out)
     try:
         with progress_output(quiet, bar=False):
-            result = run_design(spec, scheduler=scheduler, workers=workers, budget=budget)
+            result = run_design(
+                spec, scheduler=scheduler, workers=workers, budget=budget, refine=refine
+            )
     except KeyboardInterrupt:
         typer.echo(
             f"stopped: interrupted; the finished evaluations are kept in {spec.out}: the same "
@@ -88,6 +99,14 @@ def design(
         unit = OBJECTIVE_UNITS.get(name, "")
         base_text = "" if base_row is None else _cell(base_row[name])
         typer.echo(f"  {name:{width}}  {_cell(best[name]):>12}  {base_text:>12}  {unit}")
+    if result.refinement is not None and result.refinement.path is not None:
+        history = result.refinement.history
+        objective = spec.spec.objectives()[0]
+        for k, entry in enumerate(history):
+            gradient = entry["gradient"] or {}
+            slopes = ", ".join(f"d/d{n} {g:.3g}" for n, g in gradient.items())
+            typer.echo(f"refine {k}: {objective} {entry['objective']:.5g} (path) {slopes}")
+        typer.echo(f"refined design -> {result.refinement.path} (replay it with gelbots run)")
 
 
 def _cell(value) -> str:

@@ -5,7 +5,9 @@ or speed), constraints, bounded design variables (:mod:`gelbots.design.variables
 budget; :func:`run_design` runs an Optuna study of scenario runs on dask
 (:mod:`gelbots.design.study`, :mod:`gelbots.design.evaluation`), resumable after any
 interruption, and writes the evaluations, the best design as a scenario file and the figures
-(:mod:`gelbots.design.results`).
+(:mod:`gelbots.design.results`); :mod:`gelbots.design.gradient` differentiates the stride
+and the speed through the gait (forward mode), and :mod:`gelbots.design.refine` uses it to
+refine the best design.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ class DesignResult:
     ran : int
         Evaluations run by this call.
     figures : list of pathlib.Path
+    refinement : gelbots.design.refine.Refinement or None
+        The gradient refinement of the best design (with ``refine`` steps).
     """
 
     design: Design
@@ -41,6 +45,7 @@ class DesignResult:
     best_file: Path | None
     ran: int
     figures: list
+    refinement: Any = None
 
 
 def run_design(
@@ -49,6 +54,7 @@ def run_design(
     scheduler: str | None = None,
     workers: int | None = None,
     budget: int | None = None,
+    refine: int = 0,
 ) -> DesignResult:
     """Run (or continue) a design study and write its outputs.
 
@@ -64,6 +70,9 @@ def run_design(
         Evaluations at once (default the spec's).
     budget : int, optional
         Finished evaluations in all (default the spec's ``budget.evaluations``).
+    refine : int
+        Projected gradient steps from the best design on the differentiable path
+        (:func:`gelbots.design.refine.refine`; ``refined.toml``); 0 = none.
 
     Returns
     -------
@@ -85,7 +94,12 @@ def run_design(
     best = best_row(table, design)
     best_file = None if best is None else write_best(design, best)
     figures = write_figures(design, table)
-    return DesignResult(design, table, best, best_file, run.ran, figures)
+    refinement = None
+    if refine > 0 and best is not None:
+        from gelbots.design.refine import refine as refine_best
+
+        refinement = refine_best(design, best, refine)
+    return DesignResult(design, table, best, best_file, run.ran, figures, refinement)
 
 
 __all__ = ["Design", "DesignResult", "DesignSpec", "load_design", "run_design"]

@@ -92,6 +92,7 @@ def gait_path(
     step_time: float,
     cycles: int = 2,
     dt: float = 2.0,
+    equilibrate_time: float | None = None,
 ) -> GaitPath:
     """Set up the differentiable walk of a design.
 
@@ -107,9 +108,16 @@ def gait_path(
         Gait cycles; the stride is that of the last one.
     dt : float
         The fixed time step, τ0 (stable for the soft gel at c0 v0 = 1e-3 up to about 4).
+    equilibrate_time : float, optional
+        Duration of the first step, τ0 (default ``step_time``).
     """
     gait = walking_gait(
-        design.cold, design.hot, cycles=cycles, step_time=step_time, step_times=step_times
+        design.cold,
+        design.hot,
+        cycles=cycles,
+        step_time=step_time,
+        step_times=step_times,
+        equilibrate_time=equilibrate_time,
     )
     numerics = engine.Numerics(dt=dt, dt_max=dt, growth=1.0, safety=None)
     world, _, info = build_gelbot(design)
