@@ -12,13 +12,13 @@ from gelbots.contact import (
     RepulsionParams,
     boundary_surface,
     make_plate_hooks,
-    make_repulsion_energy,
     plate_velocities,
     project_onto_plates,
     repulsion_energy,
     signed_distance,
 )
 from gelbots.errors import GelbotsInputError
+from gelbots.repulsion import make_repulsion_energy, pair_budget, pair_budget_overflow
 from gelbots.run.loop import advance_to
 
 # ------------------------------------------------------------------------------ helpers
@@ -352,6 +352,52 @@ def test_make_repulsion_energy_sums_pairs_and_jits():
     assert float(extra_energy(tuple(gels))) == pytest.approx(2 * pair, rel=1e-12)  # 0-2 too far
     with pytest.raises(GelbotsInputError, match="positions_tuple"):
         make_repulsion_energy([CUBE] * 3)(tuple(gels[:2]))
+
+
+def _bar_row(count, gap, seed=0):
+    """``count`` deformed 6x2x3 bars in a row along x, ``gap`` apart (jittered nodes)."""
+    mask = np.ones((6, 2, 3), bool)
+    rng = np.random.default_rng(seed)
+    positions = [
+        box_nodes(mask.shape, origin=(i * (6.0 + gap), 0.1 * i, -0.05 * i))
+        + 0.04 * rng.standard_normal((3, 7, 3, 4))
+        for i in range(count)
+    ]
+    return boundary_surface(mask), positions
+
+
+@pytest.mark.slow
+def test_pruned_repulsion_equals_the_all_pairs_sum_with_its_gradient():
+    """Four bars, neighbours in contact (and one pair crossed): the pruned energy and its
+    forces equal the exact pair law summed over all pairs."""
+    surface, positions = _bar_row(4, 0.25)
+    positions[2] = positions[2] - np.array([0.4, 0.0, 0.0])[:, None, None, None]  # crossed
+    params = RepulsionParams()
+    pruned = jax.jit(jax.value_and_grad(make_repulsion_energy([surface] * 4, params)))
+    energy, forces = pruned(tuple(positions))
+
+    def exact(xs):
+        return sum(
+            repulsion_energy(xs[i], xs[j], surface, surface, params)
+            for i in range(4)
+            for j in range(i + 1, 4)
+        )
+
+    expected, expected_forces = jax.value_and_grad(exact)(tuple(positions))
+    assert float(expected) > 0.0
+    assert float(energy) == pytest.approx(float(expected), rel=1e-12)
+    for got, want in zip(forces, expected_forces, strict=True):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-14)
+    assert pair_budget_overflow([surface] * 4, positions, params) is None
+
+
+def test_pair_budget_grows_linearly_and_its_overflow_is_named():
+    surface, positions = _bar_row(2, 0.2)
+    assert pair_budget([surface] * 16).max_pairs == 4 * 16  # not 16 * 15
+    assert pair_budget([surface] * 2).max_pairs == 2
+    crowd = [positions[0] + np.array([0.0, 0.0, 0.01 * k])[:, None, None, None] for k in range(6)]
+    message = pair_budget_overflow([surface] * 6, crowd)
+    assert message is not None and "ordered gel pairs are close" in message
 
 
 def test_repulsion_params_validation():

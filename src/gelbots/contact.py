@@ -8,8 +8,9 @@ Two kinds of interaction live here:
   back into the gap. :func:`make_plate_hooks` packs both into the engine's velocity and
   projection hooks.
 * **Steric repulsion** between different gels is an extra *energy* (node-to-surface penalty),
-  added to the free energy before differentiation; :func:`make_repulsion_energy` gives the
-  engine's ``extra_energy(positions_tuple)``.
+  added to the free energy before differentiation; :func:`repulsion_energy` is the law for
+  one pair, and :func:`gelbots.repulsion.make_repulsion_energy` the engine's
+  ``extra_energy(positions_tuple)`` over many gels, with the pairs pruned.
 
 Units: lengths in Δ0, time in τ0, forces in (kT/v0)·Δ0², energies in (kT/v0)·Δ0³, velocities
 in Δ0/τ0. Node arrays have shape (3, X, Y, Z) with X = Nx + 1 etc.; element masks (Nx, Ny, Nz).
@@ -20,7 +21,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 from functools import lru_cache, partial
-from itertools import combinations
 from numbers import Real
 from typing import Literal
 
@@ -449,6 +449,26 @@ def signed_distance(points, positions, surface: GelSurface):
         tuple(flat[k, surface.quads[:, i]][None, :] for k in range(3)) for i in range(4)
     )
     p = tuple(points[k][:, None] for k in range(3))  # components (P, 1); corners (1, Q)
+    return distance_to_quads(p, (r0, r1, r2, r3))
+
+
+def distance_to_quads(p, corners):
+    """Signed distance of points to sets of quads (the core of :func:`signed_distance`).
+
+    Parameters
+    ----------
+    p : 3-tuple of arrays (P, 1)
+        Point components, Δ0.
+    corners : 4-tuple of 3-tuples of arrays (1, Q) or (P, Q)
+        Components of the quad corners r0..r3 (outward counter-clockwise), one row for all
+        points or one row of candidate quads per point, Δ0.
+
+    Returns
+    -------
+    array (P,)
+        Signed distance of every point to its quads (negative inside), Δ0.
+    """
+    r0, r1, r2, r3 = corners
     height_1, inside_1 = _plane_query(p, r0, r1, r2)  # (P, Q)
     height_2, inside_2 = _plane_query(p, r0, r2, r3)
     edge_point, edge_dist2 = _closest_on_segments(
@@ -528,7 +548,7 @@ def _surface_points(positions, surface: GelSurface):
     return positions.reshape(3, -1)[:, surface.nodes]
 
 
-def _penalty(s, params: RepulsionParams):
+def repulsion_penalty(s, params: RepulsionParams):
     """ε_r (1 − s/r_c)² for s < r_c, else 0 (docs/model.md §5); keeps growing for s < 0."""
     return params.strength * jnp.maximum(0.0, 1.0 - s / params.cutoff) ** 2
 
@@ -576,43 +596,9 @@ def repulsion_energy(
     def near():
         s_ab = signed_distance(points_a, positions_b, surface_b)
         s_ba = signed_distance(points_b, positions_a, surface_a)
-        return jnp.sum(_penalty(s_ab, params)) + jnp.sum(_penalty(s_ba, params))
+        return jnp.sum(repulsion_penalty(s_ab, params)) + jnp.sum(repulsion_penalty(s_ba, params))
 
     return jax.lax.cond(gap < params.cutoff, near, lambda: jnp.zeros((), points_a.dtype))
-
-
-def make_repulsion_energy(gel_surfaces, params: RepulsionParams | None = None):
-    """The engine's ``extra_energy`` for steric repulsion between every pair of gels.
-
-    Parameters
-    ----------
-    gel_surfaces : sequence of GelSurface
-        Boundary of each gel, in the order of the positions tuple.
-    params : RepulsionParams, optional
-        Range and strength; defaults to ``RepulsionParams()``.
-
-    Returns
-    -------
-    callable
-        ``extra_energy(positions_tuple) -> scalar``: the sum of :func:`repulsion_energy` over
-        all pairs i < j, (kT/v0)Δ0³; positions_tuple[i] has shape (3, X_i, Y_i, Z_i).
-    """
-    surfaces = tuple(gel_surfaces)
-    params = RepulsionParams() if params is None else params
-
-    def extra_energy(positions_tuple):
-        if len(positions_tuple) != len(surfaces):
-            raise GelbotsInputError(
-                f"positions_tuple has {len(positions_tuple)} gels; expected {len(surfaces)}"
-            )
-        total = jnp.zeros(())
-        for i, j in combinations(range(len(surfaces)), 2):
-            total = total + repulsion_energy(
-                positions_tuple[i], positions_tuple[j], surfaces[i], surfaces[j], params
-            )
-        return total
-
-    return extra_energy
 
 
 def _require_coefficient(name: str, value: float) -> None:

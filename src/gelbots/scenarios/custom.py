@@ -90,7 +90,7 @@ def build_gels(config: ScenarioConfig, protocol) -> WorldParts:
         Start positions: each gel's reference positions stretched by its
         ``initial_stretch`` about its origin.
     """
-    from gelbots import contact, lattice
+    from gelbots import contact, lattice, repulsion
     from gelbots.protocol import step_schedule
 
     materials = {k: v.to_material(config.model) for k, v in config.materials.items()}
@@ -117,7 +117,7 @@ def build_gels(config: ScenarioConfig, protocol) -> WorldParts:
     if len(gels) > 1 and config.repulsion.enabled:
         surfaces = [contact.boundary_surface(g.element_mask) for g in gels]
         params = contact.RepulsionParams(config.repulsion.cutoff, config.repulsion.strength)
-        world = world.with_hooks(extra_energy=contact.make_repulsion_energy(surfaces, params))
+        world = world.with_hooks(extra_energy=repulsion.make_repulsion_energy(surfaces, params))
     return WorldParts(world, positions, plates)
 
 
