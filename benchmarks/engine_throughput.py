@@ -8,7 +8,11 @@ Models: ``neo`` (neo-Hookean, phi0 = 0.1, c0 = 1e-3) and ``loops`` (FJC with loo
 phi0 = 0.3, c0 = 5e-4, steady p_U, shared-end-to-end strands), 20 °C; ``<model>+light`` adds
 the light stimulus (:mod:`gelbots.stimuli.light`: uniform full light from above with
 Beer-Lambert attenuation through the current geometry, and the chromophore update), the cost
-of light on an explicit step (docs/light.md). The machine may be
+of light on an explicit step (docs/light.md); ``<model>+chemistry`` adds the chemistry
+stimulus (:mod:`gelbots.stimuli.chemistry`: a solution box of ceil(1.5 size)^3 cells of
+1 Delta0 centred on the cube, reagent held at 1 and the bath temperature on every face, a
+reacting and heating catalyst in the gel: three backward-Euler solves per step,
+docs/chemistry.md). The machine may be
 shared: the 1-minute load average is printed with the table; compare runs made back to back.
 
 Usage::
@@ -27,10 +31,12 @@ import os
 import time
 
 import jax
+import jax.numpy as jnp
 from _common import machine_info
 
-from gelbots import engine, lattice
+from gelbots import engine, lattice, solution
 from gelbots.physics.material import GelMaterial
+from gelbots.stimuli.chemistry import CHEMISTRY, chemistry_stimulus, face_conditions
 from gelbots.stimuli.light import LIGHT, Uniform, light_stimulus
 
 MODELS = {
@@ -38,15 +44,33 @@ MODELS = {
     "loops": GelMaterial(phi0=0.3, c0=5e-4, n=4.0, l=4.0, gamma_over_b=1.0, kappa=1e4),
 }
 LIT = "+light"
-CHOICES = (*MODELS, *(name + LIT for name in MODELS))
+FUEL = "+chemistry"
+CHOICES = (*MODELS, *(name + extra for name in MODELS for extra in (LIT, FUEL)))
+
+
+def _solution_box(size: int) -> solution.SolutionBox:
+    cells = math.ceil(1.5 * size)
+    lower = 0.5 * (size - cells)
+    return solution.SolutionBox(jnp.full(3, float(lower)), jnp.ones(3), (cells,) * 3)
 
 
 def make_world(model: str, size: int):
-    """The size^3 free cube of ``model`` (a material of MODELS, optionally ``+light``)."""
-    material = MODELS[model.removesuffix(LIT)]
+    """The size^3 free cube of ``model`` (a material of MODELS, optionally ``+light`` or
+    ``+chemistry``)."""
+    material = MODELS[model.removesuffix(LIT).removesuffix(FUEL)]
     world = lattice.make_world(lattice.box((size, size, size), material), temperature=20.0)
     if model.endswith(LIT):
         world = world.with_stimulus(LIGHT, light_stimulus([("lamp", Uniform(), 1.0)]))
+    if model.endswith(FUEL):
+        fuel = chemistry_stimulus(
+            _solution_box(size),
+            world.gels,
+            reagent_faces=face_conditions([(1.0, 0.0)] * 6),
+            heat_faces=face_conditions([(0.0, 0.0)] * 6),
+            rate=0.05,
+            heat_rise=1.0,
+        )
+        world = world.with_stimulus(CHEMISTRY, fuel)
     return world
 
 
@@ -93,7 +117,7 @@ def main() -> None:
     args = parser.parse_args()
     rows = [measure(m, s, args.steps, args.repeats) for m in args.models for s in args.sizes]
     header = (
-        f"{'model':<10} {'elements':>9} {'compile s':>9} {'ms/step':>9} "
+        f"{'model':<14} {'elements':>9} {'compile s':>9} {'ms/step':>9} "
         f"{'el-steps/s':>11} {'el-steps/cpu-s':>14}"
     )
     print(f"load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
@@ -101,7 +125,7 @@ def main() -> None:
     print("-" * len(header))
     for r in rows:
         print(
-            f"{r['model']:<10} {r['size']:>6}^3 {r['compile_s']:>9.2f} {r['ms_per_step']:>9.3f} "
+            f"{r['model']:<14} {r['size']:>6}^3 {r['compile_s']:>9.2f} {r['ms_per_step']:>9.3f} "
             f"{r['element_steps_per_s']:>11.3g} {r['element_steps_per_cpu_s']:>14.3g}"
         )
     info = machine_info(jax.devices()[0])

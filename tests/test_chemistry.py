@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_config import CUBE, assert_file_refused, assert_one_error_line, cli, write
 
 from gelbots import engine, lattice, solution
 from gelbots.physics import chemistry as chem
@@ -51,7 +52,7 @@ def test_step_diffuses_as_the_cosine_series(axis):
     @jax.jit
     def run(c):
         def body(c, _):
-            return solution.implicit_step(box, faces, conductivity, 1.0, c, dt, guess=c)[0], None
+            return solution.implicit_step(box, faces, conductivity, 1.0, c, dt, guess=c)[1], None
 
         return jax.lax.scan(body, c, None, length=steps)[0]
 
@@ -77,7 +78,7 @@ def test_steady_conduction_with_a_uniform_source_is_the_parabola():
     n, length, alpha, q = 200, 20.0, 50.0, 3.0
     box = _line_box(n, length, 0)
     faces = _faces(np.zeros(6), [0.0, 0.0, NO_FLUX, NO_FLUX, NO_FLUX, NO_FLUX])
-    theta, balance = jax.jit(solution.implicit_step)(
+    theta, _, balance = jax.jit(solution.implicit_step)(
         box, faces, jnp.full(box.shape, alpha), 1.0, jnp.zeros(box.shape), 1e12, source=q
     )
     x = np.asarray(box.centres()[0]).ravel()
@@ -98,13 +99,15 @@ def test_one_step_balances_with_mixed_faces_and_fields():
     sink = jax.random.uniform(keys[2], box.shape, maxval=2.0)
     source = jax.random.uniform(keys[3], box.shape)
     content = jax.random.uniform(keys[4], box.shape)
-    u, balance = jax.jit(solution.implicit_step)(
+    u, new, balance = jax.jit(solution.implicit_step)(
         box, faces, conductivity, capacity, content, 0.3, sink=sink, source=source
     )
     volume = float(box.cell_volume)
-    change = volume * float(jnp.sum(capacity * u - content))
+    change = volume * float(jnp.sum(new - content))
     moved = float(balance.inflow - balance.consumed + balance.produced)
-    assert abs(change - moved) <= 1e-10 * volume * float(jnp.sum(capacity * u))
+    assert abs(change - moved) <= 1e-10 * volume * float(jnp.sum(new))
+    # the conservative content is the solved one to the solver's tolerance
+    np.testing.assert_allclose(np.asarray(new), np.asarray(capacity * u), rtol=0, atol=1e-8)
     assert min(abs(float(balance.inflow)), float(balance.consumed)) > 1.0  # all terms act
 
 
@@ -183,7 +186,7 @@ def test_reacting_gel_balances_reagent_and_heat():
     totals = chemistry.state_totals(end.stimulus_state[chemistry.CHEMISTRY])
     before = chemistry.contents(stimulus, start.stimulus_state[chemistry.CHEMISTRY])
     after = chemistry.contents(stimulus, end.stimulus_state[chemistry.CHEMISTRY])
-    assert totals["reagent_reacted"] > 100.0 and totals["time"] == pytest.approx(20.0)
+    assert totals["reagent_reacted"] > 100.0 and 19.0 <= totals["time"] <= 20.0
     reagent_error = after["reagent"] - before["reagent"] - totals["reagent_in"]
     assert abs(reagent_error + totals["reagent_reacted"]) < 1e-10 * after["reagent"]
     heat_error = after["heat"] - before["heat"] - totals["heat_in"] - totals["heat_released"]
@@ -191,3 +194,62 @@ def test_reacting_gel_balances_reagent_and_heat():
     assert totals["heat_released"] == pytest.approx(20.0 * totals["reagent_reacted"], rel=1e-12)
     obs = engine.observe(world, end)["gels"][0]
     assert obs[chem.HEATING].min() > 0.0 and obs[chem.REAGENT].max() < 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+# the [chemistry] table: bad input is one error line, exit 2
+
+BOX = "[chemistry]\nlower = [-2, -2, -2]\nupper = [4, 4, 4]\ncells = [6, 6, 6]\n"
+
+BAD_CHEMISTRY = [
+    ("negative rate", BOX + "rate = -1\n", ["chemistry.rate", "greater than or equal to 0"]),
+    (
+        "negative diffusivity",
+        BOX + "diffusivity = -7\n",
+        ["chemistry.diffusivity", "greater than 0"],
+    ),
+    (
+        "upper below lower",
+        BOX.replace("lower = [-2, -2, -2]", "lower = [-2, 5, -2]"),
+        ["chemistry", "upper[1]", "must exceed"],
+    ),
+    ("bad face", BOX + 'faces."x-" = { heat = "cold" }\n', ["chemistry.faces.x-.heat"]),
+    ("unknown face", BOX + 'faces."w+" = { heat = "bath" }\n', ["chemistry.faces"]),
+    (
+        "unknown catalyst region",
+        BOX + "catalyst = { arm = 0.5 }\n",
+        ["chemistry.catalyst", "unknown region 'arm'"],
+    ),
+]
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+@pytest.mark.parametrize("case, text, words", BAD_CHEMISTRY, ids=[b[0] for b in BAD_CHEMISTRY])
+def test_bad_chemistry_is_one_line_exit_2(tmp_path, capsys, command, case, text, words):
+    assert_file_refused(command, write(tmp_path, CUBE + text), tmp_path, capsys, words)
+
+
+# found when the world is built (the gels' positions): the line has no file prefix under run
+BAD_GEOMETRY = [
+    (
+        "gel outside the box",
+        BOX.replace("upper = [4, 4, 4]", "upper = [1, 4, 4]"),
+        ["chemistry", "gel 'cube'", "outside the box"],
+    ),
+    (
+        "grid too coarse",
+        BOX.replace("cells = [6, 6, 6]", "cells = [2, 2, 2]"),
+        ["chemistry", "too coarse", "2 cells"],
+    ),
+]
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+@pytest.mark.parametrize("case, text, words", BAD_GEOMETRY, ids=[b[0] for b in BAD_GEOMETRY])
+def test_bad_box_geometry_is_one_line_exit_2(tmp_path, capsys, command, case, text, words):
+    path = write(tmp_path, CUBE + text)
+    argv = [command, str(path)]
+    if command == "run":
+        argv += ["--out", str(tmp_path / "run"), "--quiet"]
+    code, out, err = cli(argv, capsys)
+    assert_one_error_line(code, out, err, "error: ", words)

@@ -79,6 +79,7 @@ SHORT = {
         "outputs.figures=true",
         "outputs.series_every=20",
     ],
+    "self_heating_gel.toml": ["protocol.steps.0.duration=60", *QUICK],
 }
 
 
@@ -135,6 +136,8 @@ HEADLINES = {
     "light_raster.toml": ("displacement_per_sweep", None),
     "light_bot.toml": ("stride_mean", _walks_forwards),
     "light_gradient.toml": ("mean_stretch", _lit_bar_follows_the_shifted_roots),
+    # the reaction heats the gel past its collapse: unheated it would stay at 0.962 (30 °C)
+    "self_heating_gel.toml": ("mean_stretch", lambda s: s["mean_stretch"] < 0.93),
 }
 
 

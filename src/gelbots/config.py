@@ -51,6 +51,12 @@ from pydantic_core import PydanticCustomError
 from gelbots.contact import FRICTION_LAWS
 from gelbots.errors import GelbotsInputError, did_you_mean
 from gelbots.lattice import FACES
+from gelbots.physics.chemistry import (
+    ACTIVATION_ENERGY,
+    DIFFUSIVITY,
+    REFERENCE_TEMPERATURE,
+    THERMAL_DIFFUSIVITY,
+)
 from gelbots.physics.light import ABSORBANCE, CHI_SP, K_DARK, K_LIGHT
 from gelbots.physics.material import STRAND_MODELS
 from gelbots.protocol import SETTLE_TIME, WALKING_SPEED_TOL, WALKING_STEP_CAP, WALKING_STEP_NAMES
@@ -620,6 +626,98 @@ class LightConfig(StrictModel):
     def source_names(self) -> list[str]:
         """Every source's name (unset: ``source<i>``)."""
         return [s.name or f"source{i}" for i, s in enumerate(self.sources)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Chemistry (gelbots.solution, gelbots.stimuli.chemistry, gelbots.physics.chemistry)
+
+
+class ChemistryFace(StrictModel):
+    """What one face of the solution box holds (docs/chemistry.md)."""
+
+    reagent: NonNegativeFloat | Literal["no_flux"] = Field(
+        1.0, description='Reagent held at this value (a reservoir), or "no_flux".'
+    )
+    heat: Literal["bath", "insulated"] | PositiveFloat = Field(
+        "bath",
+        description='"bath" (held at the imposed temperature), "insulated", or a heat-transfer '
+        "coefficient to the bath, Δ0/τ0.",
+    )
+    signal: NonNegativeFloat | Literal["no_flux"] = Field(
+        0.0, description='Signal held at this value, or "no_flux".'
+    )
+
+
+class SignalConfig(StrictModel):
+    """A species released by some regions that shifts chi of every element (chemistry eq. 6)."""
+
+    release: dict[Name, PositiveFloat] = Field(
+        min_length=1, description="Release rate per unit polymer of each emitting region, 1/τ0."
+    )
+    diffusivity: PositiveFloat = Field(DIFFUSIVITY, description="D_s in the solvent, Δ0²/τ0.")
+    decay: NonNegativeFloat = Field(0.0, description="Decay rate in the solvent, 1/τ0.")
+    chi: FiniteFloat = Field(
+        description="chi0 shift per unit signal in the solvent (> 0 shrinks, < 0 swells)."
+    )
+
+
+class ChemistryConfig(StrictModel):
+    """A solution box around the gels: reagent, reaction on the catalyst, heat (docs/chemistry.md)."""
+
+    lower: Vector3 = Field(description="Lower corner of the box, Δ0.")
+    upper: Vector3 = Field(description="Upper corner of the box, Δ0.")
+    cells: Size3 = Field(description="Cells along x, y, z (each >= 2).")
+    diffusivity: PositiveFloat = Field(DIFFUSIVITY, description="Reagent D in water, Δ0²/τ0.")
+    thermal_diffusivity: PositiveFloat = Field(
+        THERMAL_DIFFUSIVITY, description="Thermal diffusivity alpha, Δ0²/τ0."
+    )
+    rate: NonNegativeFloat = Field(
+        0.0,
+        description="k_ref: reaction rate per unit catalyst at the reference temperature, 1/τ0.",
+    )
+    activation_energy: NonNegativeFloat = Field(
+        ACTIVATION_ENERGY, description="E_a of the Arrhenius rate, J/mol."
+    )
+    reference_temperature: Temperature = Field(
+        REFERENCE_TEMPERATURE, description="Bath temperature at which rate holds, °C."
+    )
+    heat_rise: NonNegativeFloat = Field(
+        0.0, description="Q = (-dH)/(rho c_p): K of heating per unit of reagent reacted."
+    )
+    initial_reagent: NonNegativeFloat = Field(
+        1.0, description="Reagent in the solvent everywhere at the start."
+    )
+    interval: PositiveFloat = Field(
+        1.0, description="Time between two steps of the box (the gels step more often), τ0."
+    )
+    catalyst: dict[Name, NonNegativeFloat] = Field(
+        {}, description="Catalyst loading per region (1 = full); regions not named have 1."
+    )
+    faces: dict[Face, ChemistryFace] = Field(
+        {}, description='Per box face ("x-" ... "z+"); faces not named: reagent 1, bath.'
+    )
+    signal: SignalConfig | None = Field(None, description="A signal species; unset = none.")
+
+    @model_validator(mode="after")
+    def _checks(self) -> ChemistryConfig:
+        for axis, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
+            rule(hi > lo, f"upper[{axis}] = {hi} must exceed lower[{axis}] = {lo}")
+        rule(min(self.cells) >= 2, f"cells = {self.cells}: at least 2 along each axis")
+        spacing = self.spacing()
+        rule(
+            max(spacing) <= 2.0 * min(spacing),
+            f"cells {self.cells} over the box give cells of {spacing} Δ0: keep them within a "
+            "factor 2 of each other",
+        )
+        return self
+
+    def spacing(self) -> list[float]:
+        """Cell size along x, y, z, Δ0."""
+        return [(hi - lo) / n for lo, hi, n in zip(self.lower, self.upper, self.cells, strict=True)]
+
+    def face(self, name: str) -> ChemistryFace:
+        """The conditions on one face (default where not named)."""
+        return self.faces.get(name, ChemistryFace())
 
 
 # ---------------------------------------------------------------------------------------------

@@ -23,10 +23,14 @@ gel's time scales, it tends to the quasi-static solution of MODEL §10.4):
     (s_i^new/dt + k_i) u_i^new + (1/V) sum_faces F_f(u^new) = c_i^old/dt + q_i      (solution eq. 2)
 
 The operator is symmetric positive definite, solved matrix-free by conjugate gradients
-(``jax.scipy.sparse.linalg.cg``, Jacobi-preconditioned, started from the old values). What
-crosses the faces, what the sink removes and what the source adds over the step are returned
-with the solution: content_new - content_old = inflow - consumed + produced holds to the
-solver's tolerance (tested to 1e-10 relative).
+(``jax.scipy.sparse.linalg.cg``, started from the old values) preconditioned by one
+aggregation multigrid V-cycle (:func:`_hierarchy`: pairs of cells merged along every axis,
+piecewise-constant prolongation, Galerkin coarse operators, which stay 7-point stencils;
+damped Jacobi smoothing; a dense solve of the coarsest level). The new content is then
+computed from the fluxes, sink and source at the solution, so that what crosses the faces,
+what the sink removes and what the source adds balance the change of content to round-off
+(content_new - content_old = inflow - consumed + produced, tested to 1e-10 relative) whatever
+the solver's residual, which only sets how implicit the step is.
 
 Coupling to the gel elements (:func:`cell_weights`): an element's amount (polymer, catalyst) is
 spread onto the 8 cells around its centre with trilinear weights, and the element reads the
@@ -168,17 +172,6 @@ def diffusion_operator(couplings: Stencil, u):
     return out
 
 
-def _diagonal(couplings: Stencil, shape):
-    diagonal = jnp.zeros(shape)
-    for axis in range(3):
-        k = couplings.interior[axis]
-        diagonal = diagonal + _pad(k, axis, 0, 1) + _pad(k, axis, 1, 0)
-        for side in range(2):
-            index = _face_slices(axis, side)
-            diagonal = diagonal.at[index].add(couplings.boundary[2 * axis + side])
-    return diagonal
-
-
 def _boundary_source(couplings: Stencil, faces: FaceConditions, shape):
     """The outside values' part of the right-hand side of solution eq. 2 (per unit volume)."""
     source = jnp.zeros(shape)
@@ -196,6 +189,115 @@ def boundary_inflow(box: SolutionBox, couplings: Stencil, faces: FaceConditions,
         u_face = u[_face_slices(*divmod(f, 2))]
         rates.append(box.cell_volume * jnp.sum(couplings.boundary[f] * (faces.value[f] - u_face)))
     return jnp.stack(rates)
+
+
+# ---------------------------------------------------------------------------------------------
+# Aggregation multigrid preconditioner
+
+#: Damping of the Jacobi smoother.
+JACOBI_DAMPING = 0.7
+#: Smoothing sweeps before and after each coarse correction.
+SWEEPS = 2
+#: A level with at most this many cells is solved directly.
+COARSEST_CELLS = 64
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class _Level:
+    """One level: A u = diagonal u + sum over axes of the couplings' differences."""
+
+    diagonal: jax.Array
+    couplings: tuple
+
+
+def _boundary_diagonal(couplings: Stencil, shape):
+    diagonal = jnp.zeros(shape)
+    for f in range(6):
+        diagonal = diagonal.at[_face_slices(*divmod(f, 2))].add(couplings.boundary[f])
+    return diagonal
+
+
+def _apply(level: _Level, u):
+    out = level.diagonal * u
+    for axis, k in enumerate(level.couplings):
+        flux = k * jnp.diff(u, axis=axis)
+        out = out - _pad(flux, axis, 0, 1) + _pad(flux, axis, 1, 0)
+    return out
+
+
+def _full_diagonal(level: _Level):
+    diagonal = level.diagonal
+    for axis, k in enumerate(level.couplings):
+        diagonal = diagonal + _pad(k, axis, 0, 1) + _pad(k, axis, 1, 0)
+    return diagonal
+
+
+def _pair_sum(array, axis: int):
+    """Sum of cells 2I and 2I+1 along ``axis`` (an odd count padded with a zero)."""
+    n = array.shape[axis]
+    array = _pad(array, axis, 0, n % 2)
+    shape = list(array.shape)
+    shape[axis : axis + 1] = [shape[axis] // 2, 2]
+    return array.reshape(shape).sum(axis=axis + 1)
+
+
+def _coarsen(level: _Level) -> _Level:
+    """The Galerkin operator P^T A P of pairs merged along every axis (P: piecewise constant).
+    Couplings inside a pair drop out; those between pairs add up."""
+    diagonal = level.diagonal
+    for axis in range(3):
+        diagonal = _pair_sum(diagonal, axis)
+    couplings = []
+    for axis, k in enumerate(level.couplings):
+        index = [slice(None)] * 3
+        index[axis] = slice(1, None, 2)  # the faces between pairs 2I+1 | 2I+2
+        between = k[tuple(index)]
+        for other in range(3):
+            if other != axis:
+                between = _pair_sum(between, other)
+        couplings.append(between)
+    return _Level(diagonal, tuple(couplings))
+
+
+def _hierarchy(diagonal, couplings: Stencil) -> tuple:
+    levels = [_Level(diagonal, couplings.interior)]
+    while levels[-1].diagonal.size > COARSEST_CELLS:
+        levels.append(_coarsen(levels[-1]))
+    return tuple(levels)
+
+
+def _prolong(coarse, shape):
+    fine = coarse
+    for axis in range(3):
+        fine = jnp.repeat(fine, 2, axis=axis)
+    return fine[: shape[0], : shape[1], : shape[2]]
+
+
+def _smooth(level: _Level, inverse_diagonal, z, r):
+    for _ in range(SWEEPS):
+        z = z + JACOBI_DAMPING * inverse_diagonal * (r - _apply(level, z))
+    return z
+
+
+def _dense_solve(level: _Level, r):
+    n = level.diagonal.size
+    columns = jax.vmap(lambda e: _apply(level, e.reshape(r.shape)).ravel())(jnp.eye(n))
+    return jnp.linalg.solve(columns.T, r.ravel()).reshape(r.shape)
+
+
+def _v_cycle(levels: tuple, r, index: int = 0):
+    """One symmetric V-cycle for the level ``index`` operator applied to r."""
+    level = levels[index]
+    if index == len(levels) - 1:
+        return _dense_solve(level, r)
+    inverse_diagonal = 1.0 / _full_diagonal(level)
+    z = _smooth(level, inverse_diagonal, jnp.zeros_like(r), r)
+    coarse = r - _apply(level, z)
+    for axis in range(3):
+        coarse = _pair_sum(coarse, axis)
+    z = z + _prolong(_v_cycle(levels, coarse, index + 1), r.shape)
+    return _smooth(level, inverse_diagonal, z, r)
 
 
 @jax.tree_util.register_dataclass
@@ -228,8 +330,8 @@ def implicit_step(
     sink=0.0,
     source=0.0,
     guess=None,
-    tol: float = 1e-13,
-    maxiter: int = 500,
+    tol: float = 1e-10,
+    maxiter: int = 200,
 ):
     """One backward-Euler step of solution eq. 2.
 
@@ -259,7 +361,10 @@ def implicit_step(
     Returns
     -------
     u : array (nx, ny, nz)
-        Values at the new time.
+        Values at the new time (the solution of eq. 2 to ``tol``).
+    content : array (nx, ny, nz)
+        c at the new time from the fluxes, sink and source at ``u``: s u up to ``dt`` times
+        the solver's residual, and conservative to round-off.
     balance : StepBalance
     """
     capacity = jnp.broadcast_to(jnp.asarray(capacity, dtype=float), box.shape)
@@ -271,7 +376,7 @@ def implicit_step(
     def operator(u):
         return diagonal_local * u + diffusion_operator(couplings, u)
 
-    inverse_diagonal = 1.0 / (diagonal_local + _diagonal(couplings, box.shape))
+    levels = _hierarchy(diagonal_local + _boundary_diagonal(couplings, box.shape), couplings)
     rhs = content / dt + source + _boundary_source(couplings, faces, box.shape)
     start = content / capacity if guess is None else guess
     u, _ = cg(
@@ -281,15 +386,18 @@ def implicit_step(
         tol=tol,
         atol=0.0,
         maxiter=maxiter,
-        M=lambda r: inverse_diagonal * r,
+        M=lambda r: _v_cycle(levels, r),
     )
+    # the content from the fluxes at u (conservative whatever the solver's residual)
+    rate = source - sink * u - diffusion_operator(couplings, u)
+    new_content = content + dt * (rate + _boundary_source(couplings, faces, box.shape))
     volume = box.cell_volume
     balance = StepBalance(
         inflow=dt * jnp.sum(boundary_inflow(box, couplings, faces, u)),
         consumed=dt * volume * jnp.sum(sink * u),
         produced=dt * volume * jnp.sum(source),
     )
-    return u, balance
+    return u, new_content, balance
 
 
 def cell_weights(box: SolutionBox, points):

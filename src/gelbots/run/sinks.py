@@ -31,14 +31,18 @@ from gelbots.errors import GelbotsInputError
 from gelbots.io import DEFAULT_COMPRESSION, SeriesWriter, checkpoint_name, save_checkpoint
 from gelbots.io.checkpoint import CHECKPOINT_PATTERN
 from gelbots.lattice import World
+from gelbots.physics.chemistry import local_temperature
 from gelbots.run.loop import next_on_grid
+from gelbots.stimuli.chemistry import CHEMISTRY_FIELDS
 from gelbots.stimuli.light import LIGHT_FIELDS
 from gelbots.units import TAU0_SECONDS
 
 SERIES_FILE = "series.h5"
 SERIES_FIELDS = ("phi", "p_u", "mean_stretch", "temperature", "region", "volume")
-#: Element fields written too when the world has a light stimulus (:mod:`gelbots.stimuli.light`).
+#: Element fields written too when the world has a light stimulus (:mod:`gelbots.stimuli.light`)
+#: or a chemistry stimulus (:mod:`gelbots.stimuli.chemistry`).
 LIGHT_SERIES_FIELDS = LIGHT_FIELDS
+CHEMISTRY_SERIES_FIELDS = CHEMISTRY_FIELDS
 LOG_FILE = "run.log"
 LOGGER = "gelbots.run"
 
@@ -195,9 +199,10 @@ class SeriesSink:
 
     Every frame holds the node positions (Delta0) and node velocities (Delta0/tau0), and per
     element ``phi``, ``p_u`` (unfolded fraction), ``mean_stretch`` (lam_bar = (I1/3)^1/2),
-    ``temperature`` (°C), ``region`` (world region index, :attr:`World.region_names`) and
-    ``volume`` (Delta0^3), and with a light stimulus ``light`` (local intensity) and ``Z``
-    (hydrophobic chromophore fraction); its time in tau0 and in seconds
+    ``temperature`` (°C; the local temperature, with the reaction's heating), ``region``
+    (world region index, :attr:`World.region_names`) and ``volume`` (Delta0^3), and with a light stimulus ``light`` (local intensity) and ``Z``
+    (hydrophobic chromophore fraction), with a chemistry stimulus ``reagent`` (in the solvent),
+    ``heating`` (K) and, with a signal, ``signal``; its time in tau0 and in seconds
     (``t * tau0_seconds``).
 
     Parameters
@@ -270,11 +275,15 @@ class SeriesSink:
                     "phi": gel["phi"],
                     "p_u": gel["p_u"],
                     "mean_stretch": gel["lam_bar"],
-                    "temperature": gel["temperature"],
+                    "temperature": local_temperature(gel),  # chemistry eq. 5
                     "region": region,
                     "volume": gel["volume"],
                 }
-                | {name: gel[name] for name in LIGHT_SERIES_FIELDS if name in gel}
+                | {
+                    name: gel[name]
+                    for name in LIGHT_SERIES_FIELDS + CHEMISTRY_SERIES_FIELDS
+                    if name in gel
+                }
             )
         aux = observables["aux"]
         nodes = [
@@ -497,6 +506,7 @@ def run_log(run_dir: str | Path) -> Iterator[logging.Logger]:
 __all__ = [
     "LOG_FILE",
     "LOGGER",
+    "CHEMISTRY_SERIES_FIELDS",
     "LIGHT_SERIES_FIELDS",
     "SERIES_FIELDS",
     "SERIES_FILE",

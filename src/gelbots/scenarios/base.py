@@ -39,7 +39,9 @@ from gelbots.config import (
     WallBoundary,
     rule,
 )
+from gelbots.errors import GelbotsInputError
 from gelbots.io import read_frames
+from gelbots.lattice import FACES
 
 if TYPE_CHECKING:
     from gelbots.scenarios.registry import ScenarioConfig
@@ -380,6 +382,116 @@ def check_light(config: ScenarioConfig) -> None:
             rule(beam == 2, f"{where}: a light spot moves in the x-y plane: light along z only")
 
 
+def check_chemistry(config: ScenarioConfig) -> None:
+    """Cross-checks of the ``[chemistry]`` table: catalyst and signal regions exist."""
+    chemistry = config.chemistry
+    if chemistry is None:
+        return
+    regions = config.region_names()
+    named = [("catalyst", chemistry.catalyst)]
+    if chemistry.signal is not None:
+        named.append(("signal.release", chemistry.signal.release))
+    for key, table in named:
+        for region in table:
+            rule(
+                region in regions,
+                f"chemistry.{key}: unknown region {region!r}; regions are "
+                + ", ".join(repr(r) for r in regions),
+            )
+
+
+def _transfer(value) -> tuple[float, float]:
+    """(outside value, resistance) of a reagent or signal face: a held value, or no flux."""
+    return (0.0, math.inf) if value == "no_flux" else (float(value), 0.0)
+
+
+def _heat_transfer(heat) -> tuple[float, float]:
+    """(theta outside, resistance) of a heat face: bath, insulated or a transfer coefficient."""
+    if heat == "bath":
+        return 0.0, 0.0
+    if heat == "insulated":
+        return 0.0, math.inf
+    return 0.0, 1.0 / float(heat)
+
+
+def _check_gels_in_box(world, positions, chemistry) -> None:
+    lower, upper, spacing = chemistry.lower, chemistry.upper, chemistry.spacing()
+    for gel, x in zip(world.gels, positions, strict=True):
+        nodes = np.asarray(x)[:, np.asarray(gel.node_mask)]
+        low, high = nodes.min(axis=1), nodes.max(axis=1)
+        for axis, name in enumerate("xyz"):
+            if low[axis] < lower[axis] or high[axis] > upper[axis]:
+                raise GelbotsInputError(
+                    f"chemistry: gel {gel.name!r} spans {name} = [{low[axis]:g}, "
+                    f"{high[axis]:g}] Δ0, outside the box [{lower[axis]:g}, {upper[axis]:g}]"
+                )
+            if high[axis] - low[axis] < 2.0 * spacing[axis]:
+                raise GelbotsInputError(
+                    f"chemistry: cells of {spacing[axis]:g} Δ0 along {name} are too coarse "
+                    f"for gel {gel.name!r} ({high[axis] - low[axis]:g} Δ0 across): use at "
+                    "least 2 cells across every gel"
+                )
+
+
+def _per_region(world, table: dict, default: float) -> list:
+    """Per gel, the value of every element's region in ``table`` (``default`` elsewhere)."""
+    values = np.array([table.get(name, default) for name in world.region_names], dtype=float)
+    return [values[np.asarray(index)] for index in world.region_index]
+
+
+def apply_chemistry(world, chemistry, positions):
+    """The world with the ``[chemistry]`` table's stimulus (unchanged without one).
+
+    Parameters
+    ----------
+    world : gelbots.lattice.World
+    chemistry : config.ChemistryConfig or None
+    positions : sequence of arrays (3, Nx+1, Ny+1, Nz+1)
+        Start node positions per gel, Δ0 (checked to lie in the box).
+
+    Raises
+    ------
+    GelbotsInputError
+        If a gel reaches outside the box or spans fewer than 2 cells along an axis.
+    """
+    import jax.numpy as jnp
+
+    from gelbots.solution import SolutionBox
+    from gelbots.stimuli.chemistry import CHEMISTRY, chemistry_stimulus, face_conditions
+
+    if chemistry is None:
+        return world
+    _check_gels_in_box(world, positions, chemistry)
+    box = SolutionBox(
+        jnp.asarray(chemistry.lower, dtype=float),
+        jnp.asarray(chemistry.spacing(), dtype=float),
+        tuple(chemistry.cells),
+    )
+    faces = [chemistry.face(name) for name in FACES]
+    signal = chemistry.signal
+    stimulus = chemistry_stimulus(
+        box,
+        world.gels,
+        reagent_faces=face_conditions([_transfer(f.reagent) for f in faces]),
+        heat_faces=face_conditions([_heat_transfer(f.heat) for f in faces]),
+        signal_faces=face_conditions([_transfer(f.signal) for f in faces]),
+        loading=_per_region(world, chemistry.catalyst, 1.0),
+        release=None if signal is None else _per_region(world, signal.release, 0.0),
+        diffusivity=chemistry.diffusivity,
+        thermal_diffusivity=chemistry.thermal_diffusivity,
+        rate=chemistry.rate,
+        activation_energy=chemistry.activation_energy,
+        reference_temperature=chemistry.reference_temperature,
+        heat_rise=chemistry.heat_rise,
+        signal_diffusivity=chemistry.diffusivity if signal is None else signal.diffusivity,
+        signal_decay=0.0 if signal is None else signal.decay,
+        chi_signal=0.0 if signal is None else signal.chi,
+        initial_reagent=chemistry.initial_reagent,
+        interval=chemistry.interval,
+    )
+    return world.with_stimulus(CHEMISTRY, stimulus)
+
+
 def apply_light(world, light):
     """The world with the ``[light]`` table's light stimulus (unchanged without one).
 
@@ -542,8 +654,10 @@ def field_figure(config: ScenarioConfig, built: Built, data: RunData, frames: in
 
 __all__ = [
     "anchor_field_files",
+    "apply_chemistry",
     "apply_light",
     "apply_temperature_fields",
+    "check_chemistry",
     "check_light",
     "field_figure",
     "Built",

@@ -26,6 +26,7 @@ from pydantic import Field, ValidationError, model_validator
 from gelbots import config
 from gelbots.config import (
     BoundaryConfig,
+    ChemistryConfig,
     GelConfig,
     LightConfig,
     MaterialConfig,
@@ -52,9 +53,11 @@ from gelbots.scenarios.base import (
     ScenarioPlugin,
     anchor_field_files,
     apply_boundaries,
+    apply_chemistry,
     apply_light,
     apply_temperature_fields,
     check_boundaries,
+    check_chemistry,
     check_light,
     read_series,
     region_stretch,
@@ -97,6 +100,9 @@ class ScenarioConfig(StrictModel):
         [], description="Spatial temperature fields added to the region temperatures."
     )
     light: LightConfig | None = Field(None, description="Light on SP photo-gels; unset = dark.")
+    chemistry: ChemistryConfig | None = Field(
+        None, description="Solution box with reagent, reaction heat, signal; unset = none."
+    )
     plates: PlatesConfig | None = Field(None, description="Plates; unset = none.")
     repulsion: RepulsionConfig = Field(RepulsionConfig(), description="Gel-gel repulsion.")
     protocol: ProtocolConfig | None = Field(
@@ -115,6 +121,7 @@ class ScenarioConfig(StrictModel):
         self.scenario.check(self)
         self._check_regions()
         check_light(self)
+        check_chemistry(self)
         check_boundaries(self)
         return self
 
@@ -224,6 +231,7 @@ def build(cfg: ScenarioConfig) -> Built:
         apply_boundaries(parts.world, cfg.boundaries), cfg.temperature_fields
     )
     world = apply_light(world, cfg.light)
+    world = apply_chemistry(world, cfg.chemistry, parts.positions)
     numerics = cfg.numerics.to_numerics()
     state = engine.init_state(world, numerics, positions=parts.positions)
     return Built(world, state, protocol, numerics, cfg.outputs, parts.plates, parts.info)

@@ -4,16 +4,22 @@ optional signal species, on the solution box around the gels (:mod:`gelbots.solu
 
 Its state belongs to the whole world (:attr:`Stimulus.shared`): the tuple
 
-    (u, theta, s, sigma, totals)
+    (c, theta, s, sigma, totals)
 
-of the reagent in the solvent u (nx, ny, nz), the temperature rise theta (K), the solvent
-fraction s = 1 - phi of every cell at the last step (its reagent content is s u), the signal in
-the solvent sigma, and the running totals (8,) of what crossed the box faces, reacted, heated
+of the reagent content per unit volume c (nx, ny, nz), the temperature rise theta (K), the
+solvent fraction s = 1 - phi of every cell at the last step (the reagent in the solvent is
+u = c / s), the signal content sigma, and the running totals (8,) of what crossed the box faces, reacted, heated
 and was released (:data:`TOTALS`, for the balances). It is stored in
 :attr:`gelbots.engine.State.stimulus_state` ``["chemistry"]``, so it is checkpointed and
 resumed like the mechanics, and it batches.
 
-One step of dt (operator splitting, all backward Euler, :func:`gelbots.solution.implicit_step`):
+The box is advanced once the mechanical time has moved ``interval`` past its last step (the
+step being that whole time; a zero step, the engine's evaluation of a start state, sets its
+clock), so the solves cost a fraction of the steps of the gels [CHOICE: the reagent and heat
+fields change over the gel's times, >> ``interval`` = 1 tau0 by default; the gels see the box
+as it was at its last step]. Under ``jax.vmap`` (batched runs) the branch is a select, and the
+box is solved at every mechanical step. One box step of dt (operator splitting, all backward
+Euler, :func:`gelbots.solution.implicit_step`):
 
 1. the gels' polymer, catalyst and signal release are spread onto the cells from the element
    centres (trilinear weights): phi and s of every cell, c_cat = a phi/phi0 (chemistry eq. 2;
@@ -23,7 +29,7 @@ One step of dt (operator splitting, all backward Euler, :func:`gelbots.solution.
    released is exactly (-dH) times what reacted;
 4. the signal (chemistry eq. 6), when there is one.
 
-Every element reads u, theta and sigma from the cells with the same weights: environment
+Every element reads u = c/s, theta and sigma/s from the cells with the same weights: environment
 fields ``"reagent"``, ``"heating"`` (read by chi0 through
 :func:`gelbots.physics.chemistry.local_temperature`) and, with a signal, ``"signal"`` and
 ``"signal_chi"``.
@@ -33,7 +39,7 @@ the heat's diffusion time over a box of 50 Delta0 is ~2.5 tau0, short against th
 (~1e2 tau0) but not always against a protocol step; backward Euler is unconditionally stable,
 keeps the heat stored in the solution in the energy balance, and becomes the quasi-static
 solve when dt is long against that time. The reagent (D ~ 7) uses the same scheme for the
-same stability reason: the mechanical step sets dt.
+same stability reason: a box step of ``interval`` = 1 tau0 is 7 h^2/D for cells of 1 Delta0.
 
 Units: Delta0, tau0, K (theta), °C (reference temperature), bath concentration.
 """
@@ -65,6 +71,8 @@ TOTALS = (
     "signal_decayed",
     "time",
 )
+#: Index of the box's clock (time of its last step, tau0) in the totals.
+CLOCK = TOTALS.index("time")
 #: Largest polymer fraction of a cell (keeps the solvent fraction of a cell positive where
 #: the centres of a collapsed gel crowd).
 MAX_CELL_PHI = 0.9
@@ -97,6 +105,8 @@ class Chemistry(Stimulus):
         chi_s (chemistry eq. 6).
     initial_reagent : array ()
         u everywhere at the start.
+    interval : array ()
+        Mechanical time between two steps of the box, tau0.
     phi0, loading, release : tuple of arrays (Nx, Ny, Nz)
         Per gel: as-prepared polymer fraction, catalyst loading a, signal release rate per
         unit of polymer (q e), 1/tau0; 0 outside the gel's elements.
@@ -124,12 +134,13 @@ class Chemistry(Stimulus):
     signal_decay: jax.Array
     chi_signal: jax.Array
     initial_reagent: jax.Array
+    interval: jax.Array
     phi0: tuple
     loading: tuple
     release: tuple
     with_signal: bool = field(default=False, metadata={"static": True})
-    tol: float = field(default=1e-13, metadata={"static": True})
-    maxiter: int = field(default=500, metadata={"static": True})
+    tol: float = field(default=1e-8, metadata={"static": True})
+    maxiter: int = field(default=200, metadata={"static": True})
 
     # -- coupling to the gels -----------------------------------------------------------------
 
@@ -154,14 +165,14 @@ class Chemistry(Stimulus):
 
     def fields(self, t, site: ElementSite, state) -> dict[str, jax.Array]:
         del t
-        u, theta, _, sigma, _ = state
+        content, theta, solvent, sigma, _ = state
         index, weight = solution.cell_weights(self.box, site.centroids)
         values = {
-            chem.REAGENT: solution.gather(index, weight, u),
+            chem.REAGENT: solution.gather(index, weight, content / solvent),
             chem.HEATING: solution.gather(index, weight, theta),
         }
         if self.with_signal:
-            signal = solution.gather(index, weight, sigma)
+            signal = solution.gather(index, weight, sigma / solvent)
             values[chem.SIGNAL] = signal
             values[chem.SIGNAL_CHI] = chem.signal_chi(self.chi_signal, signal)
         return values
@@ -173,7 +184,7 @@ class Chemistry(Stimulus):
         phi, _, _ = self.cell_amounts(sites)
         shape = self.box.shape
         return (
-            jnp.full(shape, self.initial_reagent, dtype=float),
+            (1.0 - phi) * self.initial_reagent,
             jnp.zeros(shape),
             1.0 - phi,
             jnp.zeros(shape),
@@ -181,30 +192,41 @@ class Chemistry(Stimulus):
         )
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
-        """Steps 1-4 over ``dt`` (backward Euler), with the gels at ``sites``."""
-        del t
-        u, theta, solvent_old, sigma, totals = state
-        moving = dt > 0.0
-        step = jnp.where(moving, dt, 1.0)  # a zero step (the engine's first evaluation) keeps it
+        """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
+        the gels at ``sites``; a zero ``dt`` sets the box's clock to ``t``."""
+        totals = state[4]
+        elapsed = t - totals[CLOCK]
+        due = (dt > 0.0) & (elapsed >= self.interval)
+        stepped = jax.lax.cond(
+            due,
+            lambda: self._box_step(state, jnp.where(due, elapsed, 1.0), sites),
+            lambda: state,
+        )
+        clock = jnp.where(dt > 0.0, stepped[4][CLOCK], t)
+        return (*stepped[:4], stepped[4].at[CLOCK].set(clock))
+
+    def _box_step(self, state: tuple, step, sites: tuple[ElementSite, ...]) -> tuple:
+        """Steps 1-4 over ``step`` (backward Euler), with the gels at ``sites``."""
+        content, theta, solvent_old, sigma, totals = state
         phi, catalyst, release = self.cell_amounts(sites)
         solvent = 1.0 - phi
         factor = chem.arrhenius_factor(theta, self.reference_temperature, self.activation_energy)
         # r = k(T) c_cat c with c = s u: linear in u, implicit (chemistry eqs. 1-3)
         sink = chem.reaction_rate(self.rate, factor, catalyst, solvent)
-        u_new, reagent = solution.implicit_step(
+        u_new, content_new, reagent = solution.implicit_step(
             self.box,
             self.reagent_faces,
             chem.gel_diffusivity(self.diffusivity, phi),
             solvent,
-            solvent_old * u,
+            content,
             step,
             sink=sink,
-            guess=u,
+            guess=content / solvent_old,
             tol=self.tol,
             maxiter=self.maxiter,
         )
         heating = chem.heat_release(self.heat_rise, sink * u_new)  # chemistry eq. 4
-        theta_new, heat = solution.implicit_step(
+        _, theta_new, heat = solution.implicit_step(
             self.box,
             self.heat_faces,
             jnp.full(self.box.shape, self.thermal_diffusivity),
@@ -218,16 +240,16 @@ class Chemistry(Stimulus):
         )
         sigma_new, signal = sigma, solution.StepBalance(0.0, 0.0, 0.0)
         if self.with_signal:
-            sigma_new, signal = solution.implicit_step(
+            _, sigma_new, signal = solution.implicit_step(
                 self.box,
                 self.signal_faces,
                 chem.gel_diffusivity(self.signal_diffusivity, phi),
                 solvent,
-                solvent_old * sigma,
+                sigma,
                 step,
                 sink=self.signal_decay * solvent,
                 source=release,
-                guess=sigma,
+                guess=sigma / solvent_old,
                 tol=self.tol,
                 maxiter=self.maxiter,
             )
@@ -243,8 +265,7 @@ class Chemistry(Stimulus):
                 step,
             ]
         )
-        new = (u_new, theta_new, solvent, sigma_new, totals + moved)
-        return tuple(jnp.where(moving, a, b) for a, b in zip(new, state, strict=True))
+        return (content_new, theta_new, solvent, sigma_new, totals + moved)
 
 
 def state_totals(state: tuple) -> dict[str, float]:
@@ -253,13 +274,13 @@ def state_totals(state: tuple) -> dict[str, float]:
 
 
 def contents(stimulus: Chemistry, state: tuple) -> dict[str, float]:
-    """What the box holds now: reagent (sum s u V), heat (sum theta V, K Delta0^3) and signal."""
-    u, theta, solvent, sigma, _ = state
+    """What the box holds now: reagent (sum c V), heat (sum theta V, K Delta0^3) and signal."""
+    content, theta, _, sigma, _ = state
     volume = float(stimulus.box.cell_volume)
     return {
-        "reagent": volume * float(jnp.sum(solvent * u)),
+        "reagent": volume * float(jnp.sum(content)),
         "heat": volume * float(jnp.sum(theta)),
-        "signal": volume * float(jnp.sum(solvent * sigma)),
+        "signal": volume * float(jnp.sum(sigma)),
     }
 
 
@@ -291,8 +312,9 @@ def chemistry_stimulus(
     signal_decay: float = 0.0,
     chi_signal: float = 0.0,
     initial_reagent: float = 1.0,
-    tol: float = 1e-13,
-    maxiter: int = 500,
+    interval: float = 1.0,
+    tol: float = 1e-8,
+    maxiter: int = 200,
 ) -> Chemistry:
     """A :class:`Chemistry` stimulus for the gels of a world.
 
@@ -339,6 +361,7 @@ def chemistry_stimulus(
         signal_decay=scalar(signal_decay),
         chi_signal=scalar(chi_signal),
         initial_reagent=scalar(initial_reagent),
+        interval=scalar(interval),
         phi0=phi0,
         loading=tuple(jnp.asarray(a, dtype=float) for a in loading),
         release=tuple(jnp.asarray(a, dtype=float) for a in release),
