@@ -145,7 +145,7 @@ def test_arrhenius_factor_and_local_temperature():
 # coupled to a gel
 
 
-def _world(rate=0.0, heat_rise=0.0):
+def _world(rate=0.0, heat_rise=0.0, release=None):
     world = lattice.make_world(lattice.box((3, 3, 3), NEO), temperature=25.0)
     box = solution.SolutionBox(jnp.full(3, -4.5), jnp.full(3, 1.5), (8, 8, 8))
     stimulus = chemistry.chemistry_stimulus(
@@ -156,6 +156,9 @@ def _world(rate=0.0, heat_rise=0.0):
         rate=rate,
         heat_rise=heat_rise,
         thermal_diffusivity=50.0,
+        release=release,
+        signal_decay=0.1,
+        interval=0.5,
     )
     return world, world.with_stimulus(chemistry.CHEMISTRY, stimulus)
 
@@ -177,9 +180,10 @@ def test_reaction_off_gives_exactly_the_numbers_without_chemistry():
 
 @pytest.mark.slow
 def test_reacting_gel_balances_reagent_and_heat():
-    """Over a run of a reacting, heating gel: reagent in = change in content + reacted, and
-    heat released + heat in = change in stored heat, each to 1e-10 relative."""
-    _, world = _world(rate=0.5, heat_rise=20.0)
+    """Over a run of a reacting, heating, signalling gel: reagent in = change in content +
+    reacted, heat released + heat in = change in stored heat, and signal released + in =
+    change + decayed, each to 1e-10 relative."""
+    _, world = _world(rate=0.5, heat_rise=20.0, release=[jnp.ones((3, 3, 3))])
     start = engine.init_state(world, NUMERICS)
     end = advance_to(world, start, 20.0, NUMERICS)
     stimulus = world.stimuli[chemistry.CHEMISTRY]
@@ -192,6 +196,15 @@ def test_reacting_gel_balances_reagent_and_heat():
     heat_error = after["heat"] - before["heat"] - totals["heat_in"] - totals["heat_released"]
     assert abs(heat_error) < 1e-10 * totals["heat_released"]
     assert totals["heat_released"] == pytest.approx(20.0 * totals["reagent_reacted"], rel=1e-12)
+    signal_error = (
+        after["signal"]
+        - before["signal"]
+        - totals["signal_in"]
+        - totals["signal_released"]
+        + totals["signal_decayed"]
+    )
+    assert totals["signal_released"] > 10.0 and totals["signal_decayed"] > 1.0
+    assert abs(signal_error) < 1e-10 * totals["signal_released"]
     obs = engine.observe(world, end)["gels"][0]
     assert obs[chem.HEATING].min() > 0.0 and obs[chem.REAGENT].max() < 1.0
 

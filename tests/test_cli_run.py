@@ -80,6 +80,7 @@ SHORT = {
         "outputs.series_every=20",
     ],
     "self_heating_gel.toml": ["protocol.steps.0.duration=60", *QUICK],
+    "chemical_gradient.toml": ["protocol.steps.0.until_rest.cap=400", *QUICK],
 }
 
 
@@ -103,6 +104,24 @@ def _lit_bar_follows_the_shifted_roots(summary) -> bool:
     temperatures = base + np.arange(4) + 0.5  # 1 °C per Δ0 at the element centres
     lit = np.mean([free_swelling_stretch(material, t, chi_shift=shift) for t in temperatures])
     return abs(summary["mean_stretch"] / lit - 1.0) < 0.02
+
+
+def _bar_follows_the_signal_roots(summary) -> bool:
+    """The chemical_gradient bar ends within 2 % of the mean of its elements' free roots with
+    chi0 + chi_s sigma(x), sigma falling linearly from 1 to 0 across the box; without the
+    signal the bar would be 5 % more swollen, so a bar the signal does not reach fails."""
+    example = tomllib.loads((EXAMPLES / "chemical_gradient.toml").read_text())
+    material = GelMaterial(**example["materials"]["gel"])
+    chemistry = example["chemistry"]
+    lower, upper = chemistry["lower"][0], chemistry["upper"][0]
+    origin, length = example["gels"][0]["origin"][0], example["gels"][0]["size"][0]
+    temperature = example["protocol"]["steps"][0]["temperature"]
+    stretch = free_swelling_stretch(material, temperature)
+    centres = origin + (np.arange(length) + 0.5) * stretch
+    signal = (upper - centres) / (upper - lower)
+    shifts = chemistry["signal"]["chi"] * signal
+    roots = np.mean([free_swelling_stretch(material, temperature, chi_shift=c) for c in shifts])
+    return abs(summary["mean_stretch"] / roots - 1.0) < 0.02
 
 
 #: Per example: the headline metric and a check of the shortened run's value (with the
@@ -138,6 +157,7 @@ HEADLINES = {
     "light_gradient.toml": ("mean_stretch", _lit_bar_follows_the_shifted_roots),
     # the reaction heats the gel past its collapse: unheated it would stay at 0.962 (30 °C)
     "self_heating_gel.toml": ("mean_stretch", lambda s: s["mean_stretch"] < 0.93),
+    "chemical_gradient.toml": ("mean_stretch", _bar_follows_the_signal_roots),
 }
 
 

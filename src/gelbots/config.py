@@ -652,7 +652,9 @@ class SignalConfig(StrictModel):
     """A species released by some regions that shifts chi of every element (chemistry eq. 6)."""
 
     release: dict[Name, PositiveFloat] = Field(
-        min_length=1, description="Release rate per unit polymer of each emitting region, 1/τ0."
+        {},
+        description="Release rate per unit polymer of each emitting region, 1/τ0 (none: the "
+        "signal comes from the faces only).",
     )
     diffusivity: PositiveFloat = Field(DIFFUSIVITY, description="D_s in the solvent, Δ0²/τ0.")
     decay: NonNegativeFloat = Field(0.0, description="Decay rate in the solvent, 1/τ0.")
