@@ -10,10 +10,12 @@ import pytest
 from test_config import CUBE, assert_file_refused, assert_one_error_line, cli, write
 
 from gelbots import engine, lattice, solution
+from gelbots.io import load_checkpoint, save_checkpoint
 from gelbots.physics import chemistry as chem
 from gelbots.physics import flory_huggins
 from gelbots.physics.material import GelMaterial
 from gelbots.run.loop import advance_to
+from gelbots.run.sinks import state_from_arrays, state_to_arrays
 from gelbots.stimuli import chemistry
 
 NEO = GelMaterial(phi0=0.1, c0=1e-3, n=math.inf)
@@ -207,6 +209,23 @@ def test_reacting_gel_balances_reagent_and_heat():
     assert abs(signal_error) < 1e-10 * totals["signal_released"]
     obs = engine.observe(world, end)["gels"][0]
     assert obs[chem.HEATING].min() > 0.0 and obs[chem.REAGENT].max() < 1.0
+
+
+@pytest.mark.slow
+def test_box_state_resumes_bit_for_bit_from_a_checkpoint(tmp_path):
+    """The box (reagent, heat, signal, totals) goes through a checkpoint file exactly, and
+    a run continued from the restored state is bit-identical to the uninterrupted one."""
+    _, world = _world(rate=0.5, heat_rise=20.0, release=[jnp.ones((3, 3, 3))])
+    start = engine.init_state(world, NUMERICS)
+    middle = advance_to(world, start, 7.3, NUMERICS)
+    path = save_checkpoint(tmp_path / "c.h5", state_to_arrays(middle))
+    restored = state_from_arrays(start, load_checkpoint(path)[0])
+    for a, b in zip(jax.tree.leaves(middle), jax.tree.leaves(restored), strict=True):
+        assert bool(jnp.array_equal(a, b))
+    one = advance_to(world, middle, 12.0, NUMERICS)
+    two = advance_to(world, restored, 12.0, NUMERICS)
+    for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(two), strict=True):
+        assert bool(jnp.array_equal(a, b))
 
 
 # ---------------------------------------------------------------------------------------------
