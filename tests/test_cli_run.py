@@ -81,6 +81,7 @@ SHORT = {
     ],
     "self_heating_gel.toml": ["protocol.steps.0.duration=60", *QUICK],
     "chemical_gradient.toml": ["protocol.steps.0.until_rest.cap=400", *QUICK],
+    "signalling_gels.toml": ["protocol.steps.0.duration=60", *QUICK],
 }
 
 
@@ -158,6 +159,11 @@ HEADLINES = {
     # the reaction heats the gel past its collapse: unheated it would stay at 0.962 (30 °C)
     "self_heating_gel.toml": ("mean_stretch", lambda s: s["mean_stretch"] < 0.93),
     "chemical_gradient.toml": ("mean_stretch", _bar_follows_the_signal_roots),
+    # the emitter's signal reaches the receiver and shrinks it (1.066 without a signal)
+    "signalling_gels.toml": (
+        "contact_gap",
+        lambda s: s["region_stretch"]["receiver"] < 1.055 and s["region_stretch"]["emitter"] < 0.9,
+    ),
 }
 
 
