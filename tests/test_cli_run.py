@@ -36,6 +36,21 @@ BOT = [
     "outputs.series_every=2000",
     "outputs.checkpoint_every=8000",
 ]
+#: The swarm files with small bots (2x2x4 ends, 6x2x2 middle; the front one 2 Δ0 ahead) and
+#: one cycle of 600 τ0 steps.
+SWARM = [
+    *(
+        f"scenario.bots.{i}.{key}"
+        for i in (0, 1)
+        for key in ("end_size=[2, 2, 4]", "middle_size=[6, 2, 2]")
+    ),
+    "scenario.bots.1.position=[13.5, 0]",
+    "protocol.cycles=1",
+    "protocol.step_time=600",
+    "protocol.until_rest=false",
+    "outputs.figures=true",
+    "outputs.series_every=300",
+]
 SHORT = {
     "clamped_slab.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10", *QUICK],
     "pulled_bar.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10", *QUICK],
@@ -82,6 +97,8 @@ SHORT = {
     "self_heating_gel.toml": ["protocol.steps.0.duration=60", *QUICK],
     "chemical_gradient.toml": ["protocol.steps.0.until_rest.cap=400", *QUICK],
     "signalling_gels.toml": ["protocol.steps.0.duration=60", *QUICK],
+    "swarm_follow_leader.toml": SWARM,
+    "swarm_head_on.toml": [*SWARM, "scenario.bots.1.position=[11.8, 0]"],
 }
 
 
@@ -164,6 +181,22 @@ HEADLINES = {
         "contact_gap",
         lambda s: s["region_stretch"]["receiver"] < 1.055 and s["region_stretch"]["emitter"] < 0.9,
     ),
+    # the bots touch (the rear bot's swelling R block reaches the front one's L in the short
+    # cycle and shoves it on: docs/swarm.md), the front bot walks forward, and no node enters
+    # the other gel
+    "swarm_follow_leader.toml": (
+        "stride_mean",
+        lambda s: (
+            s["peak_contact_force"] > 0.0
+            and s["bots"][1]["stride_per_cycle"][0] > 0.0
+            and s["min_gap"] > -0.05
+        ),
+    ),
+    # they meet and push (the bots start 0.3 apart) and no node enters the other bot
+    "swarm_head_on.toml": (
+        "peak_contact_force",
+        lambda s: s["peak_contact_force"] > 0.0 and s["min_gap"] > -0.05,
+    ),
 }
 
 
@@ -196,6 +229,7 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     stability = summary.get("stability", {}).get("warning")  # steps beyond dt_stable
     assert stderr.count("warning: ") == len(summary["warnings"]) + (stability is not None)
     figure = "walk.png" if "bot" in name and "band" not in name else "stretch.png"
+    figure = "trajectories.png" if name.startswith("swarm") else figure
     assert (out / figure).is_file()
     assert latest_checkpoint(out / CHECKPOINT_DIR) is not None
     resolved = registry.validate_data(

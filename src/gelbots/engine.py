@@ -432,12 +432,19 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
     if world.external_forces is not None:
         forces = [f + e for f, e in zip(forces, world.external_forces, strict=True)]
     drags, active, stable = [], [], []
-    for gel, n in zip(world.gels, nodal, strict=True):
+    contact_stiffness = getattr(world.extra_energy, "node_stiffness", None)
+    extra_stiffness = (
+        contact_stiffness(tuple(positions))
+        if contact_stiffness is not None
+        else (0.0,) * len(world.gels)
+    )
+    for gel, n, k_extra in zip(world.gels, nodal, extra_stiffness, strict=True):
         data = kin.assemble_uniform(n["node_data"])
         drag = frc.node_drag(gel, data[0], data[1], numerics.mobility)
         drags.append(drag)
         active.append(gel.node_mask)
-        node_dt = jnp.where(gel.node_mask & (data[2] > 0.0), drag / data[2], jnp.inf)
+        stiffness = data[2] + k_extra
+        node_dt = jnp.where(gel.node_mask & (stiffness > 0.0), drag / stiffness, jnp.inf)
         stable.append(jnp.min(node_dt))
     if world.node_velocity is None:
         velocities = [f / d for f, d in zip(forces, drags, strict=True)]

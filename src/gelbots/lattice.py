@@ -556,7 +556,9 @@ class World:
         update (impenetrability). Default: identity.
     extra_energy : callable or None
         ``extra_energy(positions) -> scalar``, added to the free energy before the force
-        gradient (steric repulsion between gels). Default: 0.
+        gradient (steric repulsion between gels). Default: 0. If it has an attribute
+        ``node_stiffness(positions) -> tuple of (X, Y, Z) arrays``, the explicit step's stable
+        time step adds that stiffness to the elastic one at every node.
     """
 
     gels: tuple[Gel, ...]

@@ -183,7 +183,9 @@ def make_repulsion_energy(
     callable
         ``extra_energy(positions_tuple) -> scalar``, (kT/v0)Δ0³; positions_tuple[i] has shape
         (3, X_i, Y_i, Z_i). Equal to the sum of :func:`gelbots.contact.repulsion_energy` over
-        all pairs while the budget holds every close node, face and pair.
+        all pairs while the budget holds every close node, face and pair. Its attribute
+        ``node_stiffness(positions_tuple)`` estimates the stiffness per node (the engine's
+        stable time step includes it: the penalty is far stiffer than a soft gel).
     """
     surfaces = tuple(gel_surfaces)
     params = RepulsionParams() if params is None else params
@@ -280,6 +282,31 @@ def make_repulsion_energy(
         points_a = global_nodes[i[slot], chosen[slot, column]]
         return points_a, faces[slot], face_used[slot], j[slot], live
 
+    def node_stiffness(positions_tuple):
+        """An estimate of the repulsion's stiffness at every node, for the explicit step's
+        stability bound (the engine adds it to the elastic one): 2 x the penalty's curvature
+        2 ε_r / r_c² (a node's own term and the reaction of the facing node) for every other
+        gel within r_c of whose box the node lies; a tuple of (X, Y, Z) arrays,
+        (kT/v0) Δ0. No gradient flows through it."""
+        nodes = jax.lax.stop_gradient(
+            jnp.concatenate([x.reshape(3, -1) for x in positions_tuple], axis=1)
+        )
+        count = jnp.zeros(nodes.shape[1])
+        if len(surfaces) > 1:
+            points = nodes[:, global_nodes]
+            slots, used, (lo, hi) = _slots(points)
+            i, j = pairs[slots, 0], pairs[slots, 1]
+            near = jax.vmap(_box_distance, in_axes=(1, 0, 0))(
+                points[:, i], lo[j] - params.cutoff, hi[j] + params.cutoff
+            )  # (K, P)
+            felt = (near <= 0.0) & node_valid[i] & used[:, None]
+            count = count.at[global_nodes[i]].add(felt.astype(count.dtype))
+        stiffness = 4.0 * params.strength / params.cutoff**2 * count
+        sizes = [int(np.prod(x.shape[1:])) for x in positions_tuple]
+        pieces = jnp.split(stiffness, np.cumsum(sizes)[:-1])
+        return tuple(k.reshape(x.shape[1:]) for k, x in zip(pieces, positions_tuple, strict=True))
+
+    extra_energy.node_stiffness = node_stiffness
     return extra_energy
 
 

@@ -57,6 +57,8 @@ class ScenarioTable(StrictModel):
 
     #: Tables of the file the kind generates itself (left out of the resolved configuration).
     generated_tables: ClassVar[frozenset[str]] = frozenset()
+    #: (TOML table, model) of the kind's nested tables, for the scenario reference.
+    reference_tables: ClassVar[tuple] = ()
 
     def check(self, config: ScenarioConfig) -> None:
         """Cross-checks of the file for this kind: gels, materials, protocol and plates."""
@@ -106,6 +108,15 @@ class ScenarioTable(StrictModel):
     def default_protocol(self) -> StepsProtocol | WalkingProtocol | None:
         """The protocol of a file without [protocol] (None: the file must give one)."""
         return None
+
+    def protocol_regions(self, config: ScenarioConfig) -> list[tuple[str, str]]:
+        """(key path, region) of every region the file's protocol names (validation checks
+        that each exists)."""
+        return config.resolved_protocol().region_references()
+
+    def protocol(self, config: ScenarioConfig):
+        """The library ``Protocol`` the run follows: the file's protocol over its regions."""
+        return config.resolved_protocol().to_protocol(config.region_names())
 
     def resolved_changes(self, config: ScenarioConfig) -> dict[str, Any]:
         """Top-level tables to fill in when resolving the file's defaults (besides protocol)."""

@@ -269,18 +269,19 @@ class GelBotInfo:
         }
 
 
-def bot_gel(design: GelBotDesign) -> lattice.Gel:
-    """The L, M, R blocks on one grid (M at mid-height and centred in y), Δ0 = 1."""
+def bot_gel(design: GelBotDesign, name: str = GEL_NAME, prefix: str = "") -> lattice.Gel:
+    """The L, M, R blocks on one grid (M at mid-height and centred in y), Δ0 = 1; the gel is
+    ``name`` and its regions ``prefix`` + L, M, R (a swarm's ``"bot1.L"``)."""
     end, middle = tuple(design.end_size), tuple(design.middle_size)
     ex, ey, ez = end
     mx, my, mz = middle
     dy, dz = (ey - my) // 2, (ez - mz) // 2
     parts = [
-        lattice.Block(end, (0, 0, 0), design.material("L"), "L"),
-        lattice.Block(middle, (ex, dy, dz), design.material("M"), "M"),
-        lattice.Block(end, (ex + mx, 0, 0), design.material("R"), "R"),
+        lattice.Block(end, (0, 0, 0), design.material("L"), prefix + "L"),
+        lattice.Block(middle, (ex, dy, dz), design.material("M"), prefix + "M"),
+        lattice.Block(end, (ex + mx, 0, 0), design.material("R"), prefix + "R"),
     ]
-    return lattice.blocks(parts, name=GEL_NAME)
+    return lattice.blocks(parts, name=name)
 
 
 def gap_rule(design: GelBotDesign, stretch_hot: float, stretch_cold: float) -> float:
@@ -289,7 +290,7 @@ def gap_rule(design: GelBotDesign, stretch_hot: float, stretch_cold: float) -> f
     return h * (stretch_hot + design.gap_fraction * (stretch_cold - stretch_hot))
 
 
-def _stretches(design: GelBotDesign) -> tuple[dict, dict]:
+def block_stretches(design: GelBotDesign) -> tuple[dict, dict]:
     """Collapsed ("hot": hot, or lit) and swollen ("cold": cold, or dark) free stretch of
     every block."""
     hot, cold = {}, {}
@@ -307,7 +308,7 @@ def _stretches(design: GelBotDesign) -> tuple[dict, dict]:
     return hot, cold
 
 
-def _initial_positions(gel, scale: float, bottom_z, top_z, gap: float) -> np.ndarray:
+def initial_positions(gel, scale: float, bottom_z, top_z, gap: float) -> np.ndarray:
     """Reference positions scaled by ``scale`` about the left face, centred in the gap."""
     x = np.array(gel.reference_positions, dtype=float) * scale
     z = x[2]
@@ -338,7 +339,7 @@ def build_gelbot(design: GelBotDesign) -> tuple[lattice.World, Plates, GelBotInf
     info : GelBotInfo
     """
     gel = bot_gel(design)
-    hot, cold = _stretches(design)
+    hot, cold = block_stretches(design)
     gap = design.plate_gap
     if gap is None:
         gap = gap_rule(design, hot["L"], cold["L"])
@@ -371,7 +372,7 @@ def build_gelbot(design: GelBotDesign) -> tuple[lattice.World, Plates, GelBotInf
         plate_gap=float(gap),
         bottom_z=bottom_z,
         top_z=top_z,
-        initial_positions=_initial_positions(gel, hot["L"], bottom_z, top_z, gap),
+        initial_positions=initial_positions(gel, hot["L"], bottom_z, top_z, gap),
     )
     return world, plates, info
 
@@ -491,29 +492,37 @@ class GelBotScenario(GelBotBody, ScenarioTable):
     def design(
         self, gait: GaitTemperatures, plates: PlatesConfig, strand_model: str, light=None
     ) -> GelBotDesign:
-        """The :class:`GelBotDesign` of this table, the gait's temperatures and the plates
-        (all validated already, so the design is assembled without validating again); a
-        light-driven gait takes its lit chi shift from ``light`` (config.LightConfig)."""
-        top = plates.top_z()
-        by_light = getattr(gait, "driver", "temperature") == "light"
-        shift = 0.0
-        if by_light:
-            parameters = PhotoParameters(light.k_light, light.k_dark, light.chi_sp, 0.0)
-            shift = float(parameters.steady_chi_shift(gait.intensity))
-        return GelBotDesign.model_construct(
-            **self.model_dump(exclude={"kind"}),
-            strand_model=strand_model,
-            cold=gait.cold,
-            hot=gait.hot,
-            plate_gap=None if plates.gap == "rule" else top,
-            friction=plates.friction,
-            friction_law=plates.law,
-            coulomb_v_eps=plates.v_eps,
-            bottom_plate=True,
-            top_plate=plates.gap is not None or plates.top is not None,
-            light_temperature=gait.temperature if by_light else None,
-            light_chi_shift=shift,
-        )
+        """The :class:`GelBotDesign` of this table (:func:`file_design`)."""
+        return file_design(self.model_dump(exclude={"kind"}), gait, plates, strand_model, light)
+
+
+def file_design(
+    body: dict, gait: GaitTemperatures, plates: PlatesConfig, strand_model: str, light=None
+) -> GelBotDesign:
+    """The :class:`GelBotDesign` of a file's bot: the :class:`GelBotBody` fields ``body``, the
+    gait's temperatures and the plates (all validated already, so the design is assembled
+    without validating again); a light-driven gait takes its lit chi shift from ``light``
+    (config.LightConfig)."""
+    top = plates.top_z()
+    by_light = getattr(gait, "driver", "temperature") == "light"
+    shift = 0.0
+    if by_light:
+        parameters = PhotoParameters(light.k_light, light.k_dark, light.chi_sp, 0.0)
+        shift = float(parameters.steady_chi_shift(gait.intensity))
+    return GelBotDesign.model_construct(
+        **body,
+        strand_model=strand_model,
+        cold=gait.cold,
+        hot=gait.hot,
+        plate_gap=None if plates.gap == "rule" else top,
+        friction=plates.friction,
+        friction_law=plates.law,
+        coulomb_v_eps=plates.v_eps,
+        bottom_plate=True,
+        top_plate=plates.gap is not None or plates.top is not None,
+        light_temperature=gait.temperature if by_light else None,
+        light_chi_shift=shift,
+    )
 
 
 def build_file_bot(config: ScenarioConfig, protocol: Protocol) -> WorldParts:
@@ -905,10 +914,13 @@ __all__ = [
     "GelBotInfo",
     "GelBotScenario",
     "WalkResult",
+    "block_stretches",
     "bot_gel",
     "build_gelbot",
     "default_numerics",
     "default_protocol",
+    "file_design",
     "gap_rule",
+    "initial_positions",
     "run_gelbot",
 ]

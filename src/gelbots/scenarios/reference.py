@@ -23,7 +23,11 @@ def reference_sections() -> list[tuple[str, type[BaseModel]]]:
     -------
     list of (str, pydantic model class)
     """
-    kinds = [(f"[scenario] kind = '{kind}'", p.table) for kind, p in registry.PLUGINS.items()]
+    kinds = [
+        section
+        for kind, p in registry.PLUGINS.items()
+        for section in ((f"[scenario] kind = '{kind}'", p.table), *p.table.reference_tables)
+    ]
     return [
         ("top level", registry.ScenarioConfig),
         *kinds,

@@ -46,7 +46,7 @@ from gelbots.config import (
 from gelbots.errors import GelbotsInputError
 from gelbots.memory import memory_problem
 from gelbots.run.loop import cap_warnings
-from gelbots.scenarios import custom, free_swelling, gelbot, light, pattern
+from gelbots.scenarios import custom, free_swelling, gelbot, light, pattern, swarm
 from gelbots.scenarios.base import (
     Built,
     RunData,
@@ -73,6 +73,7 @@ PLUGINS: dict[str, ScenarioPlugin] = {
         gelbot.PLUGIN,
         light.PHOTOMASK,
         light.RASTER,
+        swarm.PLUGIN,
     )
 }
 
@@ -127,7 +128,7 @@ class ScenarioConfig(StrictModel):
 
     def _check_regions(self) -> None:
         regions = self.region_names()
-        for path, region in self.resolved_protocol().region_references():
+        for path, region in self.scenario.protocol_regions(self):
             rule(
                 region in regions,
                 f"{path}: unknown region {region!r}; regions are "
@@ -225,7 +226,7 @@ def build(cfg: ScenarioConfig) -> Built:
     """
     from gelbots import engine
 
-    protocol = cfg.resolved_protocol().to_protocol(cfg.region_names())
+    protocol = cfg.scenario.protocol(cfg)
     parts = plugin(cfg.scenario.kind).build(cfg, protocol)
     world = apply_temperature_fields(
         apply_boundaries(parts.world, cfg.boundaries), cfg.temperature_fields

@@ -1,0 +1,650 @@
+"""The ``swarm`` scenario kind: several gel bots and passive gels between one pair of plates.
+
+Every bot of ``[[scenario.bots]]`` is the three-block bot of :mod:`.gelbot` (its own design:
+block sizes, loops, gel), a gel of its own named after it, with regions ``<bot>.L``,
+``<bot>.M``, ``<bot>.R``; it stands at ``position`` (x, y of its lower-left corner, Δ0), faces
+``direction`` (+x or −x: a −x bot walks the mirrored gait) and walks the file's walking gait
+(``gait = "walking"``) or is passive (``gait = "none"``). Every ``[[scenario.cargo]]`` entry is
+a passive box of plain gel (region = its name). All gels share the plates (bottom at z = 0,
+the top from [plates], ``gap = "rule"``: the gelbot's rule for the first bot) and repel each
+other sterically (docs/model.md §5; the pairs pruned in the compiled step,
+:mod:`gelbots.repulsion`).
+
+Protocols: ``[protocol] gait = "walking"`` drives every walking bot in step (the gait's L, M, R
+become each walking bot's blocks; its first step also sets every passive region hot); a steps
+protocol addresses blocks by name (``temperatures = { "bot2.M" = 15 }``) or sets everything at
+once (``temperature = 15``) with ``[[temperature_fields]]`` (a travelling warm band) doing the
+driving. The start state is every gel's reference scaled by its free-swelling stretch at
+``hot`` (the collapsed branch), centred in the gap, as the gelbot kind does.
+
+Summary (:func:`swarm_metrics`): per-bot strides and trajectories, the contact force between
+every pair of gels at every frame (the signals by which bots "talk"), the smallest gap
+between gels over the run. Figures: ``trajectories.png``, ``contact_forces.png``. Units:
+lengths in Δ0, time in τ0, temperatures in °C, forces in (kT/v0) Δ0².
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from itertools import combinations
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from gelbots.config import (
+    BandField,
+    GaitTemperatures,
+    Name,
+    PlatesConfig,
+    PositiveFloat,
+    Size3,
+    StrictModel,
+    WalkingProtocol,
+    rule,
+)
+from gelbots.scenarios.base import ScenarioPlugin, ScenarioTable, WorldParts
+from gelbots.scenarios.gelbot import BLOCKS, FRICTION, GelBotBody
+
+if TYPE_CHECKING:
+    from gelbots.scenarios.registry import ScenarioConfig
+
+#: The summary keys a swarm file may choose as its headline.
+HEADLINES = ("stride_mean", "peak_contact_force", "min_gap", "last_bot_displacement")
+
+
+class SwarmBot(GelBotBody):
+    """One bot of a swarm: the gelbot's blocks and gel, and where it stands and walks."""
+
+    name: Name = Field(description="Gel name; its regions are <name>.L, <name>.M, <name>.R.")
+    position: list[float] = Field(
+        [0.0, 0.0],
+        min_length=2,
+        max_length=2,
+        description="x, y of the bot's lower-left corner at the start, Δ0.",
+    )
+    direction: Literal["+x", "-x"] = Field("+x", description="Way it walks (-x: mirrored gait).")
+    gait: Literal["walking", "none"] = Field(
+        "walking", description="Walk the file's walking gait, or stay passive."
+    )
+
+
+class SwarmCargo(StrictModel):
+    """A passive box of plain gel (a cargo block, an obstacle, a wall)."""
+
+    name: Name = Field(description="Gel and region name.")
+    size: Size3 = Field([4, 4, 4], description="Elements (x, y, z).")
+    position: list[float] = Field(
+        [0.0, 0.0], min_length=2, max_length=2, description="x, y of its lower-left corner, Δ0."
+    )
+    phi0: float = Field(0.2, gt=0, lt=1, description="As-prepared polymer fraction.")
+    c0: PositiveFloat = Field(1e-3, description="Strand density c0 v0.")
+    n: float = Field(4.0, gt=1, allow_inf_nan=False, description="Kuhn segments, > 1.")
+
+
+class SwarmScenario(GaitTemperatures, ScenarioTable):
+    """Several gel bots and passive boxes between shared plates (docs/swarm.md).
+
+    Summary: per-bot strides, the contact force per pair of gels, the smallest gap.
+
+    The gels are generated (leave [[gels]] and [materials] out). ``cold`` and ``hot`` set the
+    gap rule and the start state when the protocol is not the walking gait (they are ignored
+    with the walking gait, whose own temperatures are used).
+    """
+
+    kind: Literal["swarm"] = "swarm"
+    bots: list[SwarmBot] = Field(min_length=1, description="The bots.")
+    cargo: list[SwarmCargo] = Field([], description="Passive boxes.")
+    headline: Literal[HEADLINES] = Field(
+        "stride_mean", description="The summary key reported as the run's headline."
+    )
+    generated_tables: ClassVar[frozenset[str]] = frozenset({"materials", "gels"})
+    reference_tables: ClassVar[tuple] = (
+        ("[[scenario.bots]]", SwarmBot),
+        ("[[scenario.cargo]]", SwarmCargo),
+    )
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> SwarmScenario:
+        names = self.gel_names(None)
+        rule(len(set(names)) == len(names), f"bots, cargo: names must be unique, got {names}")
+        return self
+
+    def temperatures(self, config: ScenarioConfig) -> GaitTemperatures:
+        """The gait's cold and hot (walking protocol), else this table's."""
+        protocol = config.resolved_protocol()
+        return protocol if isinstance(protocol, WalkingProtocol) else self
+
+    def check(self, config: ScenarioConfig) -> None:
+        """No [[gels]] or [materials]; the saddle/Gaussian chain models; a temperature gait;
+        plates with the bottom at z = 0; bands that travel (+x); every gel between the plates
+        and no two overlapping at the start."""
+        rule(not config.gels, "gels: leave [[gels]] out with scenario.kind = 'swarm'")
+        rule(
+            "materials" not in config.model_fields_set,
+            "materials: leave [materials] out with scenario.kind = 'swarm' (set the gels in "
+            "[[scenario.bots]] and [[scenario.cargo]])",
+        )
+        rule(
+            config.model.density == "saddle" and config.model.closure == "gaussian",
+            "model: scenario.kind = 'swarm' uses density = 'saddle', closure = 'gaussian'",
+        )
+        protocol = config.resolved_protocol()
+        rule(
+            getattr(protocol, "driver", "temperature") == "temperature",
+            "protocol.driver: a swarm walks by temperature (light gait not supported)",
+        )
+        for i, field in enumerate(config.temperature_fields):
+            if isinstance(field, BandField):
+                rule(
+                    field.speed > 0.0,
+                    f"temperature_fields.{i}.speed: a swarm's band must travel along +x "
+                    f"(speed > 0), got {field.speed!r}",
+                )
+        plates = config.plates
+        if plates is not None:
+            rule(plates.bottom == 0.0, "plates.bottom: must be 0 for a swarm")
+        layout = swarm_layout(config)
+        for gel in layout.gels:
+            rule(
+                layout.gap is None or gel.height <= layout.gap,
+                f"scenario.{gel.where}: {gel.name!r} is {gel.height:.4g} Δ0 tall at the start "
+                f"but the plates are {layout.gap} Δ0 apart; it must fit between the plates",
+            )
+        for a, b in combinations(layout.gels, 2):
+            rule(
+                not a.overlaps(b),
+                f"scenario.{b.where}: {b.name!r} overlaps {a.name!r} at the start "
+                f"(x {b.x[0]:.4g}..{b.x[1]:.4g}, y {b.y[0]:.4g}..{b.y[1]:.4g} against "
+                f"x {a.x[0]:.4g}..{a.x[1]:.4g}, y {a.y[0]:.4g}..{a.y[1]:.4g})",
+            )
+
+    def region_names(self, config: ScenarioConfig) -> list[str]:
+        """Every bot's <name>.L, .M, .R, then every cargo's name."""
+        return [f"{b.name}.{block}" for b in self.bots for block in BLOCKS] + [
+            c.name for c in self.cargo
+        ]
+
+    def gel_names(self, config: ScenarioConfig | None) -> list[str]:
+        """The bots, then the cargo."""
+        return [b.name for b in self.bots] + [c.name for c in self.cargo]
+
+    def gel_grids(self, config: ScenarioConfig) -> list[tuple[int, int, int]]:
+        """Every bot's grid, then every box."""
+        return [b.grid_shape() for b in self.bots] + [tuple(c.size) for c in self.cargo]
+
+    def describe_gels(self, config: ScenarioConfig) -> str:
+        """Bots and passive boxes."""
+        return f"{len(self.bots)} generated bot(s), {len(self.cargo)} passive box(es)"
+
+    def default_protocol(self) -> WalkingProtocol:
+        """The walking gait with its defaults."""
+        return WalkingProtocol()
+
+    def resolved_changes(self, config: ScenarioConfig) -> dict[str, Any]:
+        """The gelbot's defaults: plates with the gap rule and :data:`FRICTION` when the file
+        sets none, and the walking rest-check grid when [numerics] sets none."""
+        from gelbots.protocol import WALKING_REST_CHECK
+
+        changes: dict[str, Any] = {}
+        if config.plates is None:
+            changes["plates"] = PlatesConfig(gap="rule", friction=FRICTION)
+        elif "friction" not in config.plates.model_fields_set:
+            changes["plates"] = config.plates.model_copy(update={"friction": FRICTION})
+        if config.numerics.rest_check_every is None:
+            changes["numerics"] = config.numerics.model_copy(
+                update={"rest_check_every": WALKING_REST_CHECK}
+            )
+        return changes
+
+    def protocol_regions(self, config: ScenarioConfig) -> list[tuple[str, str]]:
+        """The regions a steps protocol names (the walking gait is expanded to the bots)."""
+        protocol = config.resolved_protocol()
+        return [] if isinstance(protocol, WalkingProtocol) else protocol.region_references()
+
+    def protocol(self, config: ScenarioConfig):
+        """A steps protocol over the regions, or the walking gait for every walking bot."""
+        protocol = config.resolved_protocol()
+        regions = config.region_names()
+        if not isinstance(protocol, WalkingProtocol):
+            return protocol.to_protocol(regions)
+        return swarm_gait(protocol.to_protocol(regions), self, protocol.hot)
+
+
+def swarm_gait(gait, table: SwarmScenario, hot: float):
+    """The walking gait (regions L, M, R) for every walking bot of a swarm.
+
+    Each step's L, M, R temperatures go to every walking bot's blocks (L <-> R for a bot
+    facing −x); the first step also sets every passive region (passive bots, cargo) to
+    ``hot``, where they stay.
+
+    Parameters
+    ----------
+    gait : gelbots.protocol.Protocol
+        :func:`gelbots.protocol.walking_gait` (possibly mirrored).
+    table : SwarmScenario
+    hot : float
+        Temperature of the passive regions, °C.
+
+    Returns
+    -------
+    gelbots.protocol.Protocol
+        Regions: every bot's blocks, then the cargo.
+    """
+    from gelbots.protocol import Protocol
+
+    mirror = {"L": "R", "M": "M", "R": "L"}
+    walking = [b for b in table.bots if b.gait == "walking"]
+    regions = tuple(table.region_names(None))
+    passive = [r for r in regions if not any(r.startswith(f"{b.name}.") for b in walking)]
+
+    def for_bots(step, first: bool):
+        temperatures = {
+            f"{bot.name}.{block if bot.direction == '+x' else mirror[block]}": value
+            for bot in walking
+            for block, value in step.temperatures.items()
+        }
+        if first:
+            temperatures.update(dict.fromkeys(passive, hot))
+        return replace(step, temperatures=temperatures)
+
+    initial = tuple(for_bots(s, i == 0) for i, s in enumerate(gait.initial))
+    cycle = tuple(for_bots(s, False) for s in gait.cycle)
+    return Protocol(regions=regions, initial=initial, cycle=cycle, cycles=gait.cycles)
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry at the start (validation and building share it)
+
+
+@dataclass(frozen=True)
+class PlacedGel:
+    """One gel of a swarm at the start: its footprint and height.
+
+    Attributes
+    ----------
+    name : str
+    where : str
+        Its key path in [scenario] ("bots.0", "cargo.1").
+    x, y : tuple of float
+        Extent (low, high) of its footprint, Δ0.
+    height : float
+        Its height, Δ0.
+    stretch : float
+        Start stretch (free-swelling at hot, collapsed branch; the end blocks' for a bot).
+    """
+
+    name: str
+    where: str
+    x: tuple[float, float]
+    y: tuple[float, float]
+    height: float
+    stretch: float
+
+    def overlaps(self, other: PlacedGel) -> bool:
+        """Whether the two footprints share area."""
+        return (
+            self.x[0] < other.x[1]
+            and other.x[0] < self.x[1]
+            and self.y[0] < other.y[1]
+            and other.y[0] < self.y[1]
+        )
+
+
+@dataclass(frozen=True)
+class SwarmLayout:
+    """The designs, start stretches and plate gap of a swarm file.
+
+    Attributes
+    ----------
+    designs : list of GelBotDesign
+        One per bot.
+    stretch_hot : list of dict
+        Free-swelling stretch of every block of every bot at hot.
+    gels : list of PlacedGel
+        Bots, then cargo.
+    gap : float or None
+        Plate gap H, Δ0 (None: no top plate).
+    """
+
+    designs: list
+    stretch_hot: list
+    gels: list
+    gap: float | None
+
+
+def swarm_layout(config: ScenarioConfig) -> SwarmLayout:
+    """Designs, start stretches and footprints of a swarm file's gels, and the plate gap."""
+    from gelbots.equilibrium import free_swelling_stretch
+    from gelbots.physics.material import GelMaterial
+    from gelbots.scenarios.gelbot import block_stretches, file_design, gap_rule
+
+    table: SwarmScenario = config.scenario
+    gait = table.temperatures(config)
+    plates = config.plates or PlatesConfig(gap="rule", friction=FRICTION)
+    designs, hot_stretches, gels = [], [], []
+    for i, bot in enumerate(table.bots):
+        body = bot.model_dump(exclude={"name", "position", "direction", "gait"})
+        design = file_design(body, gait, plates, config.model.strand)
+        hot, cold = block_stretches(design)
+        designs.append(design)
+        hot_stretches.append(hot)
+        if i == 0:
+            first = (design, hot["L"], cold["L"])
+        size = np.asarray(bot.grid_shape(), dtype=float) * hot["L"]
+        gels.append(_placed(bot.name, f"bots.{i}", bot.position, size, hot["L"]))
+    for i, box in enumerate(table.cargo):
+        material = GelMaterial(phi0=box.phi0, c0=box.c0, n=box.n, strand_model=config.model.strand)
+        stretch = free_swelling_stretch(material, gait.hot, branch="collapsed")
+        size = np.asarray(box.size, dtype=float) * stretch
+        gels.append(_placed(box.name, f"cargo.{i}", box.position, size, stretch))
+    if plates.gap == "rule":
+        gap = gap_rule(*first)
+    else:
+        top = plates.top_z()
+        gap = None if top is None else top - plates.bottom
+    return SwarmLayout(designs, hot_stretches, gels, gap)
+
+
+def _placed(name, where, position, size, stretch) -> PlacedGel:
+    x0, y0 = (float(v) for v in position)
+    return PlacedGel(
+        name, where, (x0, x0 + size[0]), (y0, y0 + size[1]), float(size[2]), float(stretch)
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Building
+
+
+@dataclass(frozen=True)
+class SwarmInfo:
+    """What :func:`build_swarm` derived (for the metrics and figures).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Gel names (bots, then cargo), world order.
+    bots : tuple of int
+        World index of every bot.
+    walking : tuple of bool
+        Whether each bot walks the gait.
+    layouts : tuple of GelLayout
+        Every bot's mask and blocks (regions L, M, R), for :mod:`gelbots.analysis`.
+    surfaces : tuple of GelSurface
+        Every gel's boundary (contact forces and gaps).
+    repulsion : RepulsionParams or None
+        The law between gels (None: repulsion disabled).
+    bottom_z, top_z : float or None
+        Plate heights, Δ0.
+    """
+
+    names: tuple
+    bots: tuple
+    walking: tuple
+    layouts: tuple
+    surfaces: tuple
+    repulsion: Any
+    bottom_z: float | None
+    top_z: float | None
+
+
+def build_swarm(config: ScenarioConfig, protocol) -> WorldParts:
+    """World, start positions, plates and :class:`SwarmInfo` of a swarm file."""
+    from gelbots import analysis, contact, lattice, repulsion
+    from gelbots.physics.material import GelMaterial
+    from gelbots.protocol import step_schedule
+    from gelbots.scenarios.gelbot import bot_gel, initial_positions
+
+    table: SwarmScenario = config.scenario
+    layout = swarm_layout(config)
+    bottom_z = 0.0
+    top_z = None if layout.gap is None else bottom_z + layout.gap
+    gap = layout.gap if layout.gap is not None else 0.0
+    gels, positions, layouts = [], [], []
+    for bot, design, placed in zip(table.bots, layout.designs, layout.gels, strict=False):
+        gel = bot_gel(design, name=bot.name, prefix=f"{bot.name}.")
+        gels.append(gel)
+        layouts.append(
+            analysis.GelLayout(np.asarray(gel.element_mask), np.asarray(gel.region_id), BLOCKS)
+        )
+        positions.append(
+            _shifted(initial_positions(gel, placed.stretch, bottom_z, top_z, gap), placed)
+        )
+    for box, placed in zip(table.cargo, layout.gels[len(table.bots) :], strict=True):
+        material = GelMaterial(phi0=box.phi0, c0=box.c0, n=box.n, strand_model=config.model.strand)
+        gel = lattice.box(tuple(box.size), material, (0.0, 0.0, 0.0), box.name, box.name)
+        gels.append(gel)
+        positions.append(
+            _shifted(initial_positions(gel, placed.stretch, bottom_z, top_z, gap), placed)
+        )
+    plates = contact.Plates(
+        bottom_z=bottom_z,
+        top_z=top_z,
+        friction=config.plates.friction,
+        law=config.plates.law,
+        v_eps=config.plates.v_eps,
+        tolerance=config.plates.tolerance,
+        top_friction=config.plates.top_friction,
+    )
+    velocity, project = contact.make_plate_hooks(plates)
+    world = lattice.make_world(
+        gels,
+        step_schedule(next(protocol.steps()), 0.0),
+        node_velocity=velocity,
+        project=project,
+    )
+    surfaces = tuple(contact.boundary_surface(np.asarray(g.element_mask)) for g in gels)
+    params = None
+    if len(gels) > 1 and config.repulsion.enabled:
+        params = contact.RepulsionParams(config.repulsion.cutoff, config.repulsion.strength)
+        world = world.with_hooks(extra_energy=repulsion.make_repulsion_energy(surfaces, params))
+    info = SwarmInfo(
+        names=tuple(g.name for g in gels),
+        bots=tuple(range(len(table.bots))),
+        walking=tuple(b.gait == "walking" for b in table.bots),
+        layouts=tuple(layouts),
+        surfaces=surfaces,
+        repulsion=params,
+        bottom_z=bottom_z,
+        top_z=top_z,
+    )
+    return WorldParts(world, positions, plates, info)
+
+
+def _shifted(positions: np.ndarray, placed: PlacedGel) -> np.ndarray:
+    """Start positions moved so that the footprint starts at the gel's position."""
+    x = np.array(positions, dtype=float)
+    x[0] += placed.x[0] - x[0].min()
+    x[1] += placed.y[0] - x[1].min()
+    return x
+
+
+# ---------------------------------------------------------------------------------------------
+# Metrics and figures
+
+
+def _gel_positions(data, g: int) -> np.ndarray:
+    return np.nan_to_num(np.stack([frame[g].positions for frame in data.frames]))
+
+
+def bot_trajectories(built, data) -> np.ndarray:
+    """Centroid x of every bot at every frame, shape (B, F), Δ0."""
+    from gelbots import analysis
+
+    info: SwarmInfo = built.info
+    return np.stack(
+        [
+            analysis.bot_centroid(_gel_positions(data, g), info.layouts[k])[:, 0]
+            for k, g in enumerate(info.bots)
+        ]
+    )
+
+
+def pair_forces(built, data) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """The repulsion force on gel a from gel b for every pair (a < b) at every frame.
+
+    Returns
+    -------
+    pairs : list of (int, int)
+        World indices (a, b), a < b.
+    forces : ndarray, shape (pairs, F, 3)
+        −∂U_ab/∂x_a summed over the nodes of a (x, y, z), (kT/v0) Δ0²; the force on b is
+        its negative. 0 where the gels are farther apart than the range.
+    """
+    import jax
+
+    from gelbots.repulsion import make_repulsion_energy
+
+    info: SwarmInfo = built.info
+    n = len(info.names)
+    pairs = list(combinations(range(n), 2))
+    forces = np.zeros((len(pairs), len(data.frames), 3))
+    if info.repulsion is None:
+        return pairs, forces
+    gradients = {}
+    for p, (a, b) in enumerate(pairs):
+        key = (info.surfaces[a].grid_shape, info.surfaces[b].grid_shape)
+        if key not in gradients:
+            energy = make_repulsion_energy((info.surfaces[a], info.surfaces[b]), info.repulsion)
+            gradients[key] = jax.jit(jax.grad(energy))
+        for f, frame in enumerate(data.frames):
+            xa, xb = np.nan_to_num(frame[a].positions), np.nan_to_num(frame[b].positions)
+            if _box_gap(xa, xb) < info.repulsion.cutoff:
+                grad_a, _ = gradients[key]((xa, xb))
+                forces[p, f] = -np.asarray(grad_a).reshape(3, -1).sum(axis=1)
+    return pairs, forces
+
+
+def _box_gap(xa, xb) -> float:
+    a, b = xa.reshape(3, -1), xb.reshape(3, -1)
+    return float(np.max(np.maximum(a.min(1) - b.max(1), b.min(1) - a.max(1))))
+
+
+def min_gap(built, data) -> float | None:
+    """The smallest signed distance of a boundary node of one gel to another gel's surface
+    over every frame, Δ0 (negative: a node inside another gel); a pair whose bounding boxes
+    are farther apart than the repulsion range counts with the gap of its boxes (a lower
+    bound of its distance, and at least the range). None with one gel."""
+    from gelbots import contact
+
+    info: SwarmInfo = built.info
+    cutoff = info.repulsion.cutoff if info.repulsion is not None else 0.5
+    smallest = np.inf
+    for frame in data.frames:
+        x = [np.nan_to_num(gel.positions) for gel in frame]
+        for a, b in combinations(range(len(x)), 2):
+            box_gap = _box_gap(x[a], x[b])
+            if box_gap >= cutoff:
+                smallest = min(smallest, box_gap)
+                continue
+            for i, j in ((a, b), (b, a)):
+                points = x[i].reshape(3, -1)[:, info.surfaces[i].nodes]
+                s = contact.signed_distance(points, x[j], info.surfaces[j])
+                smallest = min(smallest, float(np.min(s)))
+    return None if np.isinf(smallest) else smallest
+
+
+def swarm_metrics(config: ScenarioConfig, built, data) -> dict[str, Any]:
+    """Per-bot strides and displacement, contact forces per pair, the smallest gap.
+
+    Keys: ``bots`` (per bot: name, walking, stride_per_cycle, stride_mean, displacement),
+    ``stride_mean`` (mean over the walking bots), ``last_bot_displacement`` (of the last
+    bot), ``contact_pairs`` (names "a|b"), ``peak_contact_force`` (largest |F_x| of any pair
+    over the run), ``contact_force_peak`` per pair, ``min_gap`` (:func:`min_gap`), and a
+    ``warnings`` line when the pruned repulsion's budget overflowed at some frame.
+    """
+    from gelbots import analysis
+    from gelbots.repulsion import pair_budget_overflow
+
+    info: SwarmInfo = built.info
+    x = bot_trajectories(built, data)
+    bots = []
+    for k, g in enumerate(info.bots):
+        strides = analysis.stride_per_cycle(data.times, x[k], data.steps)
+        bots.append(
+            {
+                "name": info.names[g],
+                "walking": info.walking[k],
+                "stride_per_cycle": [float(v) for v in strides],
+                "stride_mean": analysis.mean_stride(strides) if len(strides) else 0.0,
+                "displacement": float(x[k, -1] - x[k, 0]),
+            }
+        )
+    walking = [b["stride_mean"] for b in bots if b["walking"]]
+    pairs, forces = pair_forces(built, data)
+    peaks = np.abs(forces[..., 0]).max(axis=1) if forces.size else np.zeros(len(pairs))
+    warnings = []
+    if info.repulsion is not None:
+        for frame in (data.frames[0], data.frames[-1]):
+            message = pair_budget_overflow(
+                info.surfaces, [gel.positions for gel in frame], info.repulsion
+            )
+            if message:
+                warnings.append(f"repulsion budget: {message}")
+                break
+    return {
+        "bots": bots,
+        "stride_mean": float(np.mean(walking)) if walking else 0.0,
+        "last_bot_displacement": bots[-1]["displacement"],
+        "contact_pairs": [f"{info.names[a]}|{info.names[b]}" for a, b in pairs],
+        "contact_force_peak": [float(v) for v in peaks],
+        "peak_contact_force": float(peaks.max()) if peaks.size else 0.0,
+        "min_gap": min_gap(built, data),
+        "warnings": warnings,
+    }
+
+
+def swarm_figures(config: ScenarioConfig, built, data, summary) -> list:
+    """``trajectories.png`` (every bot's centroid x against time) and ``contact_forces.png``
+    (|F_x| of every pair against time, a heat map)."""
+    from gelbots.plotting.swarm import plot_contact_map, plot_trajectories
+
+    info: SwarmInfo = built.info
+    names = [info.names[g] for g in info.bots]
+    pairs, forces = pair_forces(built, data)
+    labels = [f"{info.names[a]}|{info.names[b]}" for a, b in pairs]
+    return [
+        plot_trajectories(
+            data.run_dir / "trajectories.png",
+            data.times,
+            bot_trajectories(built, data),
+            names,
+            data.steps,
+            config.title,
+        ),
+        plot_contact_map(
+            data.run_dir / "contact_forces.png",
+            data.times,
+            np.abs(forces[..., 0]),
+            labels,
+            config.title,
+        ),
+    ]
+
+
+PLUGIN = ScenarioPlugin(
+    table=SwarmScenario,
+    headline=lambda config: config.scenario.headline,
+    build=build_swarm,
+    summarize=swarm_metrics,
+    figures=swarm_figures,
+)
+
+__all__ = [
+    "HEADLINES",
+    "PLUGIN",
+    "PlacedGel",
+    "SwarmBot",
+    "SwarmCargo",
+    "SwarmInfo",
+    "SwarmLayout",
+    "SwarmScenario",
+    "bot_trajectories",
+    "build_swarm",
+    "min_gap",
+    "pair_forces",
+    "swarm_gait",
+    "swarm_layout",
+    "swarm_metrics",
+]
