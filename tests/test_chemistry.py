@@ -2,6 +2,7 @@
 conduction, its balances, and the chemistry stimulus coupled to a gel."""
 
 import math
+from dataclasses import replace
 
 import jax
 import jax.numpy as jnp
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 from test_config import CUBE, assert_file_refused, assert_one_error_line, cli, write
 
-from gelbots import engine, lattice, solution
+from gelbots import batch, engine, lattice, solution
 from gelbots.io import load_checkpoint, save_checkpoint
 from gelbots.physics import chemistry as chem
 from gelbots.physics import flory_huggins
@@ -285,3 +286,25 @@ def test_bad_box_geometry_is_one_line_exit_2(tmp_path, capsys, command, case, te
         argv += ["--out", str(tmp_path / "run"), "--quiet"]
     code, out, err = cli(argv, capsys)
     assert_one_error_line(code, out, err, "error: ", words)
+
+
+@pytest.mark.slow
+def test_batched_box_equals_individual_runs():
+    """Two reacting gels of other rates run batched (jax.vmap, the box interval's branch a
+    select) as they run alone, to 1e-9."""
+    _, template = _world(rate=0.5, heat_rise=20.0)
+    stimulus = template.stimuli[chemistry.CHEMISTRY]
+    worlds = [
+        template.with_stimulus(chemistry.CHEMISTRY, replace(stimulus, rate=jnp.asarray(rate)))
+        for rate in (0.2, 0.8)
+    ]
+    result = batch.simulate_batch(template, worlds, 10.0, NUMERICS)
+    assert not result.failed.any()
+    heating = []
+    for i, world in enumerate(worlds):
+        alone = advance_to(world, engine.init_state(world, NUMERICS), 10.0, NUMERICS)
+        together = result.state(i)
+        for a, b in zip(jax.tree.leaves(alone), jax.tree.leaves(together), strict=True):
+            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-9, atol=1e-12)
+        heating.append(float(together.stimulus_state[chemistry.CHEMISTRY][1].max()))
+    assert heating[1] > 2.0 * heating[0] > 0.0  # the members really differ
