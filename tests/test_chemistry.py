@@ -41,7 +41,9 @@ def _faces(values, resistances):
 # the solution box alone
 
 
-@pytest.mark.parametrize("axis", [0, 1, 2])
+@pytest.mark.parametrize(
+    "axis", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)]
+)
 def test_step_diffuses_as_the_cosine_series(axis):
     """A step c = 1 on the left half of a closed box of length L relaxes as
     c = 1/2 + sum_n 2/(n pi) sin(n pi/2) cos(n pi x/L) exp(-D n^2 pi^2 t/L^2), to 1e-3."""
