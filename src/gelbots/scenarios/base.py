@@ -503,6 +503,32 @@ def apply_chemistry(world, chemistry, positions):
     return world.with_stimulus(CHEMISTRY, stimulus)
 
 
+def plate_contact(plates, bottom_z: float, top_z: float | None):
+    """The plates of a ``[plates]`` table at the given heights (its friction and contact band).
+
+    Parameters
+    ----------
+    plates : config.PlatesConfig
+    bottom_z, top_z : float, float or None
+        Heights of the bottom and top plate, Δ0 (top None: no top plate).
+
+    Returns
+    -------
+    gelbots.contact.Plates
+    """
+    from gelbots import contact
+
+    return contact.Plates(
+        bottom_z=bottom_z,
+        top_z=top_z,
+        friction=plates.friction,
+        law=plates.law,
+        v_eps=plates.v_eps,
+        tolerance=plates.tolerance,
+        top_friction=plates.top_friction,
+    )
+
+
 def apply_light(world, light):
     """The world with the ``[light]`` table's light stimulus (unchanged without one).
 

@@ -20,6 +20,7 @@ from gelbots.scenarios.base import (
     ScenarioTable,
     WorldParts,
     field_figure,
+    plate_contact,
     stretch_figure,
 )
 
@@ -103,15 +104,7 @@ def build_gels(config: ScenarioConfig, protocol) -> WorldParts:
     world = lattice.make_world(gels, step_schedule(next(protocol.steps()), 0.0))
     plates = None
     if config.plates is not None:
-        plates = contact.Plates(
-            bottom_z=config.plates.bottom,
-            top_z=config.plates.top_z(),
-            friction=config.plates.friction,
-            law=config.plates.law,
-            v_eps=config.plates.v_eps,
-            tolerance=config.plates.tolerance,
-            top_friction=config.plates.top_friction,
-        )
+        plates = plate_contact(config.plates, config.plates.bottom, config.plates.top_z())
         velocity, project = contact.make_plate_hooks(plates)
         world = world.with_hooks(node_velocity=velocity, project=project)
     if len(gels) > 1 and config.repulsion.enabled:

@@ -419,6 +419,29 @@ def default_protocol(
 # The gelbot kind of scenario files
 
 
+def walking_defaults(config: ScenarioConfig) -> dict[str, Any]:
+    """Defaults of a scenario of walking bots (the gelbot and swarm kinds): plates with the gap
+    rule when the file has none, the bot's :data:`FRICTION` when [plates] sets none, and the
+    walking gait's rest-check grid when [numerics] sets none
+    (:data:`gelbots.protocol.WALKING_REST_CHECK`).
+
+    Returns
+    -------
+    dict
+        The changed top-level tables of ``config`` (``plates``, ``numerics``), by name.
+    """
+    changes: dict[str, Any] = {}
+    if config.plates is None:
+        changes["plates"] = PlatesConfig(gap="rule", friction=FRICTION)
+    elif "friction" not in config.plates.model_fields_set:
+        changes["plates"] = config.plates.model_copy(update={"friction": FRICTION})
+    if config.numerics.rest_check_every is None:
+        changes["numerics"] = config.numerics.model_copy(
+            update={"rest_check_every": WALKING_REST_CHECK}
+        )
+    return changes
+
+
 class GelBotScenario(GelBotBody, ScenarioTable):
     """The three-block walking bot of ``scenarios.gelbot`` (docs/model.md §8); summary: strides.
 
@@ -467,19 +490,8 @@ class GelBotScenario(GelBotBody, ScenarioTable):
         return WalkingProtocol()
 
     def resolved_changes(self, config: ScenarioConfig) -> dict[str, Any]:
-        """Plates with the gap rule when the file has none, the bot's :data:`FRICTION` when
-        [plates] sets none, and the walking gait's rest-check grid when [numerics] sets none
-        (:data:`gelbots.protocol.WALKING_REST_CHECK`)."""
-        changes: dict[str, Any] = {}
-        if config.plates is None:
-            changes["plates"] = PlatesConfig(gap="rule", friction=FRICTION)
-        elif "friction" not in config.plates.model_fields_set:
-            changes["plates"] = config.plates.model_copy(update={"friction": FRICTION})
-        if config.numerics.rest_check_every is None:
-            changes["numerics"] = config.numerics.model_copy(
-                update={"rest_check_every": WALKING_REST_CHECK}
-            )
-        return changes
+        """:func:`walking_defaults`."""
+        return walking_defaults(config)
 
     def describe_gels(self, config: ScenarioConfig) -> str:
         """The bot is generated."""
@@ -923,4 +935,5 @@ __all__ = [
     "gap_rule",
     "initial_positions",
     "run_gelbot",
+    "walking_defaults",
 ]

@@ -43,8 +43,8 @@ from gelbots.config import (
     WalkingProtocol,
     rule,
 )
-from gelbots.scenarios.base import ScenarioPlugin, ScenarioTable, WorldParts
-from gelbots.scenarios.gelbot import BLOCKS, FRICTION, GelBotBody
+from gelbots.scenarios.base import ScenarioPlugin, ScenarioTable, WorldParts, plate_contact
+from gelbots.scenarios.gelbot import BLOCKS, FRICTION, GelBotBody, walking_defaults
 
 if TYPE_CHECKING:
     from gelbots.scenarios.registry import ScenarioConfig
@@ -182,20 +182,8 @@ class SwarmScenario(GaitTemperatures, ScenarioTable):
         return WalkingProtocol()
 
     def resolved_changes(self, config: ScenarioConfig) -> dict[str, Any]:
-        """The gelbot's defaults: plates with the gap rule and :data:`FRICTION` when the file
-        sets none, and the walking rest-check grid when [numerics] sets none."""
-        from gelbots.protocol import WALKING_REST_CHECK
-
-        changes: dict[str, Any] = {}
-        if config.plates is None:
-            changes["plates"] = PlatesConfig(gap="rule", friction=FRICTION)
-        elif "friction" not in config.plates.model_fields_set:
-            changes["plates"] = config.plates.model_copy(update={"friction": FRICTION})
-        if config.numerics.rest_check_every is None:
-            changes["numerics"] = config.numerics.model_copy(
-                update={"rest_check_every": WALKING_REST_CHECK}
-            )
-        return changes
+        """The gelbot's defaults (:func:`gelbots.scenarios.gelbot.walking_defaults`)."""
+        return walking_defaults(config)
 
     def protocol_regions(self, config: ScenarioConfig) -> list[tuple[str, str]]:
         """The regions a steps protocol names (the walking gait is expanded to the bots)."""
@@ -418,15 +406,7 @@ def build_swarm(config: ScenarioConfig, protocol) -> WorldParts:
         positions.append(
             _shifted(initial_positions(gel, placed.stretch, bottom_z, top_z, gap), placed)
         )
-    plates = contact.Plates(
-        bottom_z=bottom_z,
-        top_z=top_z,
-        friction=config.plates.friction,
-        law=config.plates.law,
-        v_eps=config.plates.v_eps,
-        tolerance=config.plates.tolerance,
-        top_friction=config.plates.top_friction,
-    )
+    plates = plate_contact(config.plates, bottom_z, top_z)
     velocity, project = contact.make_plate_hooks(plates)
     world = lattice.make_world(
         gels,
