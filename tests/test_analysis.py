@@ -24,6 +24,7 @@ from gelbots.analysis import (
     mean_stride,
     mean_stride_cycles,
     plate_contacts,
+    plates_held,
     region_centroids,
     step_displacements,
     step_frames,
@@ -397,3 +398,23 @@ def test_metrics_without_cycles_serialise_to_strict_json():
     text = json.dumps(summary, allow_nan=False)
     assert json.loads(text)["stride_mean"] is None
     assert summary["cycle_time_s"] is None and summary["speed_um_per_s"] is None
+
+
+def test_plates_held_asks_for_both_plates_in_every_frame_of_the_cycles():
+    layout = three_blocks()
+    steps = protocol(1)
+    start = reference_positions(layout)  # z from 0 to 4: touches a bottom 0 and a top 4
+    times = np.array([0.0, 15.0, 20.0, 45.0, 80.0])
+    positions = np.stack([start] * times.size)
+    assert plates_held(times, positions, layout, steps, 0.0, 4.0)
+    lifted = positions.copy()
+    lifted[3, 2] += 0.01  # frame 3 (t = 45, in the cycle): off the bottom plate
+    assert not plates_held(times, lifted, layout, steps, 0.0, 4.01)
+    assert not plates_held(times, lifted, layout, steps, 0.0, 4.0)
+    early = positions.copy()
+    early[1, 2] *= 0.5  # t = 15: the initial steps (the bot starts free of the top plate)
+    assert plates_held(times, early, layout, steps, 0.0, 4.0)
+    outside = positions.copy()
+    outside[4, 2][~layout.region_node_masks().any(axis=0)] = 4.0  # nodes outside the gel
+    outside[4, 2][layout.region_node_masks().any(axis=0)] *= 0.5
+    assert not plates_held(times, outside, layout, steps, 0.0, 4.0)

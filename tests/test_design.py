@@ -13,7 +13,8 @@ import pytest
 
 from gelbots.design.evaluation import Task, anchor_slip, evaluate, gel_volume
 from gelbots.design.spec import load_design
-from gelbots.design.variables import trial_overrides, trial_values
+from gelbots.design.variables import GAIT_ORDERS, trial_overrides, trial_values
+from gelbots.errors import GelbotsInputError
 from gelbots.scenarios import registry
 from gelbots.sweep import resolved_scenario, scenario_key
 from tests.cli_helpers import GELBOTS, run_gelbots, subprocess_env
@@ -79,6 +80,14 @@ BAD_SPECS = [
         "phi0 = { low = 0.1, high = 1.5 }",
         3,
         ["variables.phi0.high = 1.5", "phi0"],
+    ),
+    ("bounds of a choice", "", "gait_order = { low = 0, high = 3 }", 3, ["gait_order", "choice"]),
+    (
+        "a block's bound the scenario rejects",
+        "",
+        "phi0_M = { low = 0.1, high = 1.0 }",
+        3,
+        ["variables.phi0_M.high = 1.0", "block_phi0"],
     ),
     ("no variables", "", "", 3, ["at least one"]),
     ("unknown sampler", 'sampler = "grid"', "cold = { low = 15, high = 20 }", 3, ["sampler"]),
@@ -153,6 +162,42 @@ def test_variables_become_overrides_of_whole_lists():
     assert changed.scenario.loop_blocks == ["L"] and gel_volume(changed) == 2 * 72 + 256
 
 
+def test_gait_and_block_variables_become_one_sequence_and_block_tables():
+    cfg = registry.load_scenario(EXAMPLES / "gelbot_loops.toml")
+    base = registry.config_dict(cfg)
+    assert GAIT_ORDERS[3] == ("cool M", "cool R", "heat M", "heat L", "cool L", "heat R")
+    values = {"join_heat_L": True, "gait_order": 3, "phi0_M": 0.15, "c0_L": 2e-3}
+    overrides = trial_overrides(values, base)
+    assert overrides == [
+        'protocol.sequence=["cool M", "cool R", "heat M + heat L", "cool L", "heat R"]',
+        "scenario.block_phi0={ M = 0.15 }",
+        "scenario.block_c0={ L = 0.002 }",
+    ]
+    reordered = {"gait_order": 3, "join_heat_L": True, "phi0_M": 0.15, "c0_L": 2e-3}
+    assert trial_overrides(reordered, base) == overrides  # the variables' order does not matter
+    assert trial_values(list(values), base) == {
+        "join_heat_L": False,
+        "gait_order": 0,
+        "phi0_M": 0.2,
+        "c0_L": 1e-3,
+    }
+    changed = resolved_scenario(base, overrides, "x")
+    assert trial_values(list(values), registry.config_dict(changed)) == values
+    assert [dict(s.temperatures) for s in changed.resolved_protocol().to_protocol("LMR").cycle][
+        2
+    ] == {"M": 30.0, "L": 30.0}
+    bot = changed.scenario.design(changed.resolved_protocol(), changed.plates, "shared-end-to-end")
+    assert [bot.material(b).phi0 for b in "LMR"] == [0.2, 0.15, 0.2]
+    assert [bot.material(b).c0 for b in "LMR"] == [2e-3, 1e-3, 1e-3]
+    # joining "cool R" to "cool M" too leaves a valid gait; joining "heat M" to "cool R" as
+    # well switches M twice in one step: a scenario the builders reject (an infeasible trial)
+    both = trial_overrides({**values, "join_cool_R": True}, base)
+    assert both[0] == 'protocol.sequence=["cool M + cool R", "heat M + heat L", "cool L", "heat R"]'
+    bad = trial_overrides({**values, "join_cool_R": True, "join_heat_M": True}, base)
+    with pytest.raises(GelbotsInputError, match="switches one block twice"):
+        resolved_scenario(base, bad, "x")
+
+
 def test_anchor_slip_is_the_largest_slide_of_an_anchored_end_block():
     steps = [  # cool M: L anchored (cold, not switched); R hot
         {
@@ -168,6 +213,12 @@ def test_anchor_slip_is_the_largest_slide_of_an_anchored_end_block():
         },
     ]
     assert anchor_slip({"steps": steps}, 15.0) == pytest.approx(0.07)
+    together = {  # L and R both switched by the step: neither is anchored through it
+        "label": "cool L + heat R + cool M",
+        "temperatures": {"L": 15.0, "M": 15.0, "R": 30.0},
+        "block_dx": {"L": -0.9, "M": 1.0, "R": 2.0},
+    }
+    assert anchor_slip({"steps": [*steps, together]}, 15.0) == pytest.approx(0.07)
     assert anchor_slip({"steps": []}, 15.0) == 0.0
 
 
@@ -175,16 +226,18 @@ def _task(tmp_path, overrides=(), volume_tolerance=None, base_volume=56.0):
     design = load_design(spec_file(tmp_path), tmp_path / "study")
     cfg = resolved_scenario(design.base, list(overrides), design.source)
     return Task(
-        0,
-        design.base,
-        design.source,
-        tuple(overrides),
-        tmp_path / "trial",
-        scenario_key(cfg),
-        base_volume,
-        volume_tolerance,
-        None,
-        False,
+        number=0,
+        base=design.base,
+        source=design.source,
+        overrides=tuple(overrides),
+        run_dir=tmp_path / "trial",
+        key=scenario_key(cfg),
+        base_volume=base_volume,
+        volume_tolerance=volume_tolerance,
+        max_slip=None,
+        max_stretch=None,
+        plates_held=False,
+        converged=False,
     )
 
 
@@ -261,6 +314,45 @@ def test_study_killed_resumes_without_repeating_and_best_replays(tmp_path):
     assert (out / "history.png").stat().st_size > 0 and (out / "parallel.png").exists()
 
 
+@pytest.fixture(scope="module")
+def scheduler():
+    """One local dask cluster (one worker process) for this module's in-process studies,
+    started without a JAX cache in its environment (the studies give the workers theirs)."""
+    from dask.distributed import LocalCluster
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+        cluster = LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+    with cluster:
+        yield cluster.scheduler_address
+
+
+@pytest.mark.slow
+def test_a_study_leaves_the_caller_alone_and_scores_broken_constraints(tmp_path, scheduler):
+    import jax
+
+    from gelbots.design import run_design
+
+    cache_setting = jax.config.jax_compilation_cache_dir
+    environment = dict(os.environ)
+    head = "[constraints]\nmax_stretch = 1.0\nplates_held = true\n"
+    spec = spec_file(tmp_path, "join_heat_L = {}\ngait_order = {}", budget=2)
+    spec.write_text(spec.read_text().replace("[budget]", head + "[budget]"))
+    result = run_design(spec, out=tmp_path / "study", scheduler=scheduler)
+    assert dict(os.environ) == environment  # nothing set in the calling process
+    assert jax.config.jax_compilation_cache_dir == cache_setting
+    assert any((tmp_path / "study" / "jax-cache").iterdir())  # but the worker has the cache
+    table = result.table
+    assert len(table) == 2 and not table["feasible"].any() and result.best is None
+    base = table.iloc[0]
+    assert base["baseline"] and base["plates_held"] == True  # noqa: E712
+    assert base["stretch"] > 1.2 and base["slip"] >= 0  # the swollen gel is stretched
+    assert base["failure"] == f"element stretch {base['stretch']:.3g} > 1"
+    assert base["join_heat_L"] == False and base["gait_order"] == 0  # noqa: E712
+
+
 #: Design examples: (objective column, the base bot's value in the file's header).
 DESIGN_EXAMPLES = {"design_stride.toml": ("stride", 7.16), "design_speed.toml": ("speed", 1.72)}
 
@@ -271,12 +363,13 @@ def test_every_design_example_is_checked():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(DESIGN_EXAMPLES))
-def test_design_example_reduced_to_its_baseline_gives_its_headline(name, tmp_path, capsys):
+def test_design_example_reduced_to_its_baseline_gives_its_headline(
+    name, tmp_path, capsys, scheduler
+):
     objective, headline = DESIGN_EXAMPLES[name]
     out = tmp_path / "study"
-    code, stdout, err = cli(
-        ["design", str(EXAMPLES / name), "--out", str(out), "--budget", "1", "--quiet"], capsys
-    )
+    argv = ["design", str(EXAMPLES / name), "--out", str(out), "--budget", "1", "--quiet"]
+    code, stdout, err = cli([*argv, "--scheduler", scheduler], capsys)
     assert code == 0, err
     assert "1 evaluations (1 run now, 1 feasible)" in stdout
     row = pd.read_csv(out / "evaluations.csv").iloc[0]

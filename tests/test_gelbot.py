@@ -19,6 +19,7 @@ from gelbots.scenarios.gelbot import (
     GelBotDesign,
     build_gelbot,
     default_protocol,
+    max_element_stretch,
     run_gelbot,
 )
 
@@ -237,3 +238,19 @@ def test_implicit_integrator_walks_the_same_stride_without_rejection_cycles(runs
     run = run_gelbot(SMALL, runs(), default_protocol(SMALL, cycles=1), numerics, observe_every=None)
     assert run.strides[0] == pytest.approx(forward.strides[0], rel=0.02)
     assert int(run.state.rejections) < 0.5 * int(run.state.steps)
+
+
+def test_max_element_stretch_is_the_largest_principal_stretch_of_an_active_element():
+    gel = build_gelbot(SMALL)[0].gels[0]
+    reference = np.asarray(gel.reference_positions)
+    stretched = reference * np.array([1.5, 1.0, 0.8])[:, None, None, None]
+    sheared = reference.copy()
+    sheared[0] += 0.75 * reference[2]  # simple shear 0.75: λ_max = (0.75 + sqrt(4.5625)) / 2
+    frames = np.stack([reference, stretched, sheared])
+    assert max_element_stretch(frames, gel.element_mask) == pytest.approx(1.5, rel=1e-12)
+    assert max_element_stretch(frames[[0, 2]], gel.element_mask) == pytest.approx(
+        (0.75 + math.sqrt(0.75**2 + 4)) / 2, rel=1e-12
+    )
+    wild = frames[[0]].copy()
+    wild[0][:, ~np.asarray(gel.node_mask)] = 0.0  # inactive nodes do not count
+    assert max_element_stretch(wild, gel.element_mask) == pytest.approx(1.0, rel=1e-12)

@@ -9,11 +9,16 @@ import gelbots  # noqa: F401  (float64)
 from gelbots.errors import GelbotsInputError
 from gelbots.protocol import (
     INITIAL,
+    WALKING_STEP_NAMES,
     Protocol,
     ProtocolStep,
+    check_sequence,
+    joined_sequence,
+    sequence_parts,
     step_schedule,
     temperature_schedule,
     walking_gait,
+    walking_orders,
 )
 
 # docs/model.md §8.2: (T_L, T_M, T_R) after steps 0, 1 and the cycle 2, 3, 4, 5a, 5b, 6
@@ -278,3 +283,92 @@ def test_walking_gait_step_times_set_the_named_steps_and_refuse_unknown_names():
         walking_gait(step_times={"cool X": 1.0})
     with pytest.raises(GelbotsInputError, match="> 0"):
         walking_gait(step_times={"cool M": 0.0})
+
+
+#: The two-step gait: each end block switches at the same moment as the middle block.
+TWO_STEPS = ["cool L + heat R + cool M", "cool R + heat L + heat M"]
+
+
+def test_a_sequence_does_events_together_for_the_longest_of_their_times():
+    times = {"cool M": 5000.0, "heat R": 300.0, "cool R": 200.0}
+    gait = walking_gait(cycles=2, step_time=100.0, step_times=times, sequence=TWO_STEPS)
+    assert [s.name for s in gait.cycle] == TWO_STEPS
+    assert [dict(s.temperatures) for s in gait.cycle] == [
+        {"L": 15.0, "R": 30.0, "M": 15.0},
+        {"R": 15.0, "L": 30.0, "M": 30.0},
+    ]
+    assert [s.duration for s in gait.cycle] == [5000.0, 200.0]  # max(cool L 100, ...)
+    # (T_L, T_M, T_R): the report's states after steps 2 and 5a, without the ones between
+    assert targets(gait)[2:] == 2 * [(15, 15, 30), (30, 30, 15)]
+    mirrored = [s.name for s in gait.mirrored().cycle]
+    assert mirrored == ["cool R + heat L + cool M", "cool L + heat R + heat M"]
+
+
+@pytest.mark.parametrize(
+    "sequence, words",
+    [
+        (["cool M", "cool R", "heat L", "heat M", "cool L"], ["every event once", "heat R"]),
+        (["cool M", "cool R", "heat L", "heat M", "cool L", "heat R", "cool M"], ["cool M"]),
+        (["cool M", "cool R", "heat L", "heat M", "cool L", "heat Q"], ["'heat Q'"]),
+        (["cool M + heat M", "cool R", "heat L", "cool L", "heat R"], ["block twice"]),
+        (["cool M", "heat L", "cool R", "heat M", "cool L", "heat R"], ["'heat L'", "hot"]),
+        ([], ["non-empty"]),
+    ],
+)
+def test_a_bad_sequence_is_named(sequence, words):
+    with pytest.raises(GelbotsInputError) as error:
+        walking_gait(sequence=sequence)
+    assert all(word in str(error.value) for word in words), str(error.value)
+
+
+def _holds_the_plates(order) -> bool:
+    """An independent check: replay two cycles from the gait's start (L cold, M and R hot);
+    from the second on, some end block is cold after every event."""
+    cold = {"L": True, "M": False, "R": False}
+    held = []
+    for event in 2 * list(order):
+        action, block = event.split()
+        cold[block] = action == "cool"
+        held.append(cold["L"] or cold["R"])
+    return all(held[len(order) :])
+
+
+def test_walking_orders_are_the_orders_that_hold_the_plates():
+    from itertools import permutations
+
+    orders = walking_orders()
+    assert orders[0] == WALKING_STEP_NAMES and len(set(orders)) == len(orders)
+    every = [("cool M", *rest) for rest in permutations(WALKING_STEP_NAMES[1:])]
+    assert set(orders) == {o for o in every if _holds_the_plates(o)}
+    assert 0 < len(orders) < len(every)
+
+
+def test_joined_sequence_and_its_parts_are_inverse():
+    from itertools import combinations
+
+    for order in walking_orders()[:4]:
+        for k in range(len(order)):
+            for joined in combinations(order, k):
+                steps = joined_sequence(order, set(joined))
+                assert sorted(e for s in steps for e in s.split(" + ")) == sorted(order)
+                for event in joined:  # in the step of the event before it (cyclically)
+                    before = order[order.index(event) - 1]
+                    assert any(event in s and before in s for s in steps)
+                try:
+                    check_sequence(steps)
+                except GelbotsInputError:
+                    continue  # e.g. a block switched twice in one step
+                assert sequence_parts(steps) == (order, frozenset(joined))
+                assert joined_sequence(*sequence_parts(steps)) == steps
+
+
+def test_a_scenario_file_with_a_bad_sequence_is_refused_in_one_line(tmp_path, capsys):
+    from tests.test_config import assert_file_refused, write
+
+    path = write(
+        tmp_path,
+        '[scenario]\nkind = "gelbot"\n[protocol]\ngait = "walking"\n'
+        'sequence = ["cool M + heat L", "cool R", "heat M", "cool L", "heat R"]\n',
+    )
+    words = ["protocol.sequence", "'cool M + heat L'", "both end blocks are hot"]
+    assert_file_refused("validate", path, tmp_path, capsys, words)

@@ -581,6 +581,43 @@ def plate_contacts(on_bottom, on_top, layout: GelLayout, frames) -> tuple[np.nda
     return on[0], on[1]
 
 
+def plates_held(times, positions, layout: GelLayout, steps, bottom_z, top_z, tolerance=1e-6):
+    """Whether the gel touches both plates in every frame from the first gait cycle on (the
+    bot never lets go of the plates; the initial steps are not checked: the bot starts hot,
+    free of the top plate).
+
+    Parameters
+    ----------
+    times : array, shape (F,)
+        Frame times, τ0.
+    positions : array, shape (F, 3, X, Y, Z)
+        Node positions, Δ0.
+    layout : GelLayout
+    steps : iterable of (t_start, t_end, label, temperatures, cycle)
+    bottom_z, top_z : float
+        Plate heights, Δ0.
+    tolerance : float
+        A node within this distance of a plate touches it, Δ0
+        (:class:`gelbots.contact.Plates`).
+
+    Returns
+    -------
+    bool
+        True also when no frame lies in the cycles.
+    """
+    t = _times(times)
+    z = _positions(positions, layout, t.size)[:, 2]
+    starts = [step.t_start for step in as_step_intervals(steps) if step.cycle >= 0]
+    if not starts:
+        return True
+    frames = t >= min(starts) - _time_tol(min(starts))
+    nodes = np.asarray(layout.region_node_masks()).any(axis=0)
+    z = z[frames][:, nodes]
+    bottom = np.any(z <= bottom_z + tolerance, axis=1)
+    top = np.any(z >= top_z - tolerance, axis=1)
+    return bool(np.all(bottom & top))
+
+
 def anchor_state(touches_bottom: bool, touches_top: bool) -> str:
     """Contact state of a block: "anchored" (both plates), "bottom", "top" or "free"."""
     if touches_bottom and touches_top:

@@ -44,6 +44,7 @@ from pydantic import (
     Field,
     Tag,
     ValidationError,
+    field_validator,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
@@ -59,7 +60,13 @@ from gelbots.physics.chemistry import (
 )
 from gelbots.physics.light import ABSORBANCE, CHI_SP, K_DARK, K_LIGHT
 from gelbots.physics.material import STRAND_MODELS
-from gelbots.protocol import SETTLE_TIME, WALKING_SPEED_TOL, WALKING_STEP_CAP, WALKING_STEP_NAMES
+from gelbots.protocol import (
+    SETTLE_TIME,
+    WALKING_SPEED_TOL,
+    WALKING_STEP_CAP,
+    WALKING_STEP_NAMES,
+    check_sequence,
+)
 from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
 # ---------------------------------------------------------------------------------------------
@@ -905,6 +912,13 @@ class WalkingProtocol(GaitTemperatures):
         description='Duration (or cap) of named steps, τ0, e.g. { "cool M" = 6000 }; the others '
         "take step_time.",
     )
+    sequence: list[str] = Field(
+        list(WALKING_STEP_NAMES),
+        description="The cycle's steps in order; events done together in one step are joined "
+        'by " + " (e.g. ["cool L + heat R + cool M", "cool R + heat L + heat M"]); every event '
+        "once, one end block cold after every step. A step lasts the longest of its events' "
+        "step_times.",
+    )
     until_rest: bool = Field(True, description="Stop each step at rest (capped at step_time).")
     speed_tol: PositiveFloat = Field(WALKING_SPEED_TOL, description="Rest tolerance, Δ0/τ0.")
     ramp: NonNegativeFloat = Field(0.0, description="Ramp time of every switch, τ0.")
@@ -927,6 +941,14 @@ class WalkingProtocol(GaitTemperatures):
             "ramp must be <= step_time and every step_times value",
         )
         return self
+
+    @field_validator("sequence")
+    @classmethod
+    def _valid_sequence(cls, sequence: list[str]) -> list[str]:
+        try:
+            return list(check_sequence(sequence))
+        except GelbotsInputError as error:
+            raise PydanticCustomError("rule", str(error).removeprefix("sequence: ")) from None
 
     def region_references(self) -> list[tuple[str, str]]:
         """(key path, region) of the gait's regions."""
@@ -955,6 +977,7 @@ class WalkingProtocol(GaitTemperatures):
             temperature=self.temperature,
             intensity=self.intensity,
             step_times=self.step_times,
+            sequence=self.sequence,
         )
         return gait.mirrored() if self.reverse else gait
 

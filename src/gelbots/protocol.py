@@ -21,7 +21,7 @@ Units: temperatures in °C, times in τ0, speeds in Δ0/τ0.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from numbers import Real
 from types import MappingProxyType
@@ -418,6 +418,114 @@ def step_schedule(placed: ScheduledStep, t_start: float) -> schedule.Temperature
 #: The switching steps of the walking gait (temperature names; a light gait's "darken X" and
 #: "light X" are "cool X" and "heat X"), in cycle order.
 WALKING_STEP_NAMES = ("cool M", "cool R", "heat L", "heat M", "cool L", "heat R")
+#: Separator of the events of one step of a walking sequence that are done together
+#: ("cool R + heat L": R cooled and L heated at the same moment).
+TOGETHER = " + "
+
+
+def step_events(step: str) -> tuple[str, ...]:
+    """The events of a walking-sequence step: "cool R + heat L" -> ("cool R", "heat L")."""
+    return tuple(event.strip() for event in step.split("+"))
+
+
+def _block_cold(event: str) -> tuple[str, bool]:
+    action, block = event.split(" ")
+    return block, action == "cool"
+
+
+def check_sequence(sequence) -> tuple[str, ...]:
+    """Validate the cycle of a walking gait given as steps of events, and normalise it.
+
+    Every switching event of :data:`WALKING_STEP_NAMES` occurs exactly once; a step does one
+    or more events together (``"cool R + heat L"``), never two of one block; and the bot
+    keeps hold of the plates: in the repeating cycle, after every step one end block (L or R)
+    is cold (the state at the cycle start is each block's state after its event).
+
+    Parameters
+    ----------
+    sequence : sequence of str
+        The steps of one cycle in order.
+
+    Returns
+    -------
+    tuple of str
+        The steps with their events joined by :data:`TOGETHER`.
+
+    Raises
+    ------
+    GelbotsInputError
+        Naming the problem.
+    """
+    if isinstance(sequence, str) or not sequence:
+        raise GelbotsInputError(f"sequence = {sequence!r} must be a non-empty list of steps")
+    steps = [step_events(step) if isinstance(step, str) else () for step in sequence]
+    events = [event for step in steps for event in step]
+    unknown = sorted(set(events) - set(WALKING_STEP_NAMES))
+    if unknown or not all(steps):
+        raise GelbotsInputError(
+            f"sequence = {list(sequence)!r} names no event {', '.join(map(repr, unknown))}; "
+            "events are " + ", ".join(WALKING_STEP_NAMES) + " (several in one step: "
+            f"'cool R{TOGETHER}heat L')"
+        )
+    missing = [e for e in WALKING_STEP_NAMES if events.count(e) != 1]
+    if missing:
+        raise GelbotsInputError(
+            f"sequence = {list(sequence)!r}: every event once; not so for {', '.join(missing)}"
+        )
+    cold = dict(_block_cold(event) for event in events)  # the state at the cycle start
+    for step in steps:
+        blocks = [_block_cold(event)[0] for event in step]
+        if len(set(blocks)) != len(blocks):
+            raise GelbotsInputError(
+                f"sequence: step {TOGETHER.join(step)!r} switches one block twice"
+            )
+        cold.update(_block_cold(event) for event in step)
+        if not (cold["L"] or cold["R"]):
+            raise GelbotsInputError(
+                f"sequence: after step {TOGETHER.join(step)!r} both end blocks are hot, so the "
+                "bot lets go of the plates; cool one end block before heating the other"
+            )
+    return tuple(TOGETHER.join(step) for step in steps)
+
+
+def sequence_parts(sequence) -> tuple[tuple[str, ...], frozenset[str]]:
+    """A valid walking sequence as (the order of its events, starting with "cool M"; the events
+    done together with the event before them), the inverse of :func:`joined_sequence`."""
+    steps = [step_events(step) for step in sequence]
+    events = [event for step in steps for event in step]
+    joined = frozenset(event for step in steps for event in step[1:])
+    start = events.index(WALKING_STEP_NAMES[0])
+    return tuple(events[start:] + events[:start]), joined
+
+
+def joined_sequence(order, joined) -> list[str]:
+    """The steps of a cycle of events in ``order``, each event in ``joined`` done together
+    with the event before it (the first event's predecessor is the cycle's last event)."""
+    groups: list[list[str]] = []
+    for event in order:
+        if groups and event in joined:
+            groups[-1].append(event)
+        else:
+            groups.append([event])
+    if len(groups) > 1 and order[0] in joined:
+        groups[0] = groups.pop() + groups[0]
+    return [TOGETHER.join(group) for group in groups]
+
+
+def walking_orders() -> tuple[tuple[str, ...], ...]:
+    """Every order of the six events, one at a time, starting with "cool M", that keeps hold
+    of the plates (:func:`check_sequence`); the report's order first."""
+    from itertools import permutations
+
+    orders = []
+    for rest in permutations(WALKING_STEP_NAMES[1:]):
+        order = (WALKING_STEP_NAMES[0], *rest)
+        try:
+            check_sequence(order)
+        except GelbotsInputError:
+            continue
+        orders.append(order)
+    return tuple(sorted(orders, key=lambda o: o != WALKING_STEP_NAMES))
 
 
 def walking_gait(
@@ -433,13 +541,15 @@ def walking_gait(
     temperature: float = 20.0,
     intensity: float = 1.0,
     step_times: Mapping[str, float] | None = None,
+    sequence: Sequence[str] | None = None,
 ) -> Protocol:
     """The report's 6-step walking gait for a three-block bot (docs/model.md §8.2).
 
     Initial steps: 0 "equilibrate" (L, M, R hot), 1 "cool L". Cycle (report steps 2, 3, 4, 5a,
     5b, 6): "cool M", "cool R", "heat L", "heat M", "cool L", "heat R"; the state after step 6
     equals the state after step 1, so the cycle repeats. Each step names only the block it
-    switches.
+    switches. ``sequence`` reorders the cycle's events or does some together (one step
+    "cool R + heat L"; :func:`check_sequence`).
 
     With ``driver = "light"`` the bot stays at ``temperature`` and light does the switching
     (a lit SP gel is a hot one): "heat X" = "light X" sets the light source named X to
@@ -473,7 +583,10 @@ def walking_gait(
         Duration (with ``until_rest`` the cap) of the switching steps of the given names
         (:data:`WALKING_STEP_NAMES`, e.g. ``{"cool M": 6000}``), τ0; the other steps take
         ``step_time``. A name stands for every step of that name (the initial "cool L" and
-        the cycle's).
+        the cycle's); a step of several events lasts the longest of their times.
+    sequence : sequence of str, optional
+        The cycle's steps, each one event of :data:`WALKING_STEP_NAMES` or several joined by
+        :data:`TOGETHER`; default the report's six steps.
 
     Returns
     -------
@@ -497,6 +610,7 @@ def walking_gait(
         )
     if not all(_positive(t) for t in step_times.values()):
         raise GelbotsInputError(f"step_times = {step_times!r}: every duration must be > 0")
+    cycle = check_sequence(WALKING_STEP_NAMES if sequence is None else sequence)
 
     def step(name: str, temperatures, time: float, step_ramp: float, light=None) -> ProtocolStep:
         light = light or {}
@@ -512,12 +626,17 @@ def walking_gait(
             )
         return ProtocolStep(name, temperatures, duration=time, ramp=step_ramp, light=light)
 
-    def switch(action: str, block: str) -> ProtocolStep:
-        name = f"{words.get(action, action)} {block}"
-        time = step_times.get(f"{action} {block}", step_time)
+    def switch(events: str) -> ProtocolStep:
+        """The step doing ``events`` ("cool R + heat L") together; it lasts as long as the
+        longest of their step times."""
+        switches = [event.split(" ") for event in step_events(events)]
+        name = TOGETHER.join(f"{words.get(action, action)} {block}" for action, block in switches)
+        time = max(step_times.get(f"{action} {block}", step_time) for action, block in switches)
         if by_light:
-            return step(name, {}, time, 0.0, {block: 0.0 if action == "cool" else intensity})
-        return step(name, {block: cold if action == "cool" else hot}, time, ramp)
+            lights = {block: 0.0 if action == "cool" else intensity for action, block in switches}
+            return step(name, {}, time, 0.0, lights)
+        temperatures = {block: cold if action == "cool" else hot for action, block in switches}
+        return step(name, temperatures, time, ramp)
 
     equilibrate = step_time if equilibrate_time is None else equilibrate_time
     if by_light:
@@ -532,15 +651,8 @@ def walking_gait(
         first = step("equilibrate", {"L": hot, "M": hot, "R": hot}, equilibrate, 0.0)
     return Protocol(
         regions=("L", "M", "R"),
-        initial=(first, switch("cool", "L")),
-        cycle=(
-            switch("cool", "M"),
-            switch("cool", "R"),
-            switch("heat", "L"),
-            switch("heat", "M"),
-            switch("cool", "L"),
-            switch("heat", "R"),
-        ),
+        initial=(first, switch("cool L")),
+        cycle=tuple(switch(events) for events in cycle),
         cycles=cycles,
     )
 

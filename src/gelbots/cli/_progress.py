@@ -1,6 +1,7 @@
 """Run helpers of the commands that run simulations (``gelbots run``, ``walk``, ``swell-cube``,
 ``pattern``): where progress goes (:func:`progress_output`: a bar on a terminal, log lines
-otherwise), clean SIGINT/SIGTERM and failure handling (:func:`guarded_run`), ``--resume``
+otherwise), clean SIGINT/SIGTERM and failure handling (:func:`guarded_run`; Ctrl-C of a
+sweep or a design study: :func:`kept_on_interrupt`), ``--resume``
 from ``meta.json``, the errors of a command's spec model in the words of its options
 (:func:`in_option_words`), and the run-directory options."""
 
@@ -21,6 +22,8 @@ import typer
 from gelbots.errors import GelbotsInputError
 
 FAILURE_EXIT_CODE = 1
+#: Exit code of a command stopped by Ctrl-C (128 + SIGINT).
+INTERRUPT_EXIT_CODE = 130
 
 OutOption = Annotated[Path, typer.Option(help="Run directory.")]
 OverwriteOption = Annotated[bool, typer.Option(help="Replace a previous run in --out.")]
@@ -68,6 +71,31 @@ def progress_output(quiet: bool, bar: bool = True) -> Iterator[bool]:
     finally:
         logger.removeHandler(handler)
         logger.setLevel(level)
+
+
+@contextlib.contextmanager
+def kept_on_interrupt(finished: str, out: Path, command: str) -> Iterator[None]:
+    """Ctrl-C in the block ends a command of many runs (``gelbots sweep``, ``design``) in
+    one line on stderr and exit code :data:`INTERRUPT_EXIT_CODE`.
+
+    Parameters
+    ----------
+    finished : str
+        What the finished runs are ("points", "evaluations").
+    out : pathlib.Path
+        Where they are kept.
+    command : str
+        The command that continues, e.g. "gelbots sweep".
+    """
+    try:
+        yield
+    except KeyboardInterrupt:
+        typer.echo(
+            f"stopped: interrupted; the finished {finished} are kept in {out}: the same "
+            f"{command} command continues where it stopped",
+            err=True,
+        )
+        raise typer.Exit(INTERRUPT_EXIT_CODE) from None
 
 
 @contextlib.contextmanager

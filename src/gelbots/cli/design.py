@@ -12,13 +12,8 @@ from typing import Annotated
 import typer
 
 from gelbots.cli import app
-from gelbots.cli._progress import progress_output
-from gelbots.cli.sweep import (
-    CLUSTER_MODULES,
-    INTERRUPT_EXIT_CODE,
-    check_scheduler,
-    require_cluster_extra,
-)
+from gelbots.cli._progress import kept_on_interrupt, progress_output
+from gelbots.cli.sweep import CLUSTER_MODULES, check_scheduler, require_cluster_extra
 
 
 @app.command(short_help="Search for the bot design that walks best (Optuna on dask).")
@@ -67,18 +62,11 @@ def design(
     from gelbots.design.spec import OBJECTIVE_UNITS
 
     spec = load_design(file, out)
-    try:
+    with kept_on_interrupt("evaluations", spec.out, "gelbots design"):
         with progress_output(quiet, bar=False):
             result = run_design(
                 spec, scheduler=scheduler, workers=workers, budget=budget, refine=refine
             )
-    except KeyboardInterrupt:
-        typer.echo(
-            f"stopped: interrupted; the finished evaluations are kept in {spec.out}: the same "
-            "gelbots design command continues the study",
-            err=True,
-        )
-        raise typer.Exit(INTERRUPT_EXIT_CODE) from None
     table = result.table
     done = table[table["state"] == "complete"]
     feasible = int(done["feasible"].fillna(False).astype(bool).sum())

@@ -15,7 +15,7 @@ from urllib.parse import urlsplit
 import typer
 
 from gelbots.cli import app
-from gelbots.cli._progress import progress_output
+from gelbots.cli._progress import kept_on_interrupt, progress_output
 from gelbots.errors import GelbotsInputError
 
 #: Modules of the ``cluster`` extra that a sweep imports.
@@ -24,7 +24,6 @@ CLUSTER_INSTALL = 'pip install "gelbots[cluster]"'
 #: Seconds to wait for a TCP connection to ``--scheduler``.
 SCHEDULER_CONNECT_TIMEOUT = 3.0
 DEFAULT_SCHEDULER_PORT = 8786
-INTERRUPT_EXIT_CODE = 130  # 128 + SIGINT
 
 
 def require_cluster_extra(
@@ -135,16 +134,8 @@ def sweep(
     if changed:
         indices = ", ".join(str(p.index) for p in changed)
         typer.echo(f"{len(changed)} point(s) changed since the last sweep run again: {indices}")
-    try:
-        with progress_output(quiet, bar=False):
-            table = run_sweep(spec, scheduler, workers, batch_size or DEFAULT_BATCH_SIZE)
-    except KeyboardInterrupt:
-        typer.echo(
-            f"stopped: interrupted; the finished points are kept in {spec.out}: the same "
-            "gelbots sweep command continues with the others",
-            err=True,
-        )
-        raise typer.Exit(INTERRUPT_EXIT_CODE) from None
+    with kept_on_interrupt("points", spec.out, "gelbots sweep"), progress_output(quiet, bar=False):
+        table = run_sweep(spec, scheduler, workers, batch_size or DEFAULT_BATCH_SIZE)
     counts = table["status"].value_counts().to_dict()
     summary = ", ".join(f"{counts.get(s, 0)} {s}" for s in ("ok", "failed", "skipped"))
     typer.echo(f"{len(table)} points: {summary}; results in {spec.out / RESULTS_CSV}")

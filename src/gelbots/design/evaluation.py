@@ -13,7 +13,11 @@ Constraints (:class:`gelbots.design.spec.Constraints`):
   (as prepared; every block swells alike with the temperature), within ±tolerance of the base
   bot's;
 * slip: the largest |x-displacement| during a step of an end block that is anchored in it
-  (cold through the step and not the block the step switches), Δ0;
+  (cold through the step and not a block the step switches), Δ0;
+* stretch: the largest principal stretch of any element against the as-prepared lattice, at
+  the run's series frames (summary.json ``max_stretch``);
+* plates held: the bot touches both plates in every series frame from the first gait cycle
+  on (summary.json ``plates_held``);
 * converged: every until-rest step came to rest (summary.json ``status``).
 """
 
@@ -27,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from gelbots.errors import GelbotsInputError
+from gelbots.protocol import step_events
 from gelbots.scenarios import registry
 
 #: Summary key of the run's stride metric (the gelbot headline).
@@ -54,8 +59,10 @@ class Task:
         Content key of the resolved scenario (:func:`gelbots.sweep.scenario_key`).
     base_volume : float
         Gel volume of the base bot, Δ0³.
-    volume_tolerance, max_slip : float or None
+    volume_tolerance, max_slip, max_stretch : float or None
         The constraints (None: not checked).
+    plates_held : bool
+        Whether the bot must touch both plates in every frame from the first cycle on.
     converged : bool
         Whether every until-rest step must come to rest.
     """
@@ -69,6 +76,8 @@ class Task:
     base_volume: float
     volume_tolerance: float | None
     max_slip: float | None
+    max_stretch: float | None
+    plates_held: bool
     converged: bool
 
 
@@ -83,9 +92,9 @@ def anchor_slip(summary: dict, cold: float) -> float:
     0 without steps."""
     slips = [0.0]
     for step in summary.get("steps", []):
-        switched = step["label"].split()[-1]
+        switched = {event.split()[-1] for event in step_events(step["label"])}
         for block in ("L", "R"):
-            if block != switched and step["temperatures"].get(block) == cold:
+            if block not in switched and step["temperatures"].get(block) == cold:
                 slips.append(abs(step["block_dx"][block]))
     return max(slips)
 
@@ -97,6 +106,8 @@ def _outcome(task: Task, started: float, **fields: Any) -> dict:
         "speed": math.nan,
         "volume": math.nan,
         "slip": math.nan,
+        "stretch": math.nan,
+        "plates_held": None,
         "converged": None,
         "feasible": False,
         "failure": "",
@@ -114,7 +125,7 @@ def evaluate(task: Task) -> dict:
     -------
     dict
         ``number``, ``stride`` (Δ0/cycle), ``speed`` (µm/h), ``volume`` (Δ0³), ``slip`` (Δ0),
-        ``converged``, ``feasible``, ``failure`` (the reason, "" when feasible), ``wall_time``
+        ``stretch`` (largest element stretch), ``plates_held``, ``converged``, ``feasible``, ``failure`` (the reason, "" when feasible), ``wall_time``
         (s), ``run_dir`` and ``key``.
     """
     from gelbots.sweep import Point, resolved_scenario, run_point
@@ -143,12 +154,18 @@ def evaluate(task: Task) -> dict:
     speed_si = summary.get("speed_um_per_s")
     speed = math.nan if speed_si is None else float(speed_si) * SECONDS_PER_HOUR
     slip = anchor_slip(summary, cfg.protocol.cold)
+    stretch = float(summary["max_stretch"])
+    held = summary["plates_held"]
     converged = summary.get("status") == registry.COMPLETE
     failures = []
     if not (math.isfinite(stride) and math.isfinite(speed)):
         failures.append("no stride measured")
     if task.max_slip is not None and slip > task.max_slip:
         failures.append(f"anchor slip {slip:.3g} Δ0 > {task.max_slip:g}")
+    if task.max_stretch is not None and stretch > task.max_stretch:
+        failures.append(f"element stretch {stretch:.3g} > {task.max_stretch:g}")
+    if task.plates_held and not held:
+        failures.append("the bot let go of a plate")
     if task.converged and not converged:
         failures.append("a step ran to its cap, not at rest")
     return _outcome(
@@ -158,6 +175,8 @@ def evaluate(task: Task) -> dict:
         speed=speed,
         volume=volume,
         slip=slip,
+        stretch=stretch,
+        plates_held=held,
         converged=converged,
         feasible=not failures,
         failure="; ".join(failures),

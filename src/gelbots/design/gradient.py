@@ -10,7 +10,8 @@ every gait step the velocities are re-evaluated in the new temperatures
 
 * ``cold``, ``hot``: the gait's temperatures, °C (the schedule values of every step);
 * ``time_<step>`` (``time_cool_M``, ...): the duration of the gait's steps of that name, τ0
-  (the step end times, and so every later step's start, move with them).
+  (the step end times, and so every later step's start, move with them); a step of several
+  events done together (``protocol.sequence``) lasts the longest of their durations.
 
 Held fixed (set on the host from the design): the start positions, the plate gap and the
 materials. :func:`walk` returns the stride of the last cycle (bot centroid x, Δ0, from the
@@ -32,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gelbots import engine, lattice
-from gelbots.protocol import walking_gait
+from gelbots.protocol import WALKING_STEP_NAMES, step_events, walking_gait
 from gelbots.scenarios.gelbot import GelBotDesign, build_gelbot
 from gelbots.stimuli.temperature import TEMPERATURE
 from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
@@ -69,7 +70,7 @@ class GaitPath:
         Every step of the gait: its name, cycle (-1: initial) and which region is hot
         before (row 0) and during (row 1) it (1 hot, 0 cold).
     durations : mapping of str to float
-        Default duration of every step name, τ0.
+        Default duration of every event ("equilibrate", "cool M", ...), τ0.
     weights : ndarray
         :func:`centroid_weights` of the bot.
     cold, hot : float
@@ -93,6 +94,7 @@ def gait_path(
     cycles: int = 2,
     dt: float = 2.0,
     equilibrate_time: float | None = None,
+    sequence: Sequence[str] | None = None,
 ) -> GaitPath:
     """Set up the differentiable walk of a design.
 
@@ -110,6 +112,9 @@ def gait_path(
         The fixed time step, τ0 (stable for the soft gel at c0 v0 = 1e-3 up to about 4).
     equilibrate_time : float, optional
         Duration of the first step, τ0 (default ``step_time``).
+    sequence : sequence of str, optional
+        The cycle's steps (:func:`gelbots.protocol.check_sequence`); a step of several
+        events lasts the longest of their durations.
     """
     gait = walking_gait(
         design.cold,
@@ -118,6 +123,7 @@ def gait_path(
         step_time=step_time,
         step_times=step_times,
         equilibrate_time=equilibrate_time,
+        sequence=sequence,
     )
     numerics = engine.Numerics(dt=dt, dt_max=dt, growth=1.0, safety=None)
     world, _, info = build_gelbot(design)
@@ -128,7 +134,9 @@ def gait_path(
         before = (np.asarray(placed.start_temperatures) - design.cold) / span
         during = (np.asarray(placed.temperatures) - design.cold) / span
         steps.append((placed.name, placed.cycle, np.stack([before, during])))
-        durations.setdefault(placed.name, float(placed.max_duration))
+        for event in step_events(placed.name):
+            own = step_times.get(event, step_time) if event in WALKING_STEP_NAMES else None
+            durations.setdefault(event, float(placed.max_duration if own is None else own))
     weights = centroid_weights(info.gel.element_mask)
     return GaitPath(
         world, state, numerics, tuple(steps), durations, weights, design.cold, design.hot
@@ -188,12 +196,13 @@ def walk(path: GaitPath, parameters: Mapping[str, jax.Array]) -> dict[str, jax.A
     """
     cold = jnp.asarray(parameters.get("cold", path.cold), dtype=jnp.float64)
     hot = jnp.asarray(parameters.get("hot", path.hot), dtype=jnp.float64)
-    names = [name for name, _, _ in path.steps]
-    durations = jnp.stack(
-        [
-            jnp.asarray(parameters.get(parameter_name(n), path.durations[n]), dtype=jnp.float64)
-            for n in names
-        ]
+
+    def duration(event: str) -> jax.Array:
+        default = path.durations[event]
+        return jnp.asarray(parameters.get(parameter_name(event), default), dtype=jnp.float64)
+
+    durations = jnp.stack(  # a step of several events lasts the longest of them
+        [jnp.max(jnp.stack([duration(e) for e in step_events(n)])) for n, _, _ in path.steps]
     )
     ends = jnp.cumsum(durations)
     starts = ends - durations

@@ -51,7 +51,12 @@ class Refinement:
 
 def refinable(design: Design) -> tuple[str, ...]:
     """The spec's variables that the differentiable path takes: ``time_*``, ``cold``, ``hot``."""
-    return tuple(n for n in design.names if n in ("cold", "hot") or VARIABLES[n].item is not None)
+    return tuple(n for n in design.names if n in ("cold", "hot") or _step_duration(n))
+
+
+def _step_duration(name: str) -> bool:
+    """Whether a variable is the duration of named steps (``time_cool_M``, ...)."""
+    return VARIABLES[name].key == "protocol.step_times"
 
 
 def _project(design: Design, names, vector) -> np.ndarray:
@@ -102,9 +107,10 @@ def refine(
         cycles=protocol.cycles,
         dt=dt,
         equilibrate_time=protocol.equilibrate_time,
+        sequence=protocol.sequence,
     )
     linearized = directional(path, names)
-    durations = np.array([VARIABLES[n].item is not None for n in names])
+    durations = np.array([_step_duration(n) for n in names])
     span = np.array(
         [design.spec.variables[n].high - design.spec.variables[n].low for n in names], float
     )

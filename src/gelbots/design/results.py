@@ -4,7 +4,7 @@ and the figures.
 * ``evaluations.csv``, ``evaluations.parquet``: one row per trial: ``trial``, ``state``
   ("complete", "interrupted" for a trial killed while running, "running"), one column per
   variable, ``stride`` (Δ0/cycle), ``speed`` (µm/h), ``volume`` (Δ0³), ``slip`` (Δ0),
-  ``converged``, ``feasible``, ``failure`` (the reason), ``wall_time`` (s), ``reused``,
+  ``stretch`` (the largest element stretch), ``plates_held``, ``converged``, ``feasible``, ``failure`` (the reason), ``wall_time`` (s), ``reused``,
   ``baseline`` and ``run_dir``;
 * ``best.toml``: the base scenario with the spec's and the best trial's overrides: ``gelbots
   run best.toml`` replays the best evaluation (the same scenario, so the same objective);
@@ -43,7 +43,16 @@ def evaluations_table(study, design: Design):
             state = "interrupted"
         row = {"trial": trial.number, "state": state}
         row.update({name: trial.params.get(name) for name in design.names})
-        for name in ("stride", "speed", "volume", "slip", "converged", "feasible"):
+        for name in (
+            "stride",
+            "speed",
+            "volume",
+            "slip",
+            "stretch",
+            "plates_held",
+            "converged",
+            "feasible",
+        ):
             row[name] = attrs.get(name)
         row["failure"] = attrs.get("failure", "")
         row["wall_time"] = attrs.get("wall_time")
@@ -52,7 +61,7 @@ def evaluations_table(study, design: Design):
         row["run_dir"] = attrs.get("run_dir")
         rows.append(row)
     table = pd.DataFrame(rows)
-    for name in ("stride", "speed", "volume", "slip", "wall_time"):
+    for name in ("stride", "speed", "volume", "slip", "stretch", "wall_time"):
         if name in table:
             table[name] = pd.to_numeric(table[name], errors="coerce")
     return table
@@ -97,7 +106,7 @@ def write_tables(design: Design, table) -> None:
     with atomic_path(design.out / EVALUATIONS_CSV) as path:
         table.to_csv(path, index=False)
     parquet = table.copy()
-    for column in ("converged", "feasible", "failure", "run_dir"):
+    for column in ("plates_held", "converged", "feasible", "failure", "run_dir"):
         parquet[column] = parquet[column].astype(
             "string" if column in ("failure", "run_dir") else "boolean"
         )

@@ -16,6 +16,8 @@
     [constraints]
     volume_tolerance = 0.1              # total gel volume within ±10 % of the base bot's
     max_slip = 0.1                      # Δ0: largest slide of an anchored end block in a step
+    max_stretch = 2.5                   # largest element stretch (against the as-prepared gel)
+    plates_held = true                  # the bot never lets go of the plates
 
     [variables]
     middle_x = { low = 8, high = 20 }   # integers for block sizes
@@ -74,6 +76,15 @@ class Constraints(config.StrictModel):
     max_slip: config.PositiveFloat | None = Field(
         None, description="Largest slide of an anchored end block during a step, Δ0."
     )
+    max_stretch: config.PositiveFloat | None = Field(
+        None,
+        description="Largest principal stretch of any element against the as-prepared lattice "
+        "(at the series frames).",
+    )
+    plates_held: bool = Field(
+        False,
+        description="The bot touches both plates in every series frame from the first cycle on.",
+    )
     converged: bool = Field(False, description="Every until-rest step must come to rest.")
 
 
@@ -128,10 +139,10 @@ class DesignSpec(config.StrictModel):
 def _check_bounds(name: str, bounds: Bounds) -> None:
     variable = VARIABLES[name]
     where = f"variables.{name}"
-    if variable.kind == "binary":
+    if variable.kind in ("binary", "choice"):
         config.rule(
             bounds.low is None and bounds.high is None and bounds.log is None,
-            f"{where}: a binary variable takes no bounds (write {name} = {{}})",
+            f"{where}: a {variable.kind} variable takes no bounds (write {name} = {{}})",
         )
         return
     config.rule(bounds.low is not None and bounds.high is not None, f"{where}: give low and high")

@@ -29,6 +29,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from distributed.diagnostics.plugin import WorkerPlugin
+
 from gelbots.design.evaluation import Task, evaluate, gel_volume
 from gelbots.design.spec import OBJECTIVE_UNITS, Design
 from gelbots.design.variables import VARIABLES, trial_values
@@ -41,6 +43,8 @@ STORAGE_FILE = "study.db"
 EVALUATIONS_DIR = "evaluations"
 #: JAX persistent compilation cache of the workers, inside the study directory.
 COMPILE_CACHE_DIR = "jax-cache"
+#: Shortest compilation (s) that the workers' cache keeps.
+CACHE_MIN_COMPILE_TIME = 0.5
 #: Objective value told for an infeasible design (every objective is maximised).
 PENALTY = -1e9
 #: The result fields kept as user attributes of a trial.
@@ -49,6 +53,8 @@ RESULT_FIELDS = (
     "speed",
     "volume",
     "slip",
+    "stretch",
+    "plates_held",
     "converged",
     "feasible",
     "failure",
@@ -56,6 +62,27 @@ RESULT_FIELDS = (
     "run_dir",
     "key",
 )
+
+
+class CompilationCache(WorkerPlugin):
+    """Dask worker plugin: a JAX persistent compilation cache in ``directory`` for the
+    worker's process (unless its ``JAX_COMPILATION_CACHE_DIR`` names one), kept for
+    compilations of at least :data:`CACHE_MIN_COMPILE_TIME` s. It acts on the workers only,
+    local or on a cluster (a shared directory there), never on the calling process."""
+
+    name = "gelbots-compilation-cache"
+
+    def __init__(self, directory: str) -> None:
+        self.directory = directory
+
+    def setup(self, worker) -> None:
+        """Set the cache of the worker's JAX (dask calls it when the plugin is registered)."""
+        if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+            return
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", self.directory)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_TIME)
 
 
 def storage_url(design: Design) -> str:
@@ -66,7 +93,7 @@ def storage_url(design: Design) -> str:
 
 
 def distributions(design: Design) -> dict:
-    """Optuna distributions of the variables (int, float, or {False, True})."""
+    """Optuna distributions of the variables (int, float, {False, True}, or an option index)."""
     import optuna.distributions as dist
 
     result = {}
@@ -74,6 +101,8 @@ def distributions(design: Design) -> dict:
         kind = VARIABLES[name].kind
         if kind == "binary":
             result[name] = dist.CategoricalDistribution([False, True])
+        elif kind == "choice":
+            result[name] = dist.CategoricalDistribution(list(range(VARIABLES[name].choices)))
         elif kind == "int":
             result[name] = dist.IntDistribution(bounds.low, bounds.high, log=design.log_scale(name))
         else:
@@ -136,9 +165,10 @@ def open_study(design: Design):
 
 
 def _within(design: Design, name: str, value: Any) -> bool:
-    """Whether a value lies inside a variable's bounds (any value of a binary one)."""
+    """Whether a value lies inside a variable's bounds (any value of a binary or choice one;
+    None, a base value that is no option, lies outside)."""
     bounds = design.spec.variables[name]
-    return bounds.low is None or bounds.low <= value <= bounds.high
+    return value is not None and (bounds.low is None or bounds.low <= value <= bounds.high)
 
 
 def finished(study) -> list:
@@ -182,6 +212,8 @@ def _task(design: Design, number: int, values: dict, base_volume: float) -> Task
         base_volume=base_volume,
         volume_tolerance=constraints.volume_tolerance,
         max_slip=constraints.max_slip,
+        max_stretch=constraints.max_stretch,
+        plates_held=constraints.plates_held,
         converged=constraints.converged,
     )
 
@@ -256,8 +288,9 @@ def run_study(
     Notes
     -----
     One progress line per finished evaluation goes to the logger ``gelbots.progress`` at
-    INFO. The workers get a JAX persistent compilation cache in ``<out>/jax-cache`` (unless
-    ``JAX_COMPILATION_CACHE_DIR`` is set), so each bot shape is compiled once per study.
+    INFO. The workers get a JAX persistent compilation cache in ``<out>/jax-cache``
+    (:class:`CompilationCache`), so each bot shape is compiled once per study; the calling
+    process's environment and JAX settings are left alone.
     """
     from dask.distributed import as_completed
 
@@ -275,10 +308,6 @@ def run_study(
     done = len(finished(study))
     if done >= budget:
         return StudyRun(study, 0)
-    os.environ.setdefault(
-        "JAX_COMPILATION_CACHE_DIR", str((design.out / COMPILE_CACHE_DIR).resolve())
-    )
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
     base_volume = gel_volume(design.scenario({}))
     space = distributions(design)
     wall_time = design.spec.budget.wall_time
@@ -287,6 +316,7 @@ def run_study(
     known = {t.user_attrs["key"]: t for t in finished(study) if t.user_attrs.get("key")}
     ran = 0
     with dask_client(scheduler, workers) as client:
+        client.register_plugin(CompilationCache(str((design.out / COMPILE_CACHE_DIR).resolve())))
         slots = max(1, sum(client.nthreads().values()))
         pending: dict = {}
         queue = as_completed()
@@ -323,7 +353,9 @@ def run_study(
 
 
 __all__ = [
+    "CACHE_MIN_COMPILE_TIME",
     "COMPILE_CACHE_DIR",
+    "CompilationCache",
     "EVALUATIONS_DIR",
     "PENALTY",
     "STORAGE_FILE",

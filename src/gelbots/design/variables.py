@@ -3,10 +3,11 @@
 A design variable is a named, bounded knob of the three-block bot of
 :mod:`gelbots.scenarios.gelbot` (docs/design.md lists them): a block size (an integer number of
 elements along one axis), whether a block holds loops (binary: the arrangement of loops), the
-loop length l, the gel's φ0 and c0, the plate gap (through the gap rule's fraction f), the
-cold and hot temperatures, and the step times of the gait (a fixed duration, or the cap of
-an until-rest step: of every step, or of one named step such as "cool M") with its rest
-tolerance. :func:`trial_overrides` turns a trial's values into
+loop length l, the gel's φ0 and c0 (of all blocks or of one), the plate gap (through the gap
+rule's fraction f), the cold and hot temperatures, the step times of the gait (a fixed
+duration, or the cap of an until-rest step: of every step, or of one named step such as
+"cool M") with its rest tolerance, and the gait itself: the order of its six events (an index
+into the orders that keep hold of the plates) and which events are done together. :func:`trial_overrides` turns a trial's values into
 ``key.path=value`` overrides of the scenario file (those of ``--set``), so that every
 evaluation is an ordinary scenario run and the best design an ordinary scenario file.
 """
@@ -19,10 +20,20 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from gelbots import config
-from gelbots.protocol import WALKING_STEP_NAMES
+from gelbots.protocol import (
+    WALKING_STEP_NAMES,
+    joined_sequence,
+    sequence_parts,
+    walking_orders,
+)
 
-#: Variable kinds: an integer in [low, high], a float in [low, high], or a yes/no choice.
-Kind = Literal["int", "float", "binary"]
+#: Variable kinds: an integer in [low, high], a float in [low, high], a yes/no choice, or
+#: one of a list of options (its index; no order among them).
+Kind = Literal["int", "float", "binary", "choice"]
+#: The scenario key of the gait's sequence of events (:func:`gelbots.protocol.check_sequence`).
+SEQUENCE_KEY = "protocol.sequence"
+#: The options of ``gait_order``: the valid orders of the six events, the report's first.
+GAIT_ORDERS = walking_orders()
 
 
 @dataclass(frozen=True)
@@ -33,7 +44,7 @@ class DesignVariable:
     ----------
     name : str
         The name used in a design spec's ``[variables]`` table.
-    kind : {"int", "float", "binary"}
+    kind : {"int", "float", "binary", "choice"}
     key : str
         The scenario key path it sets (docs/scenario-reference.md).
     description : str
@@ -44,7 +55,15 @@ class DesignVariable:
         A binary loop variable: the block that holds loops when it is true
         (``scenario.loop_blocks``).
     item : str or None
-        The entry of a table-valued key (a step of ``protocol.step_times``).
+        The entry of a table-valued key (a step of ``protocol.step_times``, a block of
+        ``scenario.block_phi0``).
+    fallback : str or None
+        With ``item``: the key whose value an absent entry takes (``protocol.step_time``).
+    event : str or None
+        A binary gait variable: the event of the walking sequence that is done together with
+        the event before it when true (:data:`SEQUENCE_KEY`).
+    choices : int
+        The number of options of a "choice" variable (``gait_order``: :data:`GAIT_ORDERS`).
     log : bool
         Sampled on a log scale by default (rates, tolerances, densities).
     duration : bool
@@ -58,6 +77,9 @@ class DesignVariable:
     index: int | None = None
     block: str | None = None
     item: str | None = None
+    fallback: str | None = None
+    event: str | None = None
+    choices: int = 0
     log: bool = False
     duration: bool = False
 
@@ -86,6 +108,29 @@ VARIABLES: Mapping[str, DesignVariable] = {
         DesignVariable("loop_length", "float", "scenario.loop_length", "Kuhn segments l per loop"),
         DesignVariable("phi0", "float", "scenario.phi0", "as-prepared polymer fraction φ0"),
         DesignVariable("c0", "float", "scenario.c0", "strand density c0 v0", log=True),
+        *(
+            DesignVariable(
+                f"phi0_{b}",
+                "float",
+                "scenario.block_phi0",
+                f"φ0 of block {b}",
+                item=b,
+                fallback="scenario.phi0",
+            )
+            for b in ("L", "M", "R")
+        ),
+        *(
+            DesignVariable(
+                f"c0_{b}",
+                "float",
+                "scenario.block_c0",
+                f"c0 v0 of block {b}",
+                item=b,
+                fallback="scenario.c0",
+                log=True,
+            )
+            for b in ("L", "M", "R")
+        ),
         DesignVariable(
             "gap_fraction", "float", "scenario.gap_fraction", "f of the plate-gap rule, (0, 1)"
         ),
@@ -106,6 +151,7 @@ VARIABLES: Mapping[str, DesignVariable] = {
                 "protocol.step_times",
                 f"duration of the gait's {step!r} steps (cap of an until-rest one), τ0",
                 item=step,
+                fallback="protocol.step_time",
                 log=True,
                 duration=True,
             )
@@ -113,6 +159,24 @@ VARIABLES: Mapping[str, DesignVariable] = {
         ),
         DesignVariable(
             "speed_tol", "float", "protocol.speed_tol", "rest tolerance, Δ0/τ0", log=True
+        ),
+        DesignVariable(
+            "gait_order",
+            "choice",
+            SEQUENCE_KEY,
+            f"order of the gait's six events: index into the {len(GAIT_ORDERS)} orders that "
+            "keep hold of the plates (0 = the report's)",
+            choices=len(GAIT_ORDERS),
+        ),
+        *(
+            DesignVariable(
+                f"join_{event.replace(' ', '_')}",
+                "binary",
+                SEQUENCE_KEY,
+                f"{event!r} is done together with the event before it (one step)",
+                event=event,
+            )
+            for event in WALKING_STEP_NAMES
         ),
     )
 }
@@ -127,6 +191,13 @@ def lookup(data: Mapping[str, Any], key: str) -> Any:
 
 
 def _set_value(current: Any, variable: DesignVariable, value: Any) -> Any:
+    if variable.key == SEQUENCE_KEY:
+        order, joined = sequence_parts(current)
+        if variable.event is None:
+            order = GAIT_ORDERS[int(value)]
+        else:
+            joined = joined - {variable.event} | ({variable.event} if value else set())
+        return joined_sequence(order, joined)
     if variable.index is not None:
         current = list(current)
         current[variable.index] = int(value)
@@ -157,8 +228,14 @@ def trial_values(names: Sequence[str], base: Mapping[str, Any]) -> dict[str, Any
             values[name] = int(current[variable.index])
         elif variable.block is not None:
             values[name] = variable.block in current
+        elif variable.key == SEQUENCE_KEY:
+            order, joined = sequence_parts(current)
+            if variable.event is not None:
+                values[name] = variable.event in joined
+            else:  # None: an order done together only (not one of GAIT_ORDERS)
+                values[name] = GAIT_ORDERS.index(order) if order in GAIT_ORDERS else None
         elif variable.item is not None:
-            values[name] = current.get(variable.item, lookup(base, "protocol.step_time"))
+            values[name] = current.get(variable.item, lookup(base, variable.fallback))
         else:
             values[name] = current
     return values
@@ -173,7 +250,7 @@ def trial_overrides(values: Mapping[str, Any], base: Mapping[str, Any]) -> list[
     Parameters
     ----------
     values : mapping of str to value
-        Variable name -> value (ints for "int", bools for "binary").
+        Variable name -> value (ints for "int" and "choice", bools for "binary").
     base : mapping
         The resolved base scenario as data (:func:`gelbots.scenarios.registry.config_dict`).
 
@@ -190,4 +267,12 @@ def trial_overrides(values: Mapping[str, Any], base: Mapping[str, Any]) -> list[
     return [f"{key}={config.toml_value(value)}" for key, value in merged.items()]
 
 
-__all__ = ["VARIABLES", "DesignVariable", "lookup", "trial_overrides", "trial_values"]
+__all__ = [
+    "GAIT_ORDERS",
+    "SEQUENCE_KEY",
+    "VARIABLES",
+    "DesignVariable",
+    "lookup",
+    "trial_overrides",
+    "trial_values",
+]

@@ -25,12 +25,12 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
-from gelbots import analysis, engine, lattice
+from gelbots import analysis, engine, kinematics, lattice
 from gelbots.config import (
     FrictionLaw,
     GaitTemperatures,
@@ -102,6 +102,12 @@ class GelBotBody(StrictModel):
     middle_size: Size3 = Field([12, 4, 4], description="Elements (x, y, z) of block M.")
     phi0: float = Field(0.2, gt=0, lt=1, description="As-prepared polymer fraction.")
     c0: PositiveFloat = Field(1e-3, description="Strand density c0 v0.")
+    block_phi0: dict[Literal[BLOCKS], Annotated[float, Field(gt=0, lt=1)]] = Field(
+        {}, description="φ0 of single blocks, e.g. { M = 0.15 }; the others take phi0."
+    )
+    block_c0: dict[Literal[BLOCKS], PositiveFloat] = Field(
+        {}, description="c0 v0 of single blocks, e.g. { L = 2e-3 }; the others take c0."
+    )
     n: float = Field(4.0, gt=1, allow_inf_nan=False, description="Kuhn segments, > 1.")
     loop_length: NonNegativeFloat = Field(4.0, description="Kuhn segments l per loop; 0 = none.")
     loop_blocks: list[Literal[BLOCKS]] = Field(["M"], description="Blocks with loops.")
@@ -151,6 +157,8 @@ class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
         not be taller or wider (y) than the end blocks.
     phi0, c0 : float
         As-prepared polymer fraction and strand density c0 v0 of all blocks.
+    block_phi0, block_c0 : mapping of str to float
+        φ0 and c0 v0 of single blocks (L, M, R), overriding ``phi0`` and ``c0``.
     n : float
         Kuhn segments of the load-bearing (folded) strand (report Fig. 4: 4).
     loop_length : float
@@ -204,8 +212,8 @@ class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
         """Material of one block (loops only in ``loop_blocks``)."""
         loops = self.loop_length if block in self.loop_blocks else 0.0
         return GelMaterial(
-            phi0=self.phi0,
-            c0=self.c0,
+            phi0=self.block_phi0.get(block, self.phi0),
+            c0=self.block_c0.get(block, self.c0),
             n=self.n,
             l=loops,
             gamma_over_b=self.gamma_over_b,
@@ -550,18 +558,48 @@ def _bot_positions(data: RunData) -> np.ndarray:
     return np.nan_to_num(np.stack([f[0].positions for f in data.frames]))
 
 
+def max_element_stretch(positions: np.ndarray, element_mask) -> float:
+    """Largest principal stretch of any active element in any frame, against the as-prepared
+    lattice (Δ0 = 1; :func:`gelbots.kinematics.principal_stretches`).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, 3, Nx+1, Ny+1, Nz+1)
+        Node positions, Δ0 (finite at the active nodes).
+    element_mask : bool array, shape (Nx, Ny, Nz)
+    """
+    import jax
+
+    stretches = np.asarray(jax.vmap(kinematics.principal_stretches)(positions))
+    return float(stretches[:, -1][:, np.asarray(element_mask)].max())
+
+
 def file_metrics(config: ScenarioConfig, built: Built, data: RunData) -> dict[str, Any]:
     """The bot's derived data and walk metrics (:func:`gelbots.analysis.walk_metrics`),
-    headline ``stride_mean``."""
+    headline ``stride_mean``; ``max_stretch`` (:func:`max_element_stretch`) and
+    ``plates_held`` (:func:`gelbots.analysis.plates_held`; None without a top plate), both
+    at the series frames."""
+    info = built.info
+    positions = _bot_positions(data)
     metrics = analysis.walk_metrics(
         data.times,
-        _bot_positions(data),
-        built.info.layout,
+        positions,
+        info.layout,
         data.steps,
         seconds_per_tau0=config.outputs.seconds_per_tau0,
         microns_per_unit=config.outputs.microns_per_unit,
     )
-    return {"gelbot": built.info.to_dict(), **metrics.to_dict()}
+    held = None
+    if info.top_z is not None and info.bottom_z is not None:
+        held = analysis.plates_held(
+            data.times, positions, info.layout, data.steps, info.bottom_z, info.top_z
+        )
+    return {
+        "gelbot": info.to_dict(),
+        **metrics.to_dict(),
+        "max_stretch": max_element_stretch(positions, info.gel.element_mask),
+        "plates_held": held,
+    }
 
 
 def file_figures(config: ScenarioConfig, built: Built, data: RunData, summary) -> list:
@@ -934,6 +972,7 @@ __all__ = [
     "file_design",
     "gap_rule",
     "initial_positions",
+    "max_element_stretch",
     "run_gelbot",
     "walking_defaults",
 ]
