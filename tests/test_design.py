@@ -183,6 +183,16 @@ def test_gait_and_block_variables_become_one_sequence_and_block_tables():
     }
     changed = resolved_scenario(base, overrides, "x")
     assert trial_values(list(values), registry.config_dict(changed)) == values
+    slabs = {"loops_M_2": False, "loops_R": True, "loops_R_4": False}
+    assert trial_overrides(slabs, base) == [
+        "scenario.loop_slabs={ M = [true, false, true, true], R = [true, true, true, false] }",
+        'scenario.loop_blocks=["M", "R"]',
+    ]
+    assert trial_values(list(slabs), base) == {
+        "loops_M_2": True,
+        "loops_R": False,
+        "loops_R_4": True,
+    }
     assert [dict(s.temperatures) for s in changed.resolved_protocol().to_protocol("LMR").cycle][
         2
     ] == {"M": 30.0, "L": 30.0}

@@ -17,6 +17,7 @@ from gelbots.protocol import walking_gait
 from gelbots.run.signals import InterruptFlag, RunInterrupted
 from gelbots.scenarios.gelbot import (
     GelBotDesign,
+    bot_gel,
     build_gelbot,
     default_protocol,
     max_element_stretch,
@@ -254,3 +255,26 @@ def test_max_element_stretch_is_the_largest_principal_stretch_of_an_active_eleme
     wild = frames[[0]].copy()
     wild[0][:, ~np.asarray(gel.node_mask)] = 0.0  # inactive nodes do not count
     assert max_element_stretch(wild, gel.element_mask) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_loop_slabs_give_each_slab_its_block_material_with_or_without_loops():
+    from gelbots.forces import elastic_model
+
+    every = dict(end_size=(2, 2, 4), middle_size=(6, 2, 2), loop_blocks=("L", "M", "R"))
+    slabs = {"M": [True, False, True], "L": [False, True]}
+    gel = bot_gel(GelBotDesign(**every, loop_slabs=slabs))
+    mask, loops = np.asarray(gel.element_mask), np.asarray(gel.fields.l)
+    # columns along x: L 0-1, M 2-7 (slabs 2-3, 4-5, 6-7), R 8-9; loops l = 4 where looped
+    looped_columns = [1, 2, 3, 6, 7, 8, 9]
+    for x in range(10):
+        expected = 4.0 if x in looped_columns else 0.0
+        assert np.all(loops[x][mask[x]] == expected), x
+    assert gel.region_names == ("L", "M", "R")  # the temperature regions stay the blocks
+    whole = bot_gel(GelBotDesign(**every))
+    same = bot_gel(GelBotDesign(**every, loop_slabs={"M": [True, True]}))
+    for field in ("l", "c0", "phi0"):
+        assert np.array_equal(np.asarray(getattr(same.fields, field)), getattr(whole.fields, field))
+    world = build_gelbot(GelBotDesign(**every, loop_slabs=slabs))[0]
+    assert {m.l for m in world.materials} == {0.0, 4.0} and elastic_model(world).has_loops
+    with pytest.raises(GelbotsInputError, match="loop_slabs.M: 7 slabs"):
+        GelBotDesign(**every, loop_slabs={"M": [True] * 7})

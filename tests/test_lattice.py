@@ -228,3 +228,14 @@ def test_constant_schedule_broadcasts_to_elements():
     s = schedule.constant(25.0)
     out = s.element_temperatures(3.0, np.zeros((2, 3, 1), dtype=int))
     assert out.shape == (2, 3, 1) and np.all(np.asarray(out) == 25.0)
+
+
+def test_element_materials_mix_materials_in_one_region():
+    gel = lattice.blocks([lattice.Block((3, 1, 1), (0, 0, 0), NEO, "a")])
+    mixed = lattice.with_element_materials(gel, np.array([1, 0, 1]).reshape(3, 1, 1), [NEO, FJC])
+    assert mixed.region_names == ("a",) and mixed.materials == (NEO, FJC)
+    assert np.asarray(mixed.fields.n).ravel().tolist() == [FJC.n, NEO.n, FJC.n]
+    with pytest.raises(GelbotsInputError, match="outside the 2 materials"):
+        lattice.with_element_materials(gel, np.array([0, 2, 1]).reshape(3, 1, 1), [NEO, FJC])
+    with pytest.raises(GelbotsInputError, match="shape"):
+        lattice.with_element_materials(gel, np.zeros((2, 1, 1), dtype=int), [NEO])

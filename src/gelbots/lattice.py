@@ -157,7 +157,8 @@ class Gel:
     region_names : tuple of str
         Names of the local regions.
     materials : tuple of GelMaterial
-        Material of each local region.
+        Material of each local region (the materials its elements use after
+        :func:`with_element_materials`).
     """
 
     element_mask: jax.Array
@@ -289,6 +290,49 @@ def from_voxels(
         region_names=names,
         materials=local_materials,
     )
+
+
+def with_element_materials(gel: Gel, material_map, materials: Sequence[GelMaterial]) -> Gel:
+    """The gel with every element's material chosen by a map, its regions kept.
+
+    A region (what a temperature schedule addresses) may so mix materials, e.g. slabs of a
+    block with and without loops; :attr:`Gel.materials` becomes the materials its elements use.
+
+    Parameters
+    ----------
+    gel : Gel
+    material_map : int array_like, shape (Nx, Ny, Nz)
+        Index into ``materials`` of every element (only active elements count).
+    materials : sequence of GelMaterial
+
+    Returns
+    -------
+    Gel
+
+    Raises
+    ------
+    GelbotsInputError
+        On a map of another shape, an index outside ``materials``, or materials that mix
+        model choices.
+    """
+    mask = np.asarray(gel.element_mask)
+    ids = np.asarray(material_map)
+    if ids.shape != mask.shape or not np.issubdtype(ids.dtype, np.integer):
+        raise GelbotsInputError(
+            f"gel {gel.name!r}: material_map must be an integer array of shape {mask.shape}, "
+            f"got {ids.dtype} {ids.shape}"
+        )
+    used = sorted(int(i) for i in np.unique(ids[mask]))
+    if used[0] < 0 or used[-1] >= len(materials):
+        raise GelbotsInputError(
+            f"gel {gel.name!r}: material_map indices {used} outside the {len(materials)} materials"
+        )
+    chosen = tuple(materials[i] for i in used)
+    _check_models(chosen, f"gel {gel.name!r}")
+    local = np.zeros(mask.shape, dtype=np.int32)
+    for k, i in enumerate(used):
+        local[(ids == i) & mask] = k
+    return replace(gel, fields=element_fields(local, chosen), materials=chosen)
 
 
 def _shape3(shape, what: str) -> tuple[int, int, int]:

@@ -2,7 +2,8 @@
 
 A design variable is a named, bounded knob of the three-block bot of
 :mod:`gelbots.scenarios.gelbot` (docs/design.md lists them): a block size (an integer number of
-elements along one axis), whether a block holds loops (binary: the arrangement of loops), the
+elements along one axis), whether a block holds loops and which of its slabs (binary: the
+arrangement of loops), the
 loop length l, the gel's φ0 and c0 (of all blocks or of one), the plate gap (through the gap
 rule's fraction f), the cold and hot temperatures, the step times of the gait (a fixed
 duration, or the cap of an until-rest step: of every step, or of one named step such as
@@ -32,6 +33,8 @@ from gelbots.protocol import (
 Kind = Literal["int", "float", "binary", "choice"]
 #: The scenario key of the gait's sequence of events (:func:`gelbots.protocol.check_sequence`).
 SEQUENCE_KEY = "protocol.sequence"
+#: Slabs along x of a block in the loop-pattern variables ``loops_<block>_<k>``.
+SLABS = 4
 #: The options of ``gait_order``: the valid orders of the six events, the report's first.
 GAIT_ORDERS = walking_orders()
 
@@ -50,7 +53,8 @@ class DesignVariable:
     description : str
         What it is, with its unit.
     index : int or None
-        The component of a list-valued key (block sizes: 0 = x, 1 = y, 2 = z).
+        The component of a list-valued key (block sizes: 0 = x, 1 = y, 2 = z; a slab of a
+        loop pattern).
     block : str or None
         A binary loop variable: the block that holds loops when it is true
         (``scenario.loop_blocks``).
@@ -104,6 +108,18 @@ VARIABLES: Mapping[str, DesignVariable] = {
                 f"loops_{b}", "binary", "scenario.loop_blocks", f"block {b} holds loops", block=b
             )
             for b in ("L", "M", "R")
+        ),
+        *(
+            DesignVariable(
+                f"loops_{b}_{k + 1}",
+                "binary",
+                "scenario.loop_slabs",
+                f"slab {k + 1} of {SLABS} along x of block {b} holds loops (with loops_{b})",
+                index=k,
+                item=b,
+            )
+            for b in ("L", "M", "R")
+            for k in range(SLABS)
         ),
         DesignVariable("loop_length", "float", "scenario.loop_length", "Kuhn segments l per loop"),
         DesignVariable("phi0", "float", "scenario.phi0", "as-prepared polymer fraction φ0"),
@@ -198,6 +214,10 @@ def _set_value(current: Any, variable: DesignVariable, value: Any) -> Any:
         else:
             joined = joined - {variable.event} | ({variable.event} if value else set())
         return joined_sequence(order, joined)
+    if variable.key == "scenario.loop_slabs":
+        pattern = list(current.get(variable.item, [True] * SLABS))
+        pattern[variable.index] = bool(value)
+        return {**current, variable.item: pattern}
     if variable.index is not None:
         current = list(current)
         current[variable.index] = int(value)
@@ -224,7 +244,9 @@ def trial_values(names: Sequence[str], base: Mapping[str, Any]) -> dict[str, Any
     for name in names:
         variable = VARIABLES[name]
         current = lookup(base, variable.key)
-        if variable.index is not None:
+        if variable.key == "scenario.loop_slabs":
+            values[name] = current.get(variable.item, [True] * SLABS)[variable.index]
+        elif variable.index is not None:
             values[name] = int(current[variable.index])
         elif variable.block is not None:
             values[name] = variable.block in current
@@ -270,6 +292,7 @@ def trial_overrides(values: Mapping[str, Any], base: Mapping[str, Any]) -> list[
 __all__ = [
     "GAIT_ORDERS",
     "SEQUENCE_KEY",
+    "SLABS",
     "VARIABLES",
     "DesignVariable",
     "lookup",

@@ -111,6 +111,12 @@ class GelBotBody(StrictModel):
     n: float = Field(4.0, gt=1, allow_inf_nan=False, description="Kuhn segments, > 1.")
     loop_length: NonNegativeFloat = Field(4.0, description="Kuhn segments l per loop; 0 = none.")
     loop_blocks: list[Literal[BLOCKS]] = Field(["M"], description="Blocks with loops.")
+    loop_slabs: dict[Literal[BLOCKS], list[bool]] = Field(
+        {},
+        description="Which slabs of a block of loop_blocks hold loops: the block cut along x "
+        "into as many near-equal slabs as the list has entries, e.g. { M = [true, false, "
+        "true] }; a block not named: all. No effect on a block without loops.",
+    )
     gamma_over_b: PositiveFloat = Field(1.0, description="Bell sensitivity gamma0/b.")
     kappa: PositiveFloat = Field(1e3, description="Closure ratio k_f0/(k_r0 b^3).")
     gap_fraction: float = Field(
@@ -128,6 +134,13 @@ class GelBotBody(StrictModel):
             len(set(self.loop_blocks)) == len(self.loop_blocks),
             f"loop_blocks = {self.loop_blocks} names a block twice",
         )
+        for block, pattern in self.loop_slabs.items():
+            length = (self.middle_size if block == "M" else self.end_size)[0]
+            rule(
+                0 < len(pattern) <= length,
+                f"loop_slabs.{block}: {len(pattern)} slabs of a block {length} elements long "
+                f"(give 1 to {length})",
+            )
         problem = memory_problem([self.grid_shape()])
         rule(problem is None, f"end_size, middle_size: {problem}")
         return self
@@ -165,6 +178,9 @@ class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
         Kuhn segments l of a loop in the loop blocks (report Fig. 8: 4); 0 = no loops.
     loop_blocks : sequence of str
         Blocks whose strands carry loops (subset of L, M, R); () = no loops.
+    loop_slabs : mapping of str to sequence of bool
+        Per block of ``loop_blocks``: the block cut along x into ``len`` near-equal slabs
+        (:func:`numpy.array_split`), which of them hold loops; default all.
     gamma_over_b, kappa : float
         Bell sensitivity gamma0/b and closure ratio k_f0/(k_r0 b^3) of the loops (report eq. 6).
     strand_model : {"shared-end-to-end", "report-literal"}
@@ -208,9 +224,11 @@ class GelBotDesign(GelBotBody, GaitTemperatures, SpecModel):
         """Whether some block carries loops."""
         return self.loop_length > 0 and bool(self.loop_blocks)
 
-    def material(self, block: str) -> GelMaterial:
-        """Material of one block (loops only in ``loop_blocks``)."""
-        loops = self.loop_length if block in self.loop_blocks else 0.0
+    def material(self, block: str, looped: bool = True) -> GelMaterial:
+        """Material of one block (loops only in ``loop_blocks``; none with ``looped`` false:
+        its slabs without loops, ``loop_slabs``). The gap rule and the block heights use the
+        block's looped material also when only some of its slabs hold loops."""
+        loops = self.loop_length if looped and block in self.loop_blocks else 0.0
         return GelMaterial(
             phi0=self.block_phi0.get(block, self.phi0),
             c0=self.block_c0.get(block, self.c0),
@@ -279,17 +297,31 @@ class GelBotInfo:
 
 def bot_gel(design: GelBotDesign, name: str = GEL_NAME, prefix: str = "") -> lattice.Gel:
     """The L, M, R blocks on one grid (M at mid-height and centred in y), Δ0 = 1; the gel is
-    ``name`` and its regions ``prefix`` + L, M, R (a swarm's ``"bot1.L"``)."""
+    ``name`` and its regions ``prefix`` + L, M, R (a swarm's ``"bot1.L"``); the slabs of
+    ``loop_slabs`` without loops have the block's material without loops."""
     end, middle = tuple(design.end_size), tuple(design.middle_size)
     ex, ey, ez = end
     mx, my, mz = middle
     dy, dz = (ey - my) // 2, (ez - mz) // 2
+    starts = {"L": 0, "M": ex, "R": ex + mx}
     parts = [
         lattice.Block(end, (0, 0, 0), design.material("L"), prefix + "L"),
         lattice.Block(middle, (ex, dy, dz), design.material("M"), prefix + "M"),
         lattice.Block(end, (ex + mx, 0, 0), design.material("R"), prefix + "R"),
     ]
-    return lattice.blocks(parts, name=name)
+    gel = lattice.blocks(parts, name=name)
+    if not design.loop_slabs:
+        return gel
+    # materials 0-2: the blocks' (regions L, M, R in order); 3-5: the same without loops
+    material_map = np.asarray(gel.region_id).copy()
+    for block, pattern in design.loop_slabs.items():
+        length = (middle if block == "M" else end)[0]
+        slabs = np.array_split(np.arange(length), len(pattern))
+        for slab, looped in zip(slabs, pattern, strict=True):
+            if not looped:
+                material_map[starts[block] + slab] += len(BLOCKS)
+    materials = [design.material(b) for b in BLOCKS] + [design.material(b, False) for b in BLOCKS]
+    return lattice.with_element_materials(gel, material_map, materials)
 
 
 def gap_rule(design: GelBotDesign, stretch_hot: float, stretch_cold: float) -> float:
