@@ -174,8 +174,11 @@ def test_gait_figure_has_a_colour_bar_for_the_shading():
     plain = gait_snapshots(times, positions, layout, steps, bottom_z=-0.5, top_z=4.5)
     shaded = gait_snapshots(times, positions, layout, steps, -0.5, 4.5, shading=p_u)
     fig = gait_figure({"no loops": plain, "loops": shaded}, shading_label="p_U")
-    bars = [[ax for ax in sub.axes if "p_U" in ax.get_xlabel()] for sub in fig.subfigs]
-    assert [len(b) for b in bars] == [0, 1]  # one bar, below the shaded column
+    bars = [ax for ax in fig.axes if "p_U" in ax.get_xlabel()]
+    assert len(bars) == 1  # one bar, below the shaded column (the right one) and its panels
+    bar = bars[0].get_position()
+    panels = [ax.get_position() for ax in fig.axes if ax is not bars[0]]
+    assert bar.x0 > 0.5 and bar.y1 < min(p.y0 for p in panels)
 
 
 def test_sweep_figure_joins_the_points_of_a_grid_by_lines():

@@ -37,7 +37,7 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from functools import partial
+from functools import lru_cache, partial
 
 import jax
 import jax.numpy as jnp
@@ -173,15 +173,23 @@ class _StepConfig:
 def _step_config(numerics) -> _StepConfig:
     if isinstance(numerics, _StepConfig):
         return numerics
+    return _step_config_of(numerics)
+
+
+@lru_cache(maxsize=256)
+def _step_config_of(numerics: Numerics) -> _StepConfig:
+    """The :class:`_StepConfig` of one (hashable, frozen) Numerics, built once: a run asks for
+    it at every compiled chunk. Its values are numpy scalars (read-only, so sharing them is
+    safe); the compiled step sees them as traced float64 / int64 scalars."""
 
     def f64(value):
-        return jnp.asarray(float(value), dtype=jnp.float64)
+        return np.float64(value)
 
     return _StepConfig(
         dt_max=f64(numerics.dt_max),
         dt_min=f64(numerics.dt_min),
         growth=f64(numerics.growth),
-        grow_after=jnp.asarray(int(numerics.grow_after), dtype=jnp.int64),
+        grow_after=np.int64(numerics.grow_after),
         safety=f64(1.0 if numerics.safety is None else numerics.safety),
         k_r0=f64(numerics.k_r0),
         mobility=f64(numerics.mobility),
@@ -820,7 +828,7 @@ def explicit_chunk(
     -------
     State
     """
-    t_end = jnp.asarray(float(t_end), dtype=jnp.float64)
+    t_end = np.float64(t_end)
     return _run_chunk(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
 
 

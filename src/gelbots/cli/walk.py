@@ -54,7 +54,7 @@ from gelbots.errors import GelbotsInputError
 DEFAULT_OUT = Path("gelbots-out/walk")
 RUN_LABELS = {"noloops": "no loops", "loops": "loops"}
 RUN_CHOICES = {"both": ("noloops", "loops"), "noloops": ("noloops",), "loops": ("loops",)}
-OBSERVE_EVERY = 1000.0  # τ0 between frames inside a step (frames also at every step end)
+OBSERVE_EVERY = 2000.0  # τ0 between frames inside a step (frames also at every step end)
 ANIMATION_FRAMES = 120
 
 
@@ -96,7 +96,7 @@ def _enable_compile_cache() -> None:
         return
     root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     jax.config.update("jax_compilation_cache_dir", os.path.join(root, "gelbots", "jax"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -391,9 +391,11 @@ def walk(
     checkpoint_every: Annotated[
         float,
         typer.Option(
-            parser=positive, metavar="FLOAT>0", help="Simulated time between checkpoints, τ0."
+            parser=positive,
+            metavar="FLOAT>0",
+            help="Simulated time between checkpoints, τ0 (about one gait cycle by default).",
         ),
-    ] = "10000",
+    ] = "50000",
     animation: Annotated[Animation, typer.Option(help="Animation file format.")] = "gif",
     compression: Annotated[
         SeriesCompression,

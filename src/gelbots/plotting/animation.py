@@ -1,7 +1,9 @@
 """Side-view animations of a walking gel bot: animated GIF (pillow) or MP4 (imageio-ffmpeg).
 
-One figure is drawn once; every frame only updates the element quadrilaterals, their colours,
-the centroid marker and the title, then the RGB buffer goes to the encoder. At most
+One figure is drawn once; every frame only updates the element quadrilaterals, their colours
+and the centroid marker, then the frame's title is drawn onto the RGB buffer with pillow (in the
+figure's font: matplotlib's text layout would cost more than the rest of the frame) and the
+buffer goes to the encoder. At most
 ``max_frames`` frames are written (evenly subsampled, the last one always kept). The file is
 written to a temporary name and renamed into place, so a failed run leaves no partial file.
 """
@@ -14,7 +16,7 @@ from pathlib import Path
 
 import imageio_ffmpeg
 import numpy as np
-from PIL import Image
+from PIL import Image, ImageDraw, ImageFont
 
 import gelbots.plotting  # noqa: F401  (Agg backend)
 from gelbots.analysis import GelLayout, as_step_intervals, bot_centroid, require
@@ -29,12 +31,15 @@ from gelbots.plotting.walk import (
     side_view_faces,
     side_view_frame,
     side_view_legend,
+    time_unit,
 )
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # isort: skip
+from matplotlib.font_manager import FontProperties, findfont  # isort: skip
 from matplotlib.figure import Figure  # isort: skip
 
 MAX_FRAMES = 200
+_TITLE_POINTS = 10.0  # font size of the frame titles
 _MACRO_BLOCK = 16  # H.264 wants frame sizes divisible by 16 (no rescaling by ffmpeg)
 _SUFFIXES = (".gif", ".mp4")
 
@@ -125,12 +130,13 @@ def _step_label(step) -> str:
     return f"{step.label} (cycle {step.cycle + 1})" if step.cycle >= 0 else step.label
 
 
-def _frame_title(snapshot: SideSnapshot, seconds_per_tau0: float | None) -> str:
+def _frame_title(snapshot: SideSnapshot, seconds_per_tau0: float | None, unit) -> str:
+    """The title of one frame; ``unit`` = (name, seconds) of the clock in real time."""
     parts = []
     if snapshot.time is not None:
-        clock = rf"t = {snapshot.time:.1f} $\tau_0$"
+        clock = f"t = {snapshot.time:.1f} τ0"
         if seconds_per_tau0:
-            clock += f" ({snapshot.time * seconds_per_tau0 / 60.0:.1f} min)"
+            clock += f" ({snapshot.time * seconds_per_tau0 / unit[1]:.1f} {unit[0]})"
         parts.append(clock)
     if snapshot.caption:
         parts.append(snapshot.caption)
@@ -200,22 +206,33 @@ def render_frames(
         frameon=False,
         bbox_to_anchor=(0.995, 0.0),
     )
-    title = ax.set_title("", fontsize=10)
-    moving = (quads, start_line, marker, title)
+    moving = (quads, start_line, marker)
     for artist in moving:  # drawn per frame over a cached background
         artist.set_animated(True)
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
+    box = ax.get_window_extent()
+    title_anchor = ((box.x0 + box.x1) / 2.0, height - box.y1 - 0.06 * dpi)  # pixels from the top
+    font = ImageFont.truetype(findfont(FontProperties()), size=round(_TITLE_POINTS * dpi / 72.0))
+    last_time = max((s.time for s in snapshots if s.time is not None), default=0.0)
+    unit = time_unit(last_time * (seconds_per_tau0 or 0.0))  # one clock unit for every frame
     for snapshot in snapshots:
         vertices, values = side_view_faces(snapshot.positions, snapshot.layout, snapshot.shading)
         quads.set_verts(vertices)
         quads.set_facecolor(face_colors(regions, values, layout, vmin, vmax))
         marker.set_xdata([float(bot_centroid(snapshot.positions, layout)[0])])
-        title.set_text(_frame_title(snapshot, seconds_per_tau0))
         canvas.restore_region(background)
         for artist in moving:
             fig.draw_artist(artist)
-        yield np.ascontiguousarray(np.asarray(canvas.buffer_rgba())[:, :, :3])
+        image = Image.frombuffer("RGBA", (width, height), canvas.buffer_rgba()).convert("RGB")
+        ImageDraw.Draw(image).text(
+            title_anchor,
+            _frame_title(snapshot, seconds_per_tau0, unit),
+            fill="black",
+            font=font,
+            anchor="md",
+        )
+        yield np.asarray(image)
 
 
 def write_animation(

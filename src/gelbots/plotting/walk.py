@@ -15,6 +15,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -668,45 +669,120 @@ def gait_figure(
     runs = dict(snapshots) if isinstance(snapshots, Mapping) else {"": list(snapshots)}
     require(len(runs) > 0 and all(len(s) > 0 for s in runs.values()), "no snapshots to draw")
     frame = side_view_frame([s for column in runs.values() for s in column])
-    x_span = frame.x_range[1] - frame.x_range[0]
-    z_span = frame.z_range[1] - frame.z_range[0]
     rows = max(len(column) for column in runs.values())
-    panel_width = 6.0
-    panel_height = panel_width * z_span / x_span + 0.45
-    fig = _new_figure(panel_width * len(runs) + 0.6, panel_height * rows + 1.3)
-    subfigures = np.atleast_1d(fig.subfigures(1, len(runs), wspace=0.02))
-    for subfig, (name, column) in zip(subfigures, runs.items()):
-        axes = np.atleast_1d(subfig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0])
-        if name:
-            subfig.suptitle(name, fontsize=11, fontweight="bold")
-        x0 = float(bot_centroid(column[0].positions, column[0].layout)[0])
-        for row, ax in enumerate(axes):
-            if row >= len(column):
-                ax.set_visible(False)
-                continue
-            _draw_gait_panel(ax, column[row], frame, x0, vmin, vmax)
-        last = axes[len(column) - 1]
-        last.set_xlabel(rf"x ($\Delta_0$ = {microns_per_unit:g} µm)")
-        last.tick_params(labelbottom=True)
-        if shading_label and any(snapshot.shading is not None for snapshot in column):
-            _shading_colorbar(subfig, list(axes), column[0].layout, shading_label, vmin, vmax)
+    shaded = {
+        name: bool(shading_label) and any(s.shading is not None for s in column)
+        for name, column in runs.items()
+    }
+    # Fixed margins in inches (a layout engine would measure every tick label of the 16
+    # panels several times, which costs more than drawing them).
+    box = _GaitLayout(frame, rows, len(runs), bool(title), any(runs), any(shaded.values()))
+    fig = Figure(figsize=(box.width, box.height), dpi=110)
     layout = next(iter(runs.values()))[0].layout
+    for c, (name, column) in enumerate(runs.items()):
+        if name:
+            fig.text(
+                *box.column_title(c), name, ha="center", va="top", fontsize=11, fontweight="bold"
+            )
+        x0 = float(bot_centroid(column[0].positions, column[0].layout)[0])
+        axes = [fig.add_axes(box.panel(c, row)) for row in range(len(column))]
+        for ax, snapshot in zip(axes, column, strict=True):
+            _draw_gait_panel(ax, snapshot, frame, x0, vmin, vmax)
+            ax.tick_params(labelbottom=ax is axes[-1])
+        axes[-1].set_xlabel(rf"x ($\Delta_0$ = {microns_per_unit:g} µm)")
+        if shaded[name]:
+            bar_axes = fig.add_axes(box.colorbar(c, len(column)))
+            _shading_colorbar(fig, bar_axes, column[0].layout, shading_label, vmin, vmax)
     fig.legend(
         handles=side_view_legend(layout),
-        loc="outside lower center",
+        loc="lower center",
         ncol=5,
         fontsize=8,
         frameon=False,
+        bbox_to_anchor=(0.5, 0.0),
     )
     if title:
-        fig.suptitle(title, fontsize=12)
+        fig.suptitle(title, fontsize=12, y=1.0 - 0.08 / box.height)
     return fig
 
 
-def _shading_colorbar(fig, axes, layout: GelLayout, label: str, vmin: float, vmax: float):
-    """Colour bar below ``axes`` of the shading field, in the colour of block M (or of the
-    first block): the block colour at every strength of :func:`face_colors` from ``vmin`` to
-    ``vmax``."""
+@dataclass(frozen=True)
+class _GaitLayout:
+    """Where the panels of :func:`gait_figure` go: fixed margins in inches, one column of
+    ``rows`` equal-aspect side views per run, a colour bar under each shaded column and the
+    legend at the bottom. Rectangles are (left, bottom, width, height) in figure fractions."""
+
+    frame: SideViewFrame
+    rows: int
+    columns: int
+    titled: bool
+    column_titles: bool
+    colorbars: bool
+
+    PANEL_WIDTH: ClassVar[float] = 6.0  # in, one panel's plotting area
+    LEFT: ClassVar[float] = 0.5  # in, z tick labels and label
+    RIGHT: ClassVar[float] = 0.15
+    GAP_X: ClassVar[float] = 0.55  # in between the columns
+    PANEL_GAP: ClassVar[float] = 0.42  # in above each panel (its titles)
+    XAXIS: ClassVar[float] = 0.5  # in under the last panel (tick labels and x label)
+    BAR: ClassVar[float] = 0.42  # in, colour bar with its tick labels and label
+    LEGEND: ClassVar[float] = 0.45  # in
+
+    @property
+    def panel_height(self) -> float:
+        x_span = self.frame.x_range[1] - self.frame.x_range[0]
+        z_span = self.frame.z_range[1] - self.frame.z_range[0]
+        return self.PANEL_WIDTH * z_span / x_span
+
+    @property
+    def top(self) -> float:
+        return 0.3 * self.titled + 0.3 * self.column_titles + 0.05
+
+    @property
+    def width(self) -> float:
+        return (
+            self.LEFT
+            + self.columns * self.PANEL_WIDTH
+            + (self.columns - 1) * self.GAP_X
+            + self.RIGHT
+        )
+
+    @property
+    def height(self) -> float:
+        below = self.XAXIS + self.BAR * self.colorbars + self.LEGEND
+        return self.top + self.rows * (self.PANEL_GAP + self.panel_height) + below
+
+    def _left(self, column: int) -> float:
+        return self.LEFT + column * (self.PANEL_WIDTH + self.GAP_X)
+
+    def _rect(self, left, top, width, height) -> tuple[float, float, float, float]:
+        """Inches from the top-left corner -> figure fractions."""
+        return (
+            left / self.width,
+            1.0 - (top + height) / self.height,
+            width / self.width,
+            height / self.height,
+        )
+
+    def column_title(self, column: int) -> tuple[float, float]:
+        return (
+            (self._left(column) + self.PANEL_WIDTH / 2) / self.width,
+            1.0 - (0.3 * self.titled + 0.02) / self.height,
+        )
+
+    def panel(self, column: int, row: int) -> tuple[float, float, float, float]:
+        top = self.top + row * (self.PANEL_GAP + self.panel_height) + self.PANEL_GAP
+        return self._rect(self._left(column), top, self.PANEL_WIDTH, self.panel_height)
+
+    def colorbar(self, column: int, rows: int) -> tuple[float, float, float, float]:
+        top = self.top + rows * (self.PANEL_GAP + self.panel_height) + self.XAXIS
+        return self._rect(self._left(column) + self.PANEL_WIDTH / 4, top, self.PANEL_WIDTH / 2, 0.1)
+
+
+def _shading_colorbar(fig, bar_axes, layout: GelLayout, label: str, vmin: float, vmax: float):
+    """Horizontal colour bar in ``bar_axes`` of the shading field, in the colour of block M (or
+    of the first block): the block colour at every strength of :func:`face_colors` from
+    ``vmin`` to ``vmax``."""
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import ListedColormap, Normalize
 
@@ -718,11 +794,8 @@ def _shading_colorbar(fig, axes, layout: GelLayout, label: str, vmin: float, vma
     colormap = ListedColormap(1.0 - strength * (1.0 - base))
     bar = fig.colorbar(
         ScalarMappable(norm=Normalize(vmin, vmax), cmap=colormap),
-        ax=axes,
-        location="bottom",
-        shrink=0.5,
-        aspect=40,
-        pad=0.01,
+        cax=bar_axes,
+        orientation="horizontal",
     )
     bar.set_label(f"{label} (shading of block {names[index]})", fontsize=8)
     bar.ax.tick_params(labelsize=7)
