@@ -297,7 +297,8 @@ def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, seri
     The runs do not share a compiled program (the loops run has the loop physics), so they
     run side by side: the compiled chunks release the GIL, and on a machine with two or more
     cores the runs (and their compilations) overlap. Each run sees exactly the states it
-    would see alone.
+    would see alone. When the first run ends, the plotting modules are imported while the
+    other one finishes.
 
     Returns
     -------
@@ -306,7 +307,7 @@ def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, seri
         :class:`~gelbots.run.signals.RunInterrupted` / :class:`~gelbots.engine.StepFailure`
         the run ended with (a Ctrl-C stops every run with a checkpoint).
     """
-    from concurrent.futures import ThreadPoolExecutor
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
     from gelbots import engine
     from gelbots.run.signals import RunInterrupted
@@ -327,6 +328,9 @@ def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, seri
             )
             for name, d in designs.items()
         }
+        _, running = wait(futures.values(), return_when=FIRST_COMPLETED)
+        if running:  # while the slower run steps, load what the figures need (≈1 s)
+            import gelbots.plotting.animation  # noqa: F401
         outcomes = {}
         for name, future in futures.items():
             try:

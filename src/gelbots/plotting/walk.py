@@ -263,8 +263,23 @@ def walk_figure(
     matplotlib.figure.Figure
     """
     require(len(runs) > 0, "no runs to plot")
-    fig = _new_figure(9.0, 1.4 + 3.2 * len(runs))
-    axes = fig.subplots(len(runs), 1, sharex=True, squeeze=False)[:, 0]
+    # fixed margins in inches rather than a layout engine (which measures every label twice)
+    height = 1.4 + 3.2 * len(runs)
+    top = 0.35 + 0.45 * bool(seconds_per_tau0) + 0.3 * bool(title)
+    fig = Figure(figsize=(9.0, height), dpi=110)
+    axes = fig.subplots(
+        len(runs),
+        1,
+        sharex=True,
+        squeeze=False,
+        gridspec_kw={
+            "left": 0.8 / 9.0,
+            "right": 1.0 - 0.75 / 9.0,
+            "top": 1.0 - top / height,
+            "bottom": 0.95 / height,
+            "hspace": 0.35 / (3.2 - 0.35),
+        },
+    )[:, 0]
     t_min = min(float(run.times[0]) for run in runs)
     t_max = max(float(run.times[-1]) for run in runs)
     for run in runs:
@@ -296,7 +311,14 @@ def walk_figure(
             Patch(color=_COOL_BAND, label="cooling step"),
             Patch(color=_HEAT_BAND, label="heating step"),
         ]
-        fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
+        fig.legend(
+            handles=handles,
+            loc="lower center",
+            bbox_to_anchor=(0.5, 0.0),
+            ncol=2,
+            fontsize=8,
+            frameon=False,
+        )
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
