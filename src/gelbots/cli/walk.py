@@ -132,22 +132,13 @@ def run_summary(name: str, result, wall_time: float) -> dict:
     }
 
 
-def _write_figures(out: Path, results: dict, animation: str, reverse: bool) -> list[Path]:
+def _write_figures(out: Path, results: dict, animation: str, reverse: bool, painter) -> list[Path]:
+    """Write walk.png, strides.png, gait.png and the animation; the animation is rendered and
+    encoded by ``painter`` (a one-process pool) while this process draws the figures."""
     from gelbots.plotting.animation import animation_snapshots, write_animation
     from gelbots.plotting.walk import REPORT_STRIDES, WalkRun, plot_gait, plot_strides, plot_walk
     from gelbots.units import TAU0_SECONDS
 
-    runs = [
-        WalkRun(RUN_LABELS[name], r.times, r.centroid[:, 0], r.steps) for name, r in results.items()
-    ]
-    written = [plot_walk(out / "walk.png", runs, seconds_per_tau0=TAU0_SECONDS)]
-    strides = {RUN_LABELS[name]: r.strides for name, r in results.items()}
-    if any(s.size for s in strides.values()):
-        sign = -1.0 if reverse else 1.0  # the mirrored gait walks towards -x
-        references = {label: sign * value for label, value in REPORT_STRIDES.items()}
-        written.append(plot_strides(out / "strides.png", strides, references=references))
-    snapshots = {RUN_LABELS[name]: r.snapshots(cycle=0) for name, r in results.items()}
-    written.append(plot_gait(out / "gait.png", snapshots, shading_label="p_U"))
     name = "loops" if "loops" in results else next(iter(results))
     result = results[name]
     frames = animation_snapshots(
@@ -160,10 +151,37 @@ def _write_figures(out: Path, results: dict, animation: str, reverse: bool) -> l
         shading=result.p_u if result.info.design.has_loops else None,
         max_frames=ANIMATION_FRAMES,
     )
-    written.append(
-        write_animation(out / f"walk.{animation}", frames, seconds_per_tau0=TAU0_SECONDS)
+    animated = painter.submit(
+        write_animation, out / f"walk.{animation}", frames, seconds_per_tau0=TAU0_SECONDS
     )
+    runs = [
+        WalkRun(RUN_LABELS[name], r.times, r.centroid[:, 0], r.steps) for name, r in results.items()
+    ]
+    written = [plot_walk(out / "walk.png", runs, seconds_per_tau0=TAU0_SECONDS)]
+    strides = {RUN_LABELS[name]: r.strides for name, r in results.items()}
+    if any(s.size for s in strides.values()):
+        sign = -1.0 if reverse else 1.0  # the mirrored gait walks towards -x
+        references = {label: sign * value for label, value in REPORT_STRIDES.items()}
+        written.append(plot_strides(out / "strides.png", strides, references=references))
+    snapshots = {RUN_LABELS[name]: r.snapshots(cycle=0) for name, r in results.items()}
+    written.append(plot_gait(out / "gait.png", snapshots, shading_label="p_U"))
+    written.append(animated.result())
     return written
+
+
+def _animation_painter():
+    """A pool of one worker process for the animation (started on first use, with a fresh
+    interpreter: ``spawn``, as JAX's threads do not survive a fork)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+
+
+def _load_plotting() -> None:
+    """Import the animation module (and with it matplotlib and pillow): run in the painter
+    while the slower run finishes, so that the animation starts at once."""
+    import gelbots.plotting.animation  # noqa: F401
 
 
 def _print_table(console, summary: dict, wall_total: float) -> None:
@@ -291,14 +309,14 @@ def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, st
     return result, entry
 
 
-def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, series_filter):
+def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, series_filter, painter):
     """Run every run of the walk at once, one thread each (:func:`_run_one`).
 
     The runs do not share a compiled program (the loops run has the loop physics), so they
     run side by side: the compiled chunks release the GIL, and on a machine with two or more
     cores the runs (and their compilations) overlap. Each run sees exactly the states it
-    would see alone. When the first run ends, the plotting modules are imported while the
-    other one finishes.
+    would see alone. When the first run ends, the plotting modules are imported (here and in
+    the animation's ``painter`` process) while the other one finishes.
 
     Returns
     -------
@@ -329,8 +347,9 @@ def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, seri
             for name, d in designs.items()
         }
         _, running = wait(futures.values(), return_when=FIRST_COMPLETED)
-        if running:  # while the slower run steps, load what the figures need (≈1 s)
-            import gelbots.plotting.animation  # noqa: F401
+        if running:  # while the slower run steps, load what the figures need (≈1 s each)
+            painter.submit(_load_plotting)
+            _load_plotting()
         outcomes = {}
         for name, future in futures.items():
             try:
@@ -488,44 +507,48 @@ def walk(
     console = Console(quiet=quiet)
     results, summary_runs = {}, {}
     hint = f"gelbots walk --resume --out {out} (finished runs are kept)"
-    with progress_output(quiet) as bar, guarded_run(hint) as stop:
-        progress = Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            TextColumn("{task.completed}/{task.total} steps"),
-            TimeElapsedColumn(),
-            console=console,
-            disable=not bar,
-        )
-        with progress:
-            outcomes = _run_all(
-                designs,
-                protocols,
-                out,
-                settings,
-                progress,
-                stop,
-                SeriesCompression(compression).value,
+    with _animation_painter() as painter:  # the animation is encoded beside the figures
+        with progress_output(quiet) as bar, guarded_run(hint) as stop:
+            progress = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                TextColumn("{task.completed}/{task.total} steps"),
+                TimeElapsedColumn(),
+                console=console,
+                disable=not bar,
             )
-        for name, (result, entry) in outcomes.items():
-            if isinstance(result, Exception):
-                raise result  # a stop or a failure: one line (guarded_run)
-            results[name], summary_runs[name] = result, entry
-    summary = {
-        "length_unit_um": MICRONS_PER_UNIT,
-        "seconds_per_tau0": TAU0_SECONDS,
-        "tau0_note": "τ0 = 11 s: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s (docs/model.md §1)",
-        "cycles": settings["cycles"],
-        "reverse": settings["reverse"],
-        "report_strides": {"noloops": 3.2, "loops": 7.0},
-        "runs": summary_runs,
-        "ratio_loops_to_noloops": None,
-    }
-    if "loops" in summary_runs and "noloops" in summary_runs:
-        base = summary_runs["noloops"]["stride_mean"]
-        if base and math.isfinite(base):
-            summary["ratio_loops_to_noloops"] = summary_runs["loops"]["stride_mean"] / base
-    written = _write_figures(out, results, Animation(animation).value, settings["reverse"])
+            with progress:
+                outcomes = _run_all(
+                    designs,
+                    protocols,
+                    out,
+                    settings,
+                    progress,
+                    stop,
+                    SeriesCompression(compression).value,
+                    painter,
+                )
+            for name, (result, entry) in outcomes.items():
+                if isinstance(result, Exception):
+                    raise result  # a stop or a failure: one line (guarded_run)
+                results[name], summary_runs[name] = result, entry
+        summary = {
+            "length_unit_um": MICRONS_PER_UNIT,
+            "seconds_per_tau0": TAU0_SECONDS,
+            "tau0_note": "τ0 = 11 s: L = 40 µm, D' = 0.14, D = 2e-7 cm²/s (docs/model.md §1)",
+            "cycles": settings["cycles"],
+            "reverse": settings["reverse"],
+            "report_strides": {"noloops": 3.2, "loops": 7.0},
+            "runs": summary_runs,
+            "ratio_loops_to_noloops": None,
+        }
+        if "loops" in summary_runs and "noloops" in summary_runs:
+            base = summary_runs["noloops"]["stride_mean"]
+            if base and math.isfinite(base):
+                summary["ratio_loops_to_noloops"] = summary_runs["loops"]["stride_mean"] / base
+        written = _write_figures(
+            out, results, Animation(animation).value, settings["reverse"], painter
+        )
     write_json(out / "summary.json", summary)  # last: its presence marks a complete walk
     wall_total = time.perf_counter() - started
     _print_table(console, summary, wall_total)

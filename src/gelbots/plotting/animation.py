@@ -116,7 +116,7 @@ def animation_snapshots(
                 bottom_z=bottom_z,
                 top_z=top_z,
                 label=_step_label(step),
-                temperatures=step.temperatures if step else {},
+                temperatures=dict(step.temperatures) if step else {},  # picklable
                 time=float(t[f]),
                 shading=None if shading is None else shading[f],
             )
