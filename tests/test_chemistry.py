@@ -52,12 +52,12 @@ def test_step_diffuses_as_the_cosine_series(axis):
     faces = _faces(np.zeros(6), np.full(6, NO_FLUX))
     x = np.asarray(box.centres()[axis]).ravel()
     start = jnp.asarray((x < length / 2).astype(float)).reshape(box.shape)
-    conductivity = jnp.full(box.shape, diffusivity)
+    solver = solution.box_solver(box, faces, diffusivity)
 
     @jax.jit
     def run(c):
         def body(c, _):
-            return solution.implicit_step(box, faces, conductivity, 1.0, c, dt, guess=c)[1], None
+            return solution.implicit_step(solver, c, dt)[1], None
 
         return jax.lax.scan(body, c, None, length=steps)[0]
 
@@ -83,8 +83,9 @@ def test_steady_conduction_with_a_uniform_source_is_the_parabola():
     n, length, alpha, q = 200, 20.0, 50.0, 3.0
     box = _line_box(n, length, 0)
     faces = _faces(np.zeros(6), [0.0, 0.0, NO_FLUX, NO_FLUX, NO_FLUX, NO_FLUX])
+    solver = solution.box_solver(box, faces, alpha)
     theta, _, balance = jax.jit(solution.implicit_step)(
-        box, faces, jnp.full(box.shape, alpha), 1.0, jnp.zeros(box.shape), 1e12, source=q
+        solver, jnp.zeros(box.shape), 1e12, source=q
     )
     x = np.asarray(box.centres()[0]).ravel()
     parabola = q * x * (length - x) / (2 * alpha)
@@ -104,8 +105,15 @@ def test_one_step_balances_with_mixed_faces_and_fields():
     sink = jax.random.uniform(keys[2], box.shape, maxval=2.0)
     source = jax.random.uniform(keys[3], box.shape)
     content = jax.random.uniform(keys[4], box.shape)
+    solver = solution.box_solver(box, faces, 5.0)
     u, new, balance = jax.jit(solution.implicit_step)(
-        box, faces, conductivity, capacity, content, 0.3, sink=sink, source=source
+        solver,
+        content,
+        0.3,
+        conductivity=conductivity,
+        capacity=capacity,
+        sink=sink,
+        source=source,
     )
     volume = float(box.cell_volume)
     change = volume * float(jnp.sum(new - content))

@@ -22,15 +22,17 @@ gel's time scales, it tends to the quasi-static solution of MODEL §10.4):
 
     (s_i^new/dt + k_i) u_i^new + (1/V) sum_faces F_f(u^new) = c_i^old/dt + q_i      (solution eq. 2)
 
-The operator is symmetric positive definite, solved matrix-free by conjugate gradients
-(``jax.scipy.sparse.linalg.cg``, started from the old values) preconditioned by one
-aggregation multigrid V-cycle (:func:`_hierarchy`: pairs of cells merged along every axis,
-piecewise-constant prolongation, Galerkin coarse operators, which stay 7-point stencils;
-damped Jacobi smoothing; a dense solve of the coarsest level). The new content is then
-computed from the fluxes, sink and source at the solution, so that what crosses the faces,
-what the sink removes and what the source adds balance the change of content to round-off
-(content_new - content_old = inflow - consumed + produced, tested to 1e-10 relative) whatever
-the solver's residual, which only sets how implicit the step is.
+The operator is symmetric positive definite. For a uniform conductivity, capacity and sink
+(heat) it is inverted exactly by fast diagonalisation (:class:`BoxSolver`: the
+eigenbases of the three 1-D operators, every face kind included); otherwise (the reagent and
+signal, whose conductivity, capacity and sink change inside the gels) it is solved
+matrix-free by conjugate gradients (``jax.scipy.sparse.linalg.cg``, started from the last
+values) preconditioned by that exact inverse for a reference conductivity (the free
+diffusivity, the largest) and the box's largest diagonal. The new content is then computed from the fluxes, sink and source at the solution,
+so that what crosses the faces, what the sink removes and what the source adds balance the
+change of content to round-off (content_new - content_old = inflow - consumed + produced,
+tested to 1e-10 relative) whatever the solver's residual, which only sets how implicit the
+step is.
 
 Coupling to the gel elements (:func:`cell_weights`): an element's amount (polymer, catalyst) is
 spread onto the 8 cells around its centre with trilinear weights, and the element reads the
@@ -192,112 +194,96 @@ def boundary_inflow(box: SolutionBox, couplings: Stencil, faces: FaceConditions,
 
 
 # ---------------------------------------------------------------------------------------------
-# Aggregation multigrid preconditioner
+# Fast diagonalisation: the constant-coefficient operator inverted exactly
 
-#: Damping of the Jacobi smoother.
-JACOBI_DAMPING = 0.7
-#: Smoothing sweeps before and after each coarse correction.
-SWEEPS = 2
-#: A level with at most this many cells is solved directly.
-COARSEST_CELLS = 64
+
+def _axis_eigenbasis(n: int, spacing, conductivity, resistance_lower, resistance_upper):
+    """Eigenvalues (n,) and orthonormal eigenvectors (n, n) (columns) of the 1-D operator of
+    solution eq. 2 along one axis for a uniform conductivity: couplings K/h^2 between
+    neighbours and g/h of solution eq. 1 on the two end cells, 1/tau0 x capacity."""
+    coupling = conductivity / (spacing * spacing)
+    ends = [
+        1.0 / (spacing / (2.0 * conductivity) + resistance) / spacing
+        for resistance in (resistance_lower, resistance_upper)
+    ]
+    inner = jnp.arange(n - 1)
+    matrix = jnp.zeros((n, n))
+    matrix = matrix.at[inner, inner].add(coupling).at[inner + 1, inner + 1].add(coupling)
+    matrix = matrix.at[inner, inner + 1].add(-coupling).at[inner + 1, inner].add(-coupling)
+    matrix = matrix.at[0, 0].add(ends[0]).at[n - 1, n - 1].add(ends[1])
+    return jnp.linalg.eigh(matrix)
+
+
+def _along(matrix, u, axis: int):
+    """``matrix`` (n, n) applied along ``axis`` of u (nx, ny, nz)."""
+    return jnp.moveaxis(jnp.tensordot(matrix, u, axes=([1], [axis])), 0, axis)
 
 
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
-class _Level:
-    """One level: A u = diagonal u + sum over axes of the couplings' differences."""
+class BoxSolver:
+    """The box, its faces and the exact inverse of solution eq. 2's operator for a uniform
+    reference conductivity (build with :func:`box_solver`).
 
-    diagonal: jax.Array
-    couplings: tuple
+    The operator of a uniform conductivity K and diagonal ``shift`` (s/dt + k) is the
+    Kronecker sum of three 1-D operators, diagonal in the tensor product of their eigenbases
+    (fast diagonalisation: Lynch, Rice & Thomas, Numer. Math. 6, 185 (1964)), so
 
+        A^-1 r = (Q_x Q_y Q_z) [ (Q_x Q_y Q_z)^T r / (lambda_x + lambda_y + lambda_z + shift) ]
 
-def _boundary_diagonal(couplings: Stencil, shape):
-    diagonal = jnp.zeros(shape)
-    for f in range(6):
-        diagonal = diagonal.at[_face_slices(*divmod(f, 2))].add(couplings.boundary[f])
-    return diagonal
+    exactly, for every face kind (fixed value, transfer, no flux); six dense (n, n) products
+    along the axes. Building costs an (n, n) eigendecomposition per axis: build once outside
+    a time loop where the faces and K stay.
 
+    Attributes
+    ----------
+    box : SolutionBox
+    faces : FaceConditions
+    conductivity : array ()
+        The reference K (> 0), Delta0^2/tau0 x capacity.
+    eigenvalues : tuple of 3 arrays (n_axis,)
+        Of the 1-D operators, 1/tau0 x capacity.
+    eigenvectors : tuple of 3 arrays (n_axis, n_axis)
+        Orthonormal, as columns.
+    """
 
-def _apply(level: _Level, u):
-    out = level.diagonal * u
-    for axis, k in enumerate(level.couplings):
-        flux = k * jnp.diff(u, axis=axis)
-        out = out - _pad(flux, axis, 0, 1) + _pad(flux, axis, 1, 0)
-    return out
+    box: SolutionBox
+    faces: FaceConditions
+    conductivity: jax.Array
+    eigenvalues: tuple
+    eigenvectors: tuple
 
-
-def _full_diagonal(level: _Level):
-    diagonal = level.diagonal
-    for axis, k in enumerate(level.couplings):
-        diagonal = diagonal + _pad(k, axis, 0, 1) + _pad(k, axis, 1, 0)
-    return diagonal
-
-
-def _pair_sum(array, axis: int):
-    """Sum of cells 2I and 2I+1 along ``axis`` (an odd count padded with a zero)."""
-    n = array.shape[axis]
-    array = _pad(array, axis, 0, n % 2)
-    shape = list(array.shape)
-    shape[axis : axis + 1] = [shape[axis] // 2, 2]
-    return array.reshape(shape).sum(axis=axis + 1)
-
-
-def _coarsen(level: _Level) -> _Level:
-    """The Galerkin operator P^T A P of pairs merged along every axis (P: piecewise constant).
-    Couplings inside a pair drop out; those between pairs add up."""
-    diagonal = level.diagonal
-    for axis in range(3):
-        diagonal = _pair_sum(diagonal, axis)
-    couplings = []
-    for axis, k in enumerate(level.couplings):
-        index = [slice(None)] * 3
-        index[axis] = slice(1, None, 2)  # the faces between pairs 2I+1 | 2I+2
-        between = k[tuple(index)]
-        for other in range(3):
-            if other != axis:
-                between = _pair_sum(between, other)
-        couplings.append(between)
-    return _Level(diagonal, tuple(couplings))
+    def inverse(self, r, shift):
+        """A^-1 r for the reference conductivity and a uniform diagonal ``shift`` (> 0)."""
+        total = (
+            self.eigenvalues[0][:, None, None]
+            + self.eigenvalues[1][None, :, None]
+            + self.eigenvalues[2][None, None, :]
+        )
+        for axis, vectors in enumerate(self.eigenvectors):
+            r = _along(vectors.T, r, axis)
+        r = r / (total + shift)
+        for axis, vectors in enumerate(self.eigenvectors):
+            r = _along(vectors, r, axis)
+        return r
 
 
-def _hierarchy(diagonal, couplings: Stencil) -> tuple:
-    levels = [_Level(diagonal, couplings.interior)]
-    while levels[-1].diagonal.size > COARSEST_CELLS:
-        levels.append(_coarsen(levels[-1]))
-    return tuple(levels)
-
-
-def _prolong(coarse, shape):
-    fine = coarse
-    for axis in range(3):
-        fine = jnp.repeat(fine, 2, axis=axis)
-    return fine[: shape[0], : shape[1], : shape[2]]
-
-
-def _smooth(level: _Level, inverse_diagonal, z, r):
-    for _ in range(SWEEPS):
-        z = z + JACOBI_DAMPING * inverse_diagonal * (r - _apply(level, z))
-    return z
-
-
-def _dense_solve(level: _Level, r):
-    n = level.diagonal.size
-    columns = jax.vmap(lambda e: _apply(level, e.reshape(r.shape)).ravel())(jnp.eye(n))
-    return jnp.linalg.solve(columns.T, r.ravel()).reshape(r.shape)
-
-
-def _v_cycle(levels: tuple, r, index: int = 0):
-    """One symmetric V-cycle for the level ``index`` operator applied to r."""
-    level = levels[index]
-    if index == len(levels) - 1:
-        return _dense_solve(level, r)
-    inverse_diagonal = 1.0 / _full_diagonal(level)
-    z = _smooth(level, inverse_diagonal, jnp.zeros_like(r), r)
-    coarse = r - _apply(level, z)
-    for axis in range(3):
-        coarse = _pair_sum(coarse, axis)
-    z = z + _prolong(_v_cycle(levels, coarse, index + 1), r.shape)
-    return _smooth(level, inverse_diagonal, z, r)
+def box_solver(box: SolutionBox, faces: FaceConditions, conductivity) -> BoxSolver:
+    """The :class:`BoxSolver` of a box and its faces for the reference conductivity K (> 0)."""
+    conductivity = jnp.asarray(conductivity, dtype=float)
+    bases = [
+        _axis_eigenbasis(
+            n, box.spacing[axis], conductivity, *faces.resistance[2 * axis : 2 * axis + 2]
+        )
+        for axis, n in enumerate(box.shape)
+    ]
+    return BoxSolver(
+        box,
+        faces,
+        conductivity,
+        tuple(values for values, _ in bases),
+        tuple(vectors for _, vectors in bases),
+    )
 
 
 @jax.tree_util.register_dataclass
@@ -321,32 +307,39 @@ class StepBalance:
 
 
 def implicit_step(
-    box: SolutionBox,
-    faces: FaceConditions,
-    conductivity,
-    capacity,
+    solver: BoxSolver,
     content,
     dt,
+    *,
+    conductivity=None,
+    capacity=1.0,
     sink=0.0,
     source=0.0,
     guess=None,
     tol: float = 1e-10,
-    maxiter: int = 200,
+    maxiter: int = 100,
 ):
     """One backward-Euler step of solution eq. 2.
 
+    With the solver's uniform conductivity and a uniform capacity and sink (scalars) the step
+    is one exact solve (:meth:`BoxSolver.inverse`); otherwise conjugate gradients, started
+    from ``guess``, preconditioned by that exact inverse with the largest diagonal of the box
+    (for a conductivity at most the reference, spectrally close to the operator: a few
+    iterations).
+
     Parameters
     ----------
-    box : SolutionBox
-    faces : FaceConditions
-    conductivity : array (nx, ny, nz)
-        K per cell at the new time (> 0).
-    capacity : array (nx, ny, nz) or scalar
-        s per cell at the new time (> 0): content = s u.
+    solver : BoxSolver
+        The box, its faces and the reference conductivity (:func:`box_solver`).
     content : array (nx, ny, nz)
         c at the old time (per unit volume).
     dt : scalar
         Step, tau0 (> 0).
+    conductivity : array (nx, ny, nz), optional
+        K per cell at the new time (> 0; best at most the solver's); default: the solver's
+        everywhere.
+    capacity : array (nx, ny, nz) or scalar
+        s per cell at the new time (> 0): content = s u.
     sink : array (nx, ny, nz) or scalar
         k per cell (>= 0, 1/tau0 x capacity): removes k u per unit volume.
     source : array (nx, ny, nz) or scalar
@@ -354,7 +347,7 @@ def implicit_step(
     guess : array (nx, ny, nz), optional
         Start of the iteration (default: content / capacity).
     tol : float
-        Relative residual of conjugate gradients.
+        Relative residual of conjugate gradients (||A u - b|| <= tol ||b||).
     maxiter : int
         Most iterations.
 
@@ -367,27 +360,34 @@ def implicit_step(
         the solver's residual, and conservative to round-off.
     balance : StepBalance
     """
+    box, faces = solver.box, solver.faces
+    exact = conductivity is None and jnp.ndim(capacity) == 0 and jnp.ndim(sink) == 0
+    if conductivity is None:
+        conductivity = jnp.full(box.shape, solver.conductivity)
     capacity = jnp.broadcast_to(jnp.asarray(capacity, dtype=float), box.shape)
     sink = jnp.broadcast_to(jnp.asarray(sink, dtype=float), box.shape)
     source = jnp.broadcast_to(jnp.asarray(source, dtype=float), box.shape)
     couplings = stencil(box, conductivity, faces)
     diagonal_local = capacity / dt + sink
-
-    def operator(u):
-        return diagonal_local * u + diffusion_operator(couplings, u)
-
-    levels = _hierarchy(diagonal_local + _boundary_diagonal(couplings, box.shape), couplings)
+    shift = jnp.max(diagonal_local)
     rhs = content / dt + source + _boundary_source(couplings, faces, box.shape)
-    start = content / capacity if guess is None else guess
-    u, _ = cg(
-        operator,
-        rhs,
-        x0=start,
-        tol=tol,
-        atol=0.0,
-        maxiter=maxiter,
-        M=lambda r: _v_cycle(levels, r),
-    )
+    if exact:
+        u = solver.inverse(rhs, shift)
+    else:
+
+        def operator(v):
+            return diagonal_local * v + diffusion_operator(couplings, v)
+
+        start = content / capacity if guess is None else guess
+        u, _ = cg(
+            operator,
+            rhs,
+            x0=start,
+            tol=tol,
+            atol=0.0,
+            maxiter=maxiter,
+            M=lambda r: solver.inverse(r, shift),
+        )
     # the content from the fluxes at u (conservative whatever the solver's residual)
     rate = source - sink * u - diffusion_operator(couplings, u)
     new_content = content + dt * (rate + _boundary_source(couplings, faces, box.shape))
@@ -450,11 +450,13 @@ def gather(index, weight, values):
 
 __all__ = [
     "FACES",
+    "BoxSolver",
     "FaceConditions",
     "SolutionBox",
     "StepBalance",
     "Stencil",
     "boundary_inflow",
+    "box_solver",
     "cell_weights",
     "diffusion_operator",
     "gather",

@@ -214,39 +214,32 @@ class Chemistry(Stimulus):
         # r = k(T) c_cat c with c = s u: linear in u, implicit (chemistry eqs. 1-3)
         sink = chem.reaction_rate(self.rate, factor, catalyst, solvent)
         u_new, content_new, reagent = solution.implicit_step(
-            self.box,
-            self.reagent_faces,
-            chem.gel_diffusivity(self.diffusivity, phi),
-            solvent,
+            solution.box_solver(self.box, self.reagent_faces, self.diffusivity),
             content,
             step,
+            conductivity=chem.gel_diffusivity(self.diffusivity, phi),
+            capacity=solvent,
             sink=sink,
             guess=content / solvent_old,
             tol=self.tol,
             maxiter=self.maxiter,
         )
         heating = chem.heat_release(self.heat_rise, sink * u_new)  # chemistry eq. 4
+        # uniform alpha and heat capacity: one exact solve
         _, theta_new, heat = solution.implicit_step(
-            self.box,
-            self.heat_faces,
-            jnp.full(self.box.shape, self.thermal_diffusivity),
-            1.0,
+            solution.box_solver(self.box, self.heat_faces, self.thermal_diffusivity),
             theta,
             step,
             source=heating,
-            guess=theta,
-            tol=self.tol,
-            maxiter=self.maxiter,
         )
         sigma_new, signal = sigma, solution.StepBalance(0.0, 0.0, 0.0)
         if self.with_signal:
             _, sigma_new, signal = solution.implicit_step(
-                self.box,
-                self.signal_faces,
-                chem.gel_diffusivity(self.signal_diffusivity, phi),
-                solvent,
+                solution.box_solver(self.box, self.signal_faces, self.signal_diffusivity),
                 sigma,
                 step,
+                conductivity=chem.gel_diffusivity(self.signal_diffusivity, phi),
+                capacity=solvent,
                 sink=self.signal_decay * solvent,
                 source=release,
                 guess=sigma / solvent_old,
@@ -282,6 +275,17 @@ def contents(stimulus: Chemistry, state: tuple) -> dict[str, float]:
         "heat": volume * float(jnp.sum(theta)),
         "signal": volume * float(jnp.sum(sigma)),
     }
+
+
+def cell_fields(stimulus: Chemistry, state: tuple) -> dict[str, jax.Array]:
+    """The box's cell fields of a state, each (nx, ny, nz): ``reagent`` (in the solvent,
+    c/s), ``heating`` (theta, K), ``polymer`` (phi of the cells) and, with a signal,
+    ``signal`` (in the solvent)."""
+    content, theta, solvent, sigma, _ = state
+    fields = {chem.REAGENT: content / solvent, chem.HEATING: theta, "polymer": 1.0 - solvent}
+    if stimulus.with_signal:
+        fields[chem.SIGNAL] = sigma / solvent
+    return fields
 
 
 def face_conditions(specs) -> solution.FaceConditions:
@@ -376,6 +380,7 @@ __all__ = [
     "CHEMISTRY_FIELDS",
     "TOTALS",
     "Chemistry",
+    "cell_fields",
     "chemistry_stimulus",
     "contents",
     "face_conditions",
