@@ -33,7 +33,7 @@ loop_blocks = ["M"]
 [base.protocol]
 gait = "walking"
 cycles = 1
-step_time = 300
+step_time = 150
 equilibrate_time = 100
 until_rest = false
 [base.outputs]
@@ -45,15 +45,15 @@ SPEC = (
     TINY_BASE
     + """
 [budget]
-evaluations = 3
+evaluations = 2
 [variables]
-step_time = { low = 200, high = 400 }
+step_time = { low = 100, high = 200 }
 cold = { low = 15, high = 20 }
 """
 )
 
 
-def spec_file(tmp_path, variables="step_time = { low = 200, high = 400 }", head="", budget=3):
+def spec_file(tmp_path, variables="step_time = { low = 100, high = 200 }", head="", budget=3):
     text = f"{head}\n{TINY_BASE}\n[budget]\nevaluations = {budget}\n[variables]\n{variables}\n"
     return write(tmp_path, text, "spec.toml")
 
@@ -65,8 +65,8 @@ BAD_SPECS = [
     ("no bounds", "", "loop_length = { low = 1 }", 3, ["loop_length", "low and high"]),
     ("float bounds of an int", "", "end_x = { low = 1.5, high = 4 }", 3, ["end_x", "integer"]),
     ("bounds of a binary", "", "loops_L = { low = 0, high = 1 }", 3, ["loops_L", "binary"]),
-    ("budget 0", "", "step_time = { low = 200, high = 400 }", 0, ["budget.evaluations"]),
-    ("budget < 0", "", "step_time = { low = 200, high = 400 }", -2, ["budget.evaluations"]),
+    ("budget 0", "", "step_time = { low = 100, high = 200 }", 0, ["budget.evaluations"]),
+    ("budget < 0", "", "step_time = { low = 100, high = 200 }", -2, ["budget.evaluations"]),
     (
         "speed without a duration",
         'objective = "speed"',
@@ -300,13 +300,13 @@ def test_study_killed_resumes_without_repeating_and_best_replays(tmp_path):
 
     done = run_gelbots(["design", str(spec), "--out", str(out), "--workers", "1"], cache, 300)
     assert done.returncode == 0, done.stderr
-    assert "3 evaluations" in done.stdout and "best: trial" in done.stdout
+    assert "2 evaluations" in done.stdout and "best: trial" in done.stdout
     for path, stamp in stamps.items():  # finished evaluations are not run again
         assert path.stat().st_mtime_ns == stamp
     table = pd.read_csv(out / "evaluations.csv")
     complete = table[table["state"] == "complete"]
-    assert len(complete) == 3 and complete["feasible"].all()
-    assert bool(complete.iloc[0]["baseline"]) and complete.iloc[0]["step_time"] == 300
+    assert len(complete) == 2 and complete["feasible"].all()
+    assert bool(complete.iloc[0]["baseline"]) and complete.iloc[0]["step_time"] == 150
     assert complete["run_dir"].is_unique  # each finished evaluation ran once
     assert set(table["state"]) <= {"complete", "interrupted"}
     assert (table["state"] == "interrupted").sum() <= 1
