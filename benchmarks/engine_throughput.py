@@ -27,12 +27,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 
 import jax
 import jax.numpy as jnp
-from _common import machine_info
+from _common import machine_info, print_table
 
 from gelbots import engine, lattice, solution
 from gelbots.physics.material import GelMaterial
@@ -116,18 +115,27 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     rows = [measure(m, s, args.steps, args.repeats) for m in args.models for s in args.sizes]
-    header = (
-        f"{'model':<14} {'elements':>9} {'compile s':>9} {'ms/step':>9} "
-        f"{'el-steps/s':>11} {'el-steps/cpu-s':>14}"
+    print_table(
+        [
+            ("model", "<14"),
+            ("elements", ">9"),
+            ("compile s", ">9.2f"),
+            ("ms/step", ">9.3f"),
+            ("el-steps/s", ">11.3g"),
+            ("el-steps/cpu-s", ">14.3g"),
+        ],
+        [
+            (
+                r["model"],
+                f"{r['size']}^3",
+                r["compile_s"],
+                r["ms_per_step"],
+                r["element_steps_per_s"],
+                r["element_steps_per_cpu_s"],
+            )
+            for r in rows
+        ],
     )
-    print(f"load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
-    print(header)
-    print("-" * len(header))
-    for r in rows:
-        print(
-            f"{r['model']:<14} {r['size']:>6}^3 {r['compile_s']:>9.2f} {r['ms_per_step']:>9.3f} "
-            f"{r['element_steps_per_s']:>11.3g} {r['element_steps_per_cpu_s']:>14.3g}"
-        )
     info = machine_info(jax.devices()[0])
     print(json.dumps({"benchmark": "engine_throughput", **info, "results": rows}))
 

@@ -20,11 +20,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 
 import jax
-from _common import machine_info
+from _common import machine_info, print_table
 
 from gelbots import engine
 from gelbots.scenarios import registry
@@ -87,15 +86,25 @@ def main() -> None:
     base = next((r for r in rows if r["bots"] == 2), rows[0])["ms_per_step_per_bot"]
     for r in rows:
         r["per_bot_vs_2"] = r["ms_per_step_per_bot"] / base
-    header = f"{'bots':>5} {'compile s':>10} {'ms/step':>9} {'ms/step/bot':>12} {'vs 2 bots':>10}"
-    print(f"load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
-    print(header)
-    print("-" * len(header))
-    for r in rows:
-        print(
-            f"{r['bots']:>5} {r['compile_s']:>10.1f} {r['ms_per_step']:>9.2f} "
-            f"{r['ms_per_step_per_bot']:>12.3f} {r['per_bot_vs_2']:>10.2f}"
-        )
+    print_table(
+        [
+            ("bots", ">5"),
+            ("compile s", ">10.1f"),
+            ("ms/step", ">9.2f"),
+            ("ms/step/bot", ">12.3f"),
+            ("vs 2 bots", ">10.2f"),
+        ],
+        [
+            (
+                r["bots"],
+                r["compile_s"],
+                r["ms_per_step"],
+                r["ms_per_step_per_bot"],
+                r["per_bot_vs_2"],
+            )
+            for r in rows
+        ],
+    )
     info = machine_info(jax.devices()[0])
     print(json.dumps({"benchmark": "swarm", **info, "results": rows}))
 
