@@ -60,6 +60,29 @@ BAD = [
         ["temperature_fields.0.speed", "speed > 0", "0.0"],
     ),
     (
+        "a bridge names a missing gel",
+        swarm(['name = "a"'], WALK, '[[scenario.bridges]]\ngels = ["a", "b"]\n'),
+        ["bridges.0.gels", "no bot or cargo 'b'", "'a'"],
+    ),
+    (
+        "bridged faces that do not touch",
+        swarm(
+            ['name = "a"', 'name = "b"\nposition = [20, 0]'],
+            WALK,
+            '[[scenario.bridges]]\ngels = ["a", "b"]\nface = "x+"\n',
+        ),
+        ["scenario.bridges.0", "x+ face of 'a' must touch 'b'", "gap 8.53"],
+    ),
+    (
+        "a cargo temperature under a steps protocol",
+        swarm(
+            ['name = "a"'],
+            "[protocol]\n[[protocol.steps]]\ntemperature = 30\nduration = 10\n",
+            '[[scenario.cargo]]\nname = "box"\nposition = [20, 0]\ntemperature = 15\n',
+        ),
+        ["scenario.cargo.0.temperature", "walking gait"],
+    ),
+    (
         "duplicate names",
         swarm(['name = "a"'], WALK, '[[scenario.cargo]]\nname = "a"\nposition = [20, 0]\n'),
         ["bots, cargo", "unique"],
@@ -89,6 +112,23 @@ def test_the_walking_gait_drives_every_walking_bot_mirrored_for_minus_x(tmp_path
     assert first.target_temperatures()["c.M"] == 30.0
     assert dict(cool_l.step.temperatures) == {"a.L": 15.0, "b.R": 15.0}
     assert dict(cool_m.step.temperatures) == {"a.M": 15.0, "b.M": 15.0}
+
+
+def test_a_bridge_glues_the_facing_nodes_and_the_glued_pair_does_not_repel(tmp_path):
+    """Two small bots end to end, 0.01 apart, glued: the 3 x 5 nodes of the front face of one
+    to those of the back face of the other; the world's extra energy (repulsion + glue) is
+    zero at the start although the faces are well inside the repulsion range."""
+    text = swarm(
+        ['name = "a"', 'name = "b"\nposition = [11.477, 0]'],
+        WALK,
+        '[[scenario.bridges]]\ngels = ["a", "b"]\nface = "x+"\n',
+    )
+    built = registry.build(registry.load_scenario(write(tmp_path, text)).resolved())
+    info = built.info
+    assert info.glued == frozenset({(0, 1)}) and info.bonds.first.size == 15
+    np.testing.assert_allclose(info.bonds.rest[0], 0.01, atol=2e-3)
+    positions = tuple(built.state.positions)
+    assert float(built.world.extra_energy(positions)) == pytest.approx(0.0, abs=1e-15)
 
 
 def _run(tmp_path, text, name="run"):

@@ -165,6 +165,7 @@ def make_repulsion_energy(
     gel_surfaces: Sequence[GelSurface],
     params: RepulsionParams | None = None,
     max_neighbours: int = MAX_NEIGHBOURS,
+    excluded: frozenset = frozenset(),
 ):
     """The engine's ``extra_energy``: steric repulsion between every pair of gels, pruned.
 
@@ -177,6 +178,8 @@ def make_repulsion_energy(
         Range and strength; defaults to ``RepulsionParams()``.
     max_neighbours : int
         Interacting neighbours per gel the pair slots hold (:func:`pair_budget`).
+    excluded : frozenset of (int, int)
+        Gel pairs (either order) that do not repel: glued ones (:mod:`gelbots.glue`).
 
     Returns
     -------
@@ -197,16 +200,14 @@ def make_repulsion_energy(
     node_valid, quad_valid, neighbours = (
         jnp.asarray(a) for a in (node_valid, quad_valid, neighbours)
     )
-    pairs = jnp.asarray(
-        np.array(list(permutations(range(len(surfaces)), 2)), dtype=np.int32).reshape(-1, 2)
-    )
+    pairs = jnp.asarray(np.array(repelling_pairs(len(surfaces), excluded), np.int32).reshape(-1, 2))
 
     def extra_energy(positions_tuple):
         if len(positions_tuple) != len(surfaces):
             raise GelbotsInputError(
                 f"positions_tuple has {len(positions_tuple)} gels; expected {len(surfaces)}"
             )
-        if len(surfaces) < 2:
+        if pairs.shape[0] == 0:
             return jnp.zeros(())
         nodes = jnp.concatenate([x.reshape(3, -1) for x in positions_tuple], axis=1)  # (3, N)
         points = nodes[:, global_nodes]  # (3, G, P)
@@ -292,7 +293,7 @@ def make_repulsion_energy(
             jnp.concatenate([x.reshape(3, -1) for x in positions_tuple], axis=1)
         )
         count = jnp.zeros(nodes.shape[1])
-        if len(surfaces) > 1:
+        if pairs.shape[0] > 0:
             points = nodes[:, global_nodes]
             slots, used, (lo, hi) = _slots(points)
             i, j = pairs[slots, 0], pairs[slots, 1]
@@ -310,7 +311,19 @@ def make_repulsion_energy(
     return extra_energy
 
 
-def pair_budget_overflow(gel_surfaces, positions, params: RepulsionParams | None = None):
+def repelling_pairs(gels: int, excluded: frozenset = frozenset()) -> list[tuple[int, int]]:
+    """The ordered gel pairs (A, B), A != B, of ``gels`` gels that repel: all but the
+    ``excluded`` ones (either order)."""
+    return [
+        (a, b)
+        for a, b in permutations(range(gels), 2)
+        if (a, b) not in excluded and (b, a) not in excluded
+    ]
+
+
+def pair_budget_overflow(
+    gel_surfaces, positions, params: RepulsionParams | None = None, excluded=frozenset()
+):
     """Whether a configuration needs more than the budget of :func:`make_repulsion_energy`.
 
     Parameters
@@ -319,6 +332,8 @@ def pair_budget_overflow(gel_surfaces, positions, params: RepulsionParams | None
     positions : sequence of array (3, X, Y, Z)
         Node positions of every gel, Δ0.
     params : RepulsionParams, optional
+    excluded : frozenset of (int, int)
+        Gel pairs that do not repel (:func:`make_repulsion_energy`).
 
     Returns
     -------
@@ -333,7 +348,7 @@ def pair_budget_overflow(gel_surfaces, positions, params: RepulsionParams | None
     ]
     boxes = [(p.min(axis=1) - params.cutoff, p.max(axis=1) + params.cutoff) for p in points]
     close = 0
-    for i, j in permutations(range(len(points)), 2):
+    for i, j in repelling_pairs(len(points), excluded):
         lo, hi = boxes[j]
         inside = np.all((points[i] > lo[:, None]) & (points[i] < hi[:, None]), axis=0)
         if inside.any():
@@ -357,4 +372,5 @@ __all__ = [
     "make_repulsion_energy",
     "pair_budget",
     "pair_budget_overflow",
+    "repelling_pairs",
 ]

@@ -26,6 +26,7 @@ lengths in Δ0, time in τ0, temperatures in °C, forces in (kT/v0) Δ0².
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from itertools import combinations
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -49,8 +50,18 @@ from gelbots.scenarios.gelbot import BLOCKS, FRICTION, GelBotBody, walking_defau
 if TYPE_CHECKING:
     from gelbots.scenarios.registry import ScenarioConfig
 
+#: The largest gap between glued faces at the start, Δ0.
+MAX_GLUE_GAP = 0.5
+#: The shortest length over which glued faces must lie side by side at the start, Δ0.
+MIN_GLUE_OVERLAP = 1.0
 #: The summary keys a swarm file may choose as its headline.
-HEADLINES = ("stride_mean", "peak_contact_force", "min_gap", "last_bot_displacement")
+HEADLINES = (
+    "stride_mean",
+    "peak_contact_force",
+    "min_gap",
+    "last_bot_displacement",
+    "cargo_displacement",
+)
 
 
 class SwarmBot(GelBotBody):
@@ -80,6 +91,31 @@ class SwarmCargo(StrictModel):
     phi0: float = Field(0.2, gt=0, lt=1, description="As-prepared polymer fraction.")
     c0: PositiveFloat = Field(1e-3, description="Strand density c0 v0.")
     n: float = Field(4.0, gt=1, allow_inf_nan=False, description="Kuhn segments, > 1.")
+    temperature: float | None = Field(
+        None,
+        description="Held at this temperature by the walking gait, °C (default: the gait's "
+        "hot: collapsed, free of the plates; at cold it swells, presses on both plates and "
+        "grips them as an anchored foot does). A steps protocol sets it as any region.",
+    )
+
+
+class SwarmBridge(StrictModel):
+    """A glued interface: a face of one gel glued to the facing face of another.
+
+    Springs between the facing surface nodes (:mod:`gelbots.glue`); the pair does not repel.
+    """
+
+    gels: list[Name] = Field(
+        min_length=2, max_length=2, description="The two gels (bot or cargo names)."
+    )
+    face: Literal["x+", "x-", "y+", "y-"] = Field(
+        "x+", description="The first gel's face; the second's opposite face is glued to it."
+    )
+    stiffness: PositiveFloat = Field(
+        1e-2,
+        description="k_g of every bond between facing nodes, (kT/v0) Δ0 (1e-2: about a "
+        "lattice element's own stiffness at c0 v0 = 1e-3).",
+    )
 
 
 class SwarmScenario(GaitTemperatures, ScenarioTable):
@@ -95,6 +131,7 @@ class SwarmScenario(GaitTemperatures, ScenarioTable):
     kind: Literal["swarm"] = "swarm"
     bots: list[SwarmBot] = Field(min_length=1, description="The bots.")
     cargo: list[SwarmCargo] = Field([], description="Passive boxes.")
+    bridges: list[SwarmBridge] = Field([], description="Glued interfaces between gels.")
     headline: Literal[HEADLINES] = Field(
         "stride_mean", description="The summary key reported as the run's headline."
     )
@@ -102,12 +139,27 @@ class SwarmScenario(GaitTemperatures, ScenarioTable):
     reference_tables: ClassVar[tuple] = (
         ("[[scenario.bots]]", SwarmBot),
         ("[[scenario.cargo]]", SwarmCargo),
+        ("[[scenario.bridges]]", SwarmBridge),
     )
 
     @model_validator(mode="after")
     def _unique_names(self) -> SwarmScenario:
         names = self.gel_names(None)
         rule(len(set(names)) == len(names), f"bots, cargo: names must be unique, got {names}")
+        glued = set()
+        for i, bridge in enumerate(self.bridges):
+            a, b = bridge.gels
+            for name in (a, b):
+                rule(
+                    name in names,
+                    f"bridges.{i}.gels: no bot or cargo {name!r} (there are {names})",
+                )
+            rule(a != b, f"bridges.{i}.gels: a gel cannot be glued to itself ({a!r})")
+            rule(
+                frozenset((a, b)) not in glued,
+                f"bridges.{i}.gels: {a!r} and {b!r} are glued twice",
+            )
+            glued.add(frozenset((a, b)))
         return self
 
     def temperatures(self, config: ScenarioConfig) -> GaitTemperatures:
@@ -134,6 +186,12 @@ class SwarmScenario(GaitTemperatures, ScenarioTable):
             getattr(protocol, "driver", "temperature") == "temperature",
             "protocol.driver: a swarm walks by temperature (light gait not supported)",
         )
+        for i, box in enumerate(self.cargo):
+            rule(
+                box.temperature is None or isinstance(protocol, WalkingProtocol),
+                f"scenario.cargo.{i}.temperature: only the walking gait holds a cargo's "
+                f"temperature; a steps protocol sets the region {box.name!r} itself",
+            )
         for i, field in enumerate(config.temperature_fields):
             if isinstance(field, BandField):
                 rule(
@@ -150,6 +208,16 @@ class SwarmScenario(GaitTemperatures, ScenarioTable):
                 layout.gap is None or gel.height <= layout.gap,
                 f"scenario.{gel.where}: {gel.name!r} is {gel.height:.4g} Δ0 tall at the start "
                 f"but the plates are {layout.gap} Δ0 apart; it must fit between the plates",
+            )
+        placed = {gel.name: gel for gel in layout.gels}
+        for i, bridge in enumerate(self.bridges):
+            a, b = (placed[name] for name in bridge.gels)
+            gap, overlap = a.facing(b, bridge.face)
+            rule(
+                -1e-9 <= gap <= MAX_GLUE_GAP and overlap >= MIN_GLUE_OVERLAP,
+                f"scenario.bridges.{i}: the {bridge.face} face of {a.name!r} must touch "
+                f"{b.name!r} at the start (gap {gap:.4g} Δ0, side by side over {overlap:.4g} "
+                f"Δ0; allowed: gap 0-{MAX_GLUE_GAP}, at least {MIN_GLUE_OVERLAP} Δ0 side by side)",
             )
         for a, b in combinations(layout.gels, 2):
             rule(
@@ -204,7 +272,7 @@ def swarm_gait(gait, table: SwarmScenario, hot: float):
 
     Each step's L, M, R temperatures go to every walking bot's blocks (L <-> R for a bot
     facing −x); the first step also sets every passive region (passive bots, cargo) to
-    ``hot``, where they stay.
+    ``hot`` (a cargo to its own ``temperature`` when it has one), where they stay.
 
     Parameters
     ----------
@@ -225,6 +293,8 @@ def swarm_gait(gait, table: SwarmScenario, hot: float):
     walking = [b for b in table.bots if b.gait == "walking"]
     regions = tuple(table.region_names(None))
     passive = [r for r in regions if not any(r.startswith(f"{b.name}.") for b in walking)]
+    held = dict.fromkeys(passive, hot)
+    held.update({c.name: c.temperature for c in table.cargo if c.temperature is not None})
 
     def for_bots(step, first: bool):
         temperatures = {
@@ -233,7 +303,7 @@ def swarm_gait(gait, table: SwarmScenario, hot: float):
             for block, value in step.temperatures.items()
         }
         if first:
-            temperatures.update(dict.fromkeys(passive, hot))
+            temperatures.update(held)
         return replace(step, temperatures=temperatures)
 
     initial = tuple(for_bots(s, i == 0) for i, s in enumerate(gait.initial))
@@ -268,6 +338,17 @@ class PlacedGel:
     y: tuple[float, float]
     height: float
     stretch: float
+
+    def facing(self, other: PlacedGel, face: str) -> tuple[float, float]:
+        """The gap from this gel's ``face`` (``"x+"``, ...) to ``other`` along the face's
+        axis, and the length over which the two footprints lie side by side across it, Δ0."""
+        along, across = (self.x, other.x), (self.y, other.y)
+        if face[0] == "y":
+            along, across = across, along
+        (lo, hi), (other_lo, other_hi) = along
+        gap = other_lo - hi if face[1] == "+" else lo - other_hi
+        overlap = min(across[0][1], across[1][1]) - max(across[0][0], across[1][0])
+        return gap, overlap
 
     def overlaps(self, other: PlacedGel) -> bool:
         """Whether the two footprints share area."""
@@ -358,11 +439,16 @@ class SwarmInfo:
     walking : tuple of bool
         Whether each bot walks the gait.
     layouts : tuple of GelLayout
-        Every bot's mask and blocks (regions L, M, R), for :mod:`gelbots.analysis`.
+        Every gel's mask and regions (a bot's L, M, R; a box's one), world order, for
+        :mod:`gelbots.analysis`.
     surfaces : tuple of GelSurface
         Every gel's boundary (contact forces and gaps).
     repulsion : RepulsionParams or None
         The law between gels (None: repulsion disabled).
+    glued : frozenset of (int, int)
+        World indices (a < b) of the glued pairs (they do not repel).
+    bonds : GlueBonds or None
+        The glue between them (:mod:`gelbots.glue`; None without bridges).
     bottom_z, top_z : float or None
         Plate heights, Δ0.
     """
@@ -373,13 +459,15 @@ class SwarmInfo:
     layouts: tuple
     surfaces: tuple
     repulsion: Any
+    glued: frozenset
+    bonds: Any
     bottom_z: float | None
     top_z: float | None
 
 
 def build_swarm(config: ScenarioConfig, protocol) -> WorldParts:
     """World, start positions, plates and :class:`SwarmInfo` of a swarm file."""
-    from gelbots import analysis, contact, lattice, repulsion
+    from gelbots import contact, glue, lattice, repulsion
     from gelbots.physics.material import GelMaterial
     from gelbots.protocol import step_schedule
     from gelbots.scenarios.gelbot import bot_gel, initial_positions
@@ -393,9 +481,7 @@ def build_swarm(config: ScenarioConfig, protocol) -> WorldParts:
     for bot, design, placed in zip(table.bots, layout.designs, layout.gels, strict=False):
         gel = bot_gel(design, name=bot.name, prefix=f"{bot.name}.")
         gels.append(gel)
-        layouts.append(
-            analysis.GelLayout(np.asarray(gel.element_mask), np.asarray(gel.region_id), BLOCKS)
-        )
+        layouts.append(_layout(gel, BLOCKS))
         positions.append(
             _shifted(initial_positions(gel, placed.stretch, bottom_z, top_z, gap), placed)
         )
@@ -403,6 +489,7 @@ def build_swarm(config: ScenarioConfig, protocol) -> WorldParts:
         material = GelMaterial(phi0=box.phi0, c0=box.c0, n=box.n, strand_model=config.model.strand)
         gel = lattice.box(tuple(box.size), material, (0.0, 0.0, 0.0), box.name, box.name)
         gels.append(gel)
+        layouts.append(_layout(gel, (box.name,)))
         positions.append(
             _shifted(initial_positions(gel, placed.stretch, bottom_z, top_z, gap), placed)
         )
@@ -415,10 +502,21 @@ def build_swarm(config: ScenarioConfig, protocol) -> WorldParts:
         project=project,
     )
     surfaces = tuple(contact.boundary_surface(np.asarray(g.element_mask)) for g in gels)
-    params = None
+    index = {g.name: i for i, g in enumerate(gels)}
+    interfaces = [
+        (index[bridge.gels[0]], index[bridge.gels[1]], bridge.face, bridge.stiffness)
+        for bridge in table.bridges
+    ]
+    glued = frozenset((min(a, b), max(a, b)) for a, b, _, _ in interfaces)
+    terms, params, bonds = [], None, None
     if len(gels) > 1 and config.repulsion.enabled:
         params = contact.RepulsionParams(config.repulsion.cutoff, config.repulsion.strength)
-        world = world.with_hooks(extra_energy=repulsion.make_repulsion_energy(surfaces, params))
+        terms.append(repulsion.make_repulsion_energy(surfaces, params, excluded=glued))
+    if interfaces:
+        bonds = glue.glue_bonds(gels, positions, interfaces)
+        terms.append(glue.make_glue_energy(bonds))
+    if terms:
+        world = world.with_hooks(extra_energy=glue.combine_energies(terms))
     info = SwarmInfo(
         names=tuple(g.name for g in gels),
         bots=tuple(range(len(table.bots))),
@@ -426,10 +524,18 @@ def build_swarm(config: ScenarioConfig, protocol) -> WorldParts:
         layouts=tuple(layouts),
         surfaces=surfaces,
         repulsion=params,
+        glued=glued,
+        bonds=bonds,
         bottom_z=bottom_z,
         top_z=top_z,
     )
     return WorldParts(world, positions, plates, info)
+
+
+def _layout(gel, regions):
+    from gelbots import analysis
+
+    return analysis.GelLayout(np.asarray(gel.element_mask), np.asarray(gel.region_id), regions)
 
 
 def _shifted(positions: np.ndarray, placed: PlacedGel) -> np.ndarray:
@@ -448,21 +554,27 @@ def _gel_positions(data, g: int) -> np.ndarray:
     return np.nan_to_num(np.stack([frame[g].positions for frame in data.frames]))
 
 
-def bot_trajectories(built, data) -> np.ndarray:
-    """Centroid x of every bot at every frame, shape (B, F), Δ0."""
+def gel_trajectories(built, data) -> np.ndarray:
+    """Centroid x of every gel (bots, then cargo) at every frame, shape (G, F), Δ0."""
     from gelbots import analysis
 
     info: SwarmInfo = built.info
     return np.stack(
         [
-            analysis.bot_centroid(_gel_positions(data, g), info.layouts[k])[:, 0]
-            for k, g in enumerate(info.bots)
+            analysis.bot_centroid(_gel_positions(data, g), layout)[:, 0]
+            for g, layout in enumerate(info.layouts)
         ]
     )
 
 
+def bot_trajectories(built, data) -> np.ndarray:
+    """Centroid x of every bot at every frame, shape (B, F), Δ0."""
+    return gel_trajectories(built, data)[list(built.info.bots)]
+
+
 def pair_forces(built, data) -> tuple[list[tuple[int, int]], np.ndarray]:
-    """The repulsion force on gel a from gel b for every pair (a < b) at every frame.
+    """The force on gel a from gel b for every pair (a < b) at every frame: the repulsion,
+    or for a glued pair the glue (:func:`gelbots.glue.interface_force`).
 
     Returns
     -------
@@ -470,30 +582,50 @@ def pair_forces(built, data) -> tuple[list[tuple[int, int]], np.ndarray]:
         World indices (a, b), a < b.
     forces : ndarray, shape (pairs, F, 3)
         −∂U_ab/∂x_a summed over the nodes of a (x, y, z), (kT/v0) Δ0²; the force on b is
-        its negative. 0 where the gels are farther apart than the range.
+        its negative. 0 where unglued gels are farther apart than the range.
     """
-    import jax
-
-    from gelbots.repulsion import make_repulsion_energy
+    from gelbots.glue import interface_force
 
     info: SwarmInfo = built.info
     n = len(info.names)
     pairs = list(combinations(range(n), 2))
     forces = np.zeros((len(pairs), len(data.frames), 3))
-    if info.repulsion is None:
-        return pairs, forces
-    gradients = {}
     for p, (a, b) in enumerate(pairs):
-        key = (info.surfaces[a].grid_shape, info.surfaces[b].grid_shape)
-        if key not in gradients:
-            energy = make_repulsion_energy((info.surfaces[a], info.surfaces[b]), info.repulsion)
-            gradients[key] = jax.jit(jax.grad(energy))
+        if (a, b) in info.glued:
+            for f, frame in enumerate(data.frames):
+                x = [np.nan_to_num(gel.positions) for gel in frame]
+                forces[p, f] = interface_force(info.bonds, x, a, b)
+            continue
+        if info.repulsion is None:
+            continue
+        gradient = _pair_gradient(_mask_key(built, a), _mask_key(built, b), info.repulsion)
         for f, frame in enumerate(data.frames):
             xa, xb = np.nan_to_num(frame[a].positions), np.nan_to_num(frame[b].positions)
             if _box_gap(xa, xb) < info.repulsion.cutoff:
-                grad_a, _ = gradients[key]((xa, xb))
+                grad_a, _ = gradient((xa, xb))
                 forces[p, f] = -np.asarray(grad_a).reshape(3, -1).sum(axis=1)
     return pairs, forces
+
+
+def _mask_key(built, g: int) -> tuple:
+    mask = np.asarray(built.world.gels[g].element_mask, dtype=bool)
+    return mask.shape, mask.tobytes()
+
+
+@lru_cache(maxsize=16)
+def _pair_gradient(key_a: tuple, key_b: tuple, params):
+    """The compiled gradient of the repulsion of two gels given by their element masks
+    ((shape, bytes) keys), shared by the metrics and figures of a run and by later runs."""
+    import jax
+
+    from gelbots.contact import boundary_surface
+    from gelbots.repulsion import make_repulsion_energy
+
+    surfaces = tuple(
+        boundary_surface(np.frombuffer(data, dtype=bool).reshape(shape))
+        for shape, data in (key_a, key_b)
+    )
+    return jax.jit(jax.grad(make_repulsion_energy(surfaces, params)))
 
 
 def _box_gap(xa, xb) -> float:
@@ -505,7 +637,8 @@ def min_gap(built, data) -> float | None:
     """The smallest signed distance of a boundary node of one gel to another gel's surface
     over every frame, Δ0 (negative: a node inside another gel); a pair whose bounding boxes
     are farther apart than the repulsion range counts with the gap of its boxes (a lower
-    bound of its distance, and at least the range). None with one gel."""
+    bound of its distance, and at least the range); glued pairs are left out. None with one
+    gel or only glued pairs."""
     from gelbots import contact
 
     info: SwarmInfo = built.info
@@ -514,6 +647,8 @@ def min_gap(built, data) -> float | None:
     for frame in data.frames:
         x = [np.nan_to_num(gel.positions) for gel in frame]
         for a, b in combinations(range(len(x)), 2):
+            if (a, b) in info.glued:
+                continue
             box_gap = _box_gap(x[a], x[b])
             if box_gap >= cutoff:
                 smallest = min(smallest, box_gap)
@@ -530,7 +665,8 @@ def swarm_metrics(config: ScenarioConfig, built, data) -> dict[str, Any]:
 
     Keys: ``bots`` (per bot: name, walking, stride_per_cycle, stride_mean, displacement),
     ``stride_mean`` (mean over the walking bots), ``last_bot_displacement`` (of the last
-    bot), ``contact_pairs`` (names "a|b"), ``peak_contact_force`` (largest |F_x| of any pair
+    bot), ``cargo`` (per box: name, displacement of its centroid along x),
+    ``cargo_displacement`` (their mean; 0 without cargo), ``contact_pairs`` (names "a|b"), ``peak_contact_force`` (largest |F_x| of any pair
     over the run), ``contact_force_peak`` per pair, ``min_gap`` (:func:`min_gap`), and a
     ``warnings`` line when the pruned repulsion's budget overflowed at some frame.
     """
@@ -538,7 +674,7 @@ def swarm_metrics(config: ScenarioConfig, built, data) -> dict[str, Any]:
     from gelbots.repulsion import pair_budget_overflow
 
     info: SwarmInfo = built.info
-    x = bot_trajectories(built, data)
+    x = gel_trajectories(built, data)
     bots = []
     for k, g in enumerate(info.bots):
         strides = analysis.stride_per_cycle(data.times, x[k], data.steps)
@@ -552,13 +688,17 @@ def swarm_metrics(config: ScenarioConfig, built, data) -> dict[str, Any]:
             }
         )
     walking = [b["stride_mean"] for b in bots if b["walking"]]
+    cargo = [
+        {"name": info.names[g], "displacement": float(x[g, -1] - x[g, 0])}
+        for g in range(len(info.bots), len(info.names))
+    ]
     pairs, forces = pair_forces(built, data)
     peaks = np.abs(forces[..., 0]).max(axis=1) if forces.size else np.zeros(len(pairs))
     warnings = []
     if info.repulsion is not None:
         for frame in (data.frames[0], data.frames[-1]):
             message = pair_budget_overflow(
-                info.surfaces, [gel.positions for gel in frame], info.repulsion
+                info.surfaces, [gel.positions for gel in frame], info.repulsion, info.glued
             )
             if message:
                 warnings.append(f"repulsion budget: {message}")
@@ -567,6 +707,8 @@ def swarm_metrics(config: ScenarioConfig, built, data) -> dict[str, Any]:
         "bots": bots,
         "stride_mean": float(np.mean(walking)) if walking else 0.0,
         "last_bot_displacement": bots[-1]["displacement"],
+        "cargo": cargo,
+        "cargo_displacement": float(np.mean([c["displacement"] for c in cargo])) if cargo else 0.0,
         "contact_pairs": [f"{info.names[a]}|{info.names[b]}" for a, b in pairs],
         "contact_force_peak": [float(v) for v in peaks],
         "peak_contact_force": float(peaks.max()) if peaks.size else 0.0,
@@ -622,6 +764,7 @@ __all__ = [
     "SwarmScenario",
     "bot_trajectories",
     "build_swarm",
+    "gel_trajectories",
     "min_gap",
     "pair_forces",
     "swarm_gait",
