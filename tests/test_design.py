@@ -364,7 +364,11 @@ def test_a_study_leaves_the_caller_alone_and_scores_broken_constraints(tmp_path,
 
 
 #: Design examples: (objective column, the base bot's value in the file's header).
-DESIGN_EXAMPLES = {"design_stride.toml": ("stride", 7.16), "design_speed.toml": ("speed", 1.72)}
+DESIGN_EXAMPLES = {
+    "design_stride.toml": ("stride", 7.16),
+    "design_speed.toml": ("speed", 1.72),
+    "design_speed_gel.toml": ("speed", 3.43),
+}
 
 
 def test_every_design_example_is_checked():
