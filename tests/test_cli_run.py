@@ -99,6 +99,23 @@ SHORT = {
     "signalling_gels.toml": ["protocol.steps.0.duration=60", *QUICK],
     "swarm_follow_leader.toml": SWARM,
     "swarm_head_on.toml": [*SWARM, "scenario.bots.1.position=[11.8, 0]"],
+    # the small bot with a 2x2x4 block held cold 1 Δ0 ahead of it once swollen, 1500 τ0 steps
+    "swarm_cargo.toml": [
+        *SWARM[:2],
+        "scenario.cargo.0.size=[2, 2, 4]",
+        "scenario.cargo.0.position=[12.73, 0]",
+        "protocol.cycles=1",
+        "protocol.step_time=1500",
+        *SWARM[7:],
+    ],
+    # small bots and a 2x2x4 bridge, every face 0.01 apart
+    "swarm_bridge.toml": [
+        *SWARM[:4],
+        "scenario.bots.0.position=[13.781, 0]",
+        "scenario.cargo.0.size=[2, 2, 4]",
+        "scenario.cargo.0.position=[11.477, 0]",
+        *SWARM[5:],
+    ],
 }
 
 
@@ -196,6 +213,27 @@ HEADLINES = {
     "swarm_head_on.toml": (
         "peak_contact_force",
         lambda s: s["peak_contact_force"] > 0.0 and s["min_gap"] > -0.05,
+    ),
+    # the bot pushes the block on (the small bot's rear foot slips back: docs/swarm.md),
+    # without entering it
+    "swarm_cargo.toml": (
+        "cargo_displacement",
+        lambda s: (
+            s["cargo_displacement"] > 0.0 and s["peak_contact_force"] > 0.0 and s["min_gap"] > -0.05
+        ),
+    ),
+    # the leader walks on; the passive follower is moved through the bridge and moves with it
+    # as one (in the short cycle the leader's rear foot, swelling, shoves both back:
+    # docs/swarm.md)
+    "swarm_bridge.toml": (
+        "last_bot_displacement",
+        lambda s: (
+            abs(s["last_bot_displacement"]) > 0.2
+            and abs(s["last_bot_displacement"] - s["cargo_displacement"])
+            < 0.1 * abs(s["last_bot_displacement"])
+            and s["bots"][0]["stride_mean"] > 0.0
+            and s["peak_contact_force"] > 0.0
+        ),
     ),
 }
 
