@@ -129,14 +129,17 @@ def test_cell_weights_spread_and_gather_conservatively():
     points = jnp.array([[0.1, 2.5, 4.9, 3.0], [0.2, 4.0, 7.9, 1.0], [0.05, 1.3, 2.9, 1.5]])
     index, weight = solution.cell_weights(box, points)
     np.testing.assert_allclose(np.asarray(weight.sum(axis=0)), 1.0, rtol=0, atol=1e-15)
-    amounts = jnp.array([1.0, 2.0, 3.0, 4.0])
+    amounts = jnp.array([[1.0, 2.0, 3.0, 4.0], [0.5, 0.0, 0.0, 0.0]])
     spread = solution.spread(box, index, weight, amounts)
-    assert float(jnp.sum(spread) * box.cell_volume) == pytest.approx(10.0, rel=1e-14)
+    totals = np.asarray(jnp.sum(spread, axis=(1, 2, 3)) * box.cell_volume)
+    np.testing.assert_allclose(totals, [10.0, 0.5], rtol=1e-14)
     # a linear field is read back exactly at points inside the centres' hull
     linear = 2.0 * box.centres()[0] - box.centres()[1] + 0.5 * box.centres()[2]
     inside = points[:, jnp.array([1, 3])]
-    read = solution.gather(*solution.cell_weights(box, inside), linear)
+    read = solution.gather(*solution.cell_weights(box, inside), jnp.stack([linear, -linear]))
     expected = 2.0 * inside[0] - inside[1] + 0.5 * inside[2]
+    np.testing.assert_allclose(np.asarray(read[1]), -np.asarray(expected), rtol=1e-13)
+    read = read[0]
     np.testing.assert_allclose(np.asarray(read), np.asarray(expected), rtol=1e-13)
 
 

@@ -214,9 +214,13 @@ def _axis_eigenbasis(n: int, spacing, conductivity, resistance_lower, resistance
     return jnp.linalg.eigh(matrix)
 
 
+#: einsum of a matrix (n, n) applied along each axis of a (nx, ny, nz) array.
+_ALONG = ("ia,ajk->ijk", "ja,iak->ijk", "ka,ija->ijk")
+
+
 def _along(matrix, u, axis: int):
     """``matrix`` (n, n) applied along ``axis`` of u (nx, ny, nz)."""
-    return jnp.moveaxis(jnp.tensordot(matrix, u, axes=([1], [axis])), 0, axis)
+    return jnp.einsum(_ALONG[axis], matrix, u)
 
 
 @jax.tree_util.register_dataclass
@@ -411,13 +415,12 @@ def cell_weights(box: SolutionBox, points):
 
     Returns
     -------
-    index : tuple of 3 int arrays (8, ...)
-        Cell indices along x, y, z (clipped into the box: weight past an edge folds onto the
-        edge cell).
+    index : int array (8, ...)
+        Flat (C-order) index of each of the 8 cells (clipped into the box: weight past an
+        edge folds onto the edge cell).
     weight : array (8, ...)
         Weights, summing to 1 over the 8 cells.
     """
-    shape = jnp.asarray(box.shape)
     extra = (1,) * (points.ndim - 1)
     lower = box.lower.reshape((3, *extra))
     spacing = box.spacing.reshape((3, *extra))
@@ -425,27 +428,59 @@ def cell_weights(box: SolutionBox, points):
     base = jnp.floor(xi)
     frac = xi - base
     base = base.astype(jnp.int32)
-    indices, weights = [[], [], []], []
+    nx, ny, nz = box.shape
+    strides = (ny * nz, nz, 1)
+    indices, weights = [], []
     for corner in range(8):
-        bits = [(corner >> a) & 1 for a in range(3)]
-        w = 1.0
-        for a, b in enumerate(bits):
-            w = w * (frac[a] if b else 1.0 - frac[a])
-            indices[a].append(jnp.clip(base[a] + b, 0, shape[a] - 1))
+        flat, w = 0, 1.0
+        for a, n in enumerate(box.shape):
+            bit = (corner >> a) & 1
+            w = w * (frac[a] if bit else 1.0 - frac[a])
+            flat = flat + strides[a] * jnp.clip(base[a] + bit, 0, n - 1)
+        indices.append(flat)
         weights.append(w)
-    return tuple(jnp.stack(i) for i in indices), jnp.stack(weights)
+    return jnp.stack(indices), jnp.stack(weights)
 
 
 def spread(box: SolutionBox, index, weight, amounts):
-    """Amounts at points spread onto the cells, per unit volume, shape ``box.shape``."""
-    grid = jnp.zeros(box.shape)
-    grid = grid.at[index].add(weight * amounts[None])
-    return grid / box.cell_volume
+    """Amounts at points spread onto the cells, per unit volume.
+
+    Parameters
+    ----------
+    box : SolutionBox
+    index, weight : arrays (8, ...)
+        Of :func:`cell_weights`.
+    amounts : array (k, ...)
+        k amounts per point (content x Delta0^3).
+
+    Returns
+    -------
+    array (k, nx, ny, nz)
+    """
+    k = amounts.shape[0]
+    spread_amounts = (weight[..., None] * jnp.moveaxis(amounts, 0, -1)[None]).reshape(-1, k)
+    grid = jnp.zeros((box.shape[0] * box.shape[1] * box.shape[2], k))
+    grid = grid.at[index.ravel()].add(spread_amounts)
+    return jnp.moveaxis(grid, -1, 0).reshape((k, *box.shape)) / box.cell_volume
 
 
 def gather(index, weight, values):
-    """Cell values read at the points with their weights, shape of the points."""
-    return jnp.sum(weight * values[index], axis=0)
+    """Cell values read at the points with their weights.
+
+    Parameters
+    ----------
+    index, weight : arrays (8, ...)
+        Of :func:`cell_weights`.
+    values : array (k, nx, ny, nz)
+        k cell fields.
+
+    Returns
+    -------
+    array (k, ...)
+    """
+    k = values.shape[0]
+    rows = jnp.moveaxis(values.reshape(k, -1), 0, -1)[index]  # (8, ..., k)
+    return jnp.moveaxis(jnp.sum(weight[..., None] * rows, axis=0), -1, 0)
 
 
 __all__ = [

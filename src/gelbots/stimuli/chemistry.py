@@ -4,12 +4,13 @@ optional signal species, on the solution box around the gels (:mod:`gelbots.solu
 
 Its state belongs to the whole world (:attr:`Stimulus.shared`): the tuple
 
-    (c, theta, s, sigma, totals)
+    (c, theta, s, sigma, totals, read_0, read_1, ...)
 
 of the reagent content per unit volume c (nx, ny, nz), the temperature rise theta (K), the
 solvent fraction s = 1 - phi of every cell at the last step (the reagent in the solvent is
-u = c / s), the signal content sigma, and the running totals (8,) of what crossed the box faces, reacted, heated
-and was released (:data:`TOTALS`, for the balances). It is stored in
+u = c / s), the signal content sigma, the running totals (8,) of what crossed the box faces,
+reacted, heated and was released (:data:`TOTALS`, for the balances), and per gel g what its
+elements read from the cells at the last step (``read_g``, :meth:`Chemistry.element_reads`). It is stored in
 :attr:`gelbots.engine.State.stimulus_state` ``["chemistry"]``, so it is checkpointed and
 resumed like the mechanics, and it batches.
 
@@ -27,12 +28,12 @@ Euler, :func:`gelbots.solution.implicit_step`):
 2. the reagent (chemistry eq. 1) with the reaction rate at the old theta (linear in c);
 3. the heat (chemistry eq. 4) with the reaction's heat release at the new c: the heat
    released is exactly (-dH) times what reacted;
-4. the signal (chemistry eq. 6), when there is one.
-
-Every element reads u = c/s, theta and sigma/s from the cells with the same weights: environment
-fields ``"reagent"``, ``"heating"`` (read by chi0 through
-:func:`gelbots.physics.chemistry.local_temperature`) and, with a signal, ``"signal"`` and
-``"signal_chi"``.
+4. the signal (chemistry eq. 6), when there is one;
+5. every element reads u = c/s, theta and sigma/s from the cells with the same weights,
+   kept in the state until the next box step (a gather per element at every mechanical
+   step would cost more than the step on the CPU): environment fields ``"reagent"``,
+   ``"heating"`` (read by chi0 through :func:`gelbots.physics.chemistry.local_temperature`)
+   and, with a signal, ``"signal"`` and ``"signal_chi"``.
 
 Why backward Euler for heat rather than a quasi-static solve: with alpha ~ 1000 Delta0^2/tau0
 the heat's diffusion time over a box of 50 Delta0 is ~2.5 tau0, short against the gel's
@@ -147,34 +148,37 @@ class Chemistry(Stimulus):
     def cell_amounts(self, sites: tuple[ElementSite, ...]):
         """Polymer fraction phi, catalyst c_cat and signal release rate per cell (each
         (nx, ny, nz)), spread from the elements of every gel (step 1)."""
-        polymer = catalyst = release = jnp.zeros(self.box.shape)
+        amounts = jnp.zeros((3, *self.box.shape))
         for site, phi0, loading, emits in zip(
             sites, self.phi0, self.loading, self.release, strict=True
         ):
             index, weight = solution.cell_weights(self.box, site.centroids)
-            mask = site.element_mask
-            polymer = polymer + solution.spread(self.box, index, weight, jnp.where(mask, phi0, 0.0))
             # an element holds the catalyst a V0 of its undeformed cube: c_cat = a phi/phi0
-            catalyst = catalyst + solution.spread(
-                self.box, index, weight, jnp.where(mask, loading, 0.0)
+            per_element = jnp.stack([phi0, loading, emits * phi0])
+            amounts = amounts + solution.spread(
+                self.box, index, weight, jnp.where(site.element_mask, per_element, 0.0)
             )
-            release = release + solution.spread(
-                self.box, index, weight, jnp.where(mask, emits * phi0, 0.0)
-            )
+        polymer, catalyst, release = amounts
         return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, release
+
+    def element_reads(self, state: tuple, sites: tuple[ElementSite, ...]) -> tuple:
+        """Per gel, u = c/s, theta and (with a signal) sigma/s read at the element centres
+        from the cells (the weights of the spreading), array (2 or 3, Nx, Ny, Nz)."""
+        content, theta, solvent, sigma = state[:4]
+        cells = [content / solvent, theta] + ([sigma / solvent] if self.with_signal else [])
+        cells = jnp.stack(cells)
+        return tuple(
+            solution.gather(*solution.cell_weights(self.box, site.centroids), cells)
+            for site in sites
+        )
 
     def fields(self, t, site: ElementSite, state) -> dict[str, jax.Array]:
         del t
-        content, theta, solvent, sigma, _ = state
-        index, weight = solution.cell_weights(self.box, site.centroids)
-        values = {
-            chem.REAGENT: solution.gather(index, weight, content / solvent),
-            chem.HEATING: solution.gather(index, weight, theta),
-        }
+        read = state[5 + site.gel_index]  # the box and the elements at its last step
+        values = {chem.REAGENT: read[0], chem.HEATING: read[1]}
         if self.with_signal:
-            signal = solution.gather(index, weight, sigma / solvent)
-            values[chem.SIGNAL] = signal
-            values[chem.SIGNAL_CHI] = chem.signal_chi(self.chi_signal, signal)
+            values[chem.SIGNAL] = read[2]
+            values[chem.SIGNAL_CHI] = chem.signal_chi(self.chi_signal, read[2])
         return values
 
     # -- the world state ----------------------------------------------------------------------
@@ -183,13 +187,14 @@ class Chemistry(Stimulus):
         """u = ``initial_reagent`` everywhere, theta = 0, no signal, totals 0."""
         phi, _, _ = self.cell_amounts(sites)
         shape = self.box.shape
-        return (
+        state = (
             (1.0 - phi) * self.initial_reagent,
             jnp.zeros(shape),
             1.0 - phi,
             jnp.zeros(shape),
             jnp.zeros(len(TOTALS)),
         )
+        return (*state, *self.element_reads(state, sites))
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
@@ -203,11 +208,11 @@ class Chemistry(Stimulus):
             lambda: state,
         )
         clock = jnp.where(dt > 0.0, stepped[4][CLOCK], t)
-        return (*stepped[:4], stepped[4].at[CLOCK].set(clock))
+        return (*stepped[:4], stepped[4].at[CLOCK].set(clock), *stepped[5:])
 
     def _box_step(self, state: tuple, step, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 over ``step`` (backward Euler), with the gels at ``sites``."""
-        content, theta, solvent_old, sigma, totals = state
+        content, theta, solvent_old, sigma, totals = state[:5]
         phi, catalyst, release = self.cell_amounts(sites)
         solvent = 1.0 - phi
         factor = chem.arrhenius_factor(theta, self.reference_temperature, self.activation_energy)
@@ -258,7 +263,8 @@ class Chemistry(Stimulus):
                 step,
             ]
         )
-        return (content_new, theta_new, solvent, sigma_new, totals + moved)
+        stepped = (content_new, theta_new, solvent, sigma_new, totals + moved)
+        return (*stepped, *self.element_reads(stepped, sites))
 
 
 def state_totals(state: tuple) -> dict[str, float]:
@@ -268,7 +274,7 @@ def state_totals(state: tuple) -> dict[str, float]:
 
 def contents(stimulus: Chemistry, state: tuple) -> dict[str, float]:
     """What the box holds now: reagent (sum c V), heat (sum theta V, K Delta0^3) and signal."""
-    content, theta, _, sigma, _ = state
+    content, theta, _, sigma = state[:4]
     volume = float(stimulus.box.cell_volume)
     return {
         "reagent": volume * float(jnp.sum(content)),
@@ -281,7 +287,7 @@ def cell_fields(stimulus: Chemistry, state: tuple) -> dict[str, jax.Array]:
     """The box's cell fields of a state, each (nx, ny, nz): ``reagent`` (in the solvent,
     c/s), ``heating`` (theta, K), ``polymer`` (phi of the cells) and, with a signal,
     ``signal`` (in the solvent)."""
-    content, theta, solvent, sigma, _ = state
+    content, theta, solvent, sigma = state[:4]
     fields = {chem.REAGENT: content / solvent, chem.HEATING: theta, "polymer": 1.0 - solvent}
     if stimulus.with_signal:
         fields[chem.SIGNAL] = sigma / solvent
