@@ -8,6 +8,7 @@ import subprocess
 import tomllib
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 from cli_helpers import interrupt_after_checkpoint, run_gelbots, start_gelbots
@@ -274,6 +275,9 @@ def test_example_runs_shortened(name, tmp_path, capsys):
         tomllib.loads((out / "config.resolved.toml").read_text()), "resolved"
     )
     assert resolved == registry.load_scenario(EXAMPLES / name, SHORT[name])
+    with h5py.File(out / "series.h5", "r") as h5:  # a solution box is the second mesh
+        assert ("solution" in h5) == (resolved.chemistry is not None)
+        assert resolved.chemistry is None or "reagent" in h5["frames/000000/solution"]
 
 
 @pytest.mark.slow

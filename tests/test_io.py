@@ -255,6 +255,49 @@ def test_bad_frames_are_rejected(tmp_path: Path):
         writer.append(3.0, positions, elements)
 
 
+def test_solution_box_is_a_second_mesh_of_the_series(tmp_path: Path):
+    """The cells of a solution box: /solution/*, per frame (nz, ny, nx) cell fields with x
+    fastest, and a temporal collection of 3DCoRectMesh grids whose references exist; a
+    continued file keeps the grid."""
+    path = tmp_path / "s.h5"
+    grid = xdmf_module.SolutionGrid((-1.0, 0.5, 2.0), (0.5, 1.0, 2.0), (3, 4, 5))
+    rng = np.random.default_rng(3)
+    boxes = [{"reagent": rng.random((3, 4, 5)), "heating": rng.random((3, 4, 5))} for _ in TIMES]
+    with SeriesWriter(path, BOX, solution_grid=grid) as writer:
+        for t, box in zip(TIMES[:2], boxes, strict=False):
+            writer.append(t, grid_positions(BOX, (0, 0, 0)), solution_fields=box)
+            writer.flush()
+        with pytest.raises(ValueError, match="shape"):
+            writer.append(9.0, grid_positions(BOX, (0, 0, 0)), solution_fields={"c": np.ones(3)})
+    with SeriesWriter(path, BOX, mode="a") as writer:
+        writer.append(TIMES[2], grid_positions(BOX, (0, 0, 0)), solution_fields=boxes[2])
+    xdmf_path = path.with_suffix(".xdmf")
+    root = ET.parse(xdmf_path).getroot()
+    gels, solution = root.findall("Domain/Grid")
+    assert gels.get("Name") == "gelbots" and solution.get("Name") == "solution"
+    frames = solution.findall("Grid")
+    assert [float(g.find("Time").get("Value")) for g in frames] == TIMES
+    with h5py.File(path, "r") as h5:
+        np.testing.assert_array_equal(h5["solution/origin_zyx"][...], [2.0, 0.5, -1.0])
+        np.testing.assert_array_equal(h5["solution/spacing_zyx"][...], [2.0, 1.0, 0.5])
+        for k, (frame, box) in enumerate(zip(frames, boxes, strict=True)):
+            topology = frame.find("Topology")
+            assert topology.get("TopologyType") == "3DCoRectMesh"
+            assert topology.get("Dimensions") == "6 5 4"
+            assert frame.find("Geometry").get("GeometryType") == "ORIGIN_DXDYDZ"
+            for item in frame.iter("DataItem"):
+                file_name, h5_path = item.text.strip().split(":")
+                assert (xdmf_path.parent / file_name).resolve() == path.resolve()
+                dims = tuple(int(n) for n in item.get("Dimensions").split())
+                assert h5[h5_path].shape == dims
+            names = {a.get("Name") for a in frame.findall("Attribute")}
+            assert names == {"reagent", "heating"}
+            for name, values in box.items():
+                stored = h5[f"{xdmf_module.frame_group(k)}/solution/{name}"]
+                assert stored.compression == DEFAULT_COMPRESSION
+                np.testing.assert_array_equal(stored[...].T, values)  # x varies fastest
+
+
 # --------------------------------------------------------------------------------------------
 # XDMF sidecar
 # --------------------------------------------------------------------------------------------

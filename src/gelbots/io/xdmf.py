@@ -43,6 +43,16 @@ n_gels, n_cells (active elements of all gels), n_nodes (active nodes), n_frames:
                                         field (scalar, vector, 3x3 tensor row-major)
     /frames/<k>/node/<name>             (n_nodes,), (n_nodes, 3) or (n_nodes, 9): node field
 
+With a solution box (the chemistry stimulus, docs/chemistry.md), its regular grid of
+nx x ny x nz cells is a second mesh::
+
+    /solution                           attributes: shape (nx, ny, nz), lower (x, y, z) and
+                                        spacing (x, y, z) in Delta0
+    /solution/origin_zyx                (3,) float64: lower corner, z, y, x (XDMF order)
+    /solution/spacing_zyx               (3,) float64: cell size, z, y, x
+    /frames/<k>/solution/<name>         (nz, ny, nx) float64: cell field, x varying fastest
+                                        (the transpose of a (nx, ny, nz) array)
+
 Field dtypes are float32, float64, int32, int64 or uint32: bool and 8/16-bit integers are
 stored as int32, float16 as float32 and uint64 as int64, because ParaView's Xdmf3 reader has no
 exact XDMF name for the small types. The set of fields may differ between frames.
@@ -56,7 +66,12 @@ TopologyType="Hexahedron"`` (``/topology/connectivity``), a ``Geometry GeometryT
 ``AttributeType`` Scalar, Vector or Tensor), plus ``gel_id`` (``/topology/cell_gel_id``). Every
 ``DataItem`` is a plain ``Format="HDF"`` reference ``<run>.h5:/path``, relative to the sidecar,
 so ParaView (Xdmf3 readers) and VisIt read every frame; so do :func:`read_frames` and h5py.
-(``meshio.xdmf.TimeSeriesReader`` reads one geometry for the whole series: its frames all
+With a solution box the ``Domain`` holds a second temporal collection, ``solution``: per
+frame a ``Grid`` with a ``Topology TopologyType="3DCoRectMesh"`` (the box's nodes, ``Dimensions``
+nz+1 ny+1 nx+1), a ``Geometry GeometryType="ORIGIN_DXDYDZ"`` (``/solution/origin_zyx``,
+``/solution/spacing_zyx``) and one cell ``Attribute`` per field; ParaView shows both
+collections as blocks of one dataset (*Extract Block*). (``meshio.xdmf.TimeSeriesReader``
+reads one geometry for the whole series: its frames all
 have the positions of frame 0.) The sidecar is regenerated from the HDF5 file's content at
 every flush (:func:`xdmf_text`). The per-frame datasets are compressed with gzip by default
 (:data:`DEFAULT_COMPRESSION`; every HDF5 reader decodes it).
@@ -85,7 +100,7 @@ import os
 import shutil
 import xml.etree.ElementTree as ET
 from collections.abc import Collection, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -136,14 +151,35 @@ def frame_group(index: int) -> str:
 
 
 @dataclass(frozen=True)
+class SolutionGrid:
+    """The regular grid of a solution box (its cells), written as the series' second mesh.
+
+    Attributes
+    ----------
+    lower : tuple of 3 floats
+        Lower corner x, y, z, Delta0 (the gels' frame).
+    spacing : tuple of 3 floats
+        Cell size along x, y, z, Delta0.
+    shape : tuple of 3 ints
+        Cells along x, y, z.
+    """
+
+    lower: tuple[float, float, float]
+    spacing: tuple[float, float, float]
+    shape: tuple[int, int, int]
+
+
+@dataclass(frozen=True)
 class _Frame:
-    """One buffered frame, already reduced to the active cells and nodes."""
+    """One buffered frame, already reduced to the active cells and nodes; the solution box's
+    cell fields transposed to (nz, ny, nx)."""
 
     time: float
     time_seconds: float
     geometry: np.ndarray
     cell_fields: dict[str, np.ndarray]
     node_fields: dict[str, np.ndarray]
+    solution_fields: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _write_topology(h5: h5py.File, mesh: HexMesh) -> None:
@@ -158,10 +194,23 @@ def _write_topology(h5: h5py.File, mesh: HexMesh) -> None:
     topology["grid_shape"] = mesh.grid_shapes
 
 
+def _write_solution_grid(h5: h5py.File, grid: SolutionGrid) -> None:
+    group = h5.create_group("solution")
+    group.attrs["shape"] = np.asarray(grid.shape, dtype=np.int64)
+    group.attrs["lower"] = np.asarray(grid.lower, dtype=np.float64)
+    group.attrs["spacing"] = np.asarray(grid.spacing, dtype=np.float64)
+    group["origin_zyx"] = np.asarray(grid.lower[::-1], dtype=np.float64)
+    group["spacing_zyx"] = np.asarray(grid.spacing[::-1], dtype=np.float64)
+
+
 def _write_header(
-    h5: h5py.File, mesh: HexMesh, gel_names: list[str], attrs: Mapping[str, Any]
+    h5: h5py.File,
+    mesh: HexMesh,
+    gel_names: list[str],
+    attrs: Mapping[str, Any],
+    solution_grid: SolutionGrid | None,
 ) -> None:
-    """Root attributes, topology and empty time arrays of a new series file."""
+    """Root attributes, topology (and solution grid) and empty time arrays of a new file."""
     h5.attrs["format"] = SERIES_FORMAT
     h5.attrs["format_version"] = SERIES_FORMAT_VERSION
     h5.attrs["hex_node_order"] = HEX_NODE_ORDER
@@ -171,6 +220,8 @@ def _write_header(
     for key, value in attrs.items():
         h5.attrs[key] = value
     _write_topology(h5, mesh)
+    if solution_grid is not None:
+        _write_solution_grid(h5, solution_grid)
     for name in ("time", "time_seconds"):
         h5.create_dataset(name, shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
     h5.create_group("frames", track_order=True)
@@ -200,6 +251,10 @@ def _write_frame(h5: h5py.File, index: int, frame: _Frame, compression: str | No
     for center, fields in (("cell", frame.cell_fields), ("node", frame.node_fields)):
         sub = group.create_group(center, track_order=True)
         for name, values in fields.items():
+            _create_dataset(sub, name, values, compression)
+    if frame.solution_fields:
+        sub = group.create_group("solution", track_order=True)
+        for name, values in frame.solution_fields.items():
             _create_dataset(sub, name, values, compression)
 
 
@@ -265,7 +320,10 @@ def _stored_frame(h5: h5py.File, index: int) -> _Frame:
     """Frame ``index`` of an open file, its datasets in place of the arrays (for the sidecar)."""
     group = h5[frame_group(index)]
     time = float(h5["time"][index])
-    return _Frame(time, math.nan, group["geometry"], dict(group["cell"]), dict(group["node"]))
+    solution = dict(group["solution"]) if "solution" in group else {}
+    return _Frame(
+        time, math.nan, group["geometry"], dict(group["cell"]), dict(group["node"]), solution
+    )
 
 
 def _grid_text(h5_name: str, index: int, frame: _Frame, mesh_data: Mapping[str, Any]) -> str:
@@ -298,17 +356,58 @@ def _grid_text(h5_name: str, index: int, frame: _Frame, mesh_data: Mapping[str, 
     return ET.tostring(grid, "unicode")
 
 
-def _xdmf_document(grids: Sequence[str]) -> str:
-    """The XDMF 3 document of a temporal collection of frame grids (:func:`_grid_text`)."""
-    collection = '<Grid Name="gelbots" GridType="Collection" CollectionType="Temporal"'
+def _solution_grid_text(h5_name: str, index: int, frame: _Frame, origin) -> str | None:
+    """The ``Grid`` element of frame ``index``'s solution box as text (None: the frame has
+    no solution fields); ``origin`` is the ``/solution/origin_zyx`` array or dataset."""
+    if not frame.solution_fields:
+        return None
+    path = frame_group(index)
+    cells = next(iter(frame.solution_fields.values())).shape  # (nz, ny, nx)
+    grid = ET.Element("Grid", Name=f"solution_{index:06d}", GridType="Uniform")
+    ET.SubElement(grid, "Time", Value=repr(float(frame.time)))
+    ET.SubElement(
+        grid,
+        "Topology",
+        TopologyType="3DCoRectMesh",
+        Dimensions=" ".join(str(n + 1) for n in cells),
+    )
+    geometry = ET.SubElement(grid, "Geometry", GeometryType="ORIGIN_DXDYDZ")
+    _data_item(geometry, h5_name, "/solution/origin_zyx", origin)
+    _data_item(geometry, h5_name, "/solution/spacing_zyx", origin)  # same shape and dtype
+    for name, data in frame.solution_fields.items():
+        element = ET.SubElement(grid, "Attribute", Name=name, AttributeType="Scalar", Center="Cell")
+        _data_item(element, h5_name, f"{path}/solution/{name}", data)
+    ET.indent(grid, level=3)
+    return ET.tostring(grid, "unicode")
+
+
+def _collection(name: str, grids: Sequence[str]) -> str:
+    text = f'<Grid Name="{name}" GridType="Collection" CollectionType="Temporal"'
     if grids:
-        collection += ">\n      " + "\n      ".join(grids) + "\n    </Grid>"
-    else:
-        collection += " />"
+        return text + ">\n      " + "\n      ".join(grids) + "\n    </Grid>"
+    return text + " />"
+
+
+def _xdmf_document(grids: Sequence[tuple[str, str | None]]) -> str:
+    """The XDMF 3 document of the frames' grids (:func:`_grid_text`, and
+    :func:`_solution_grid_text` where a frame has a solution box): a temporal collection of
+    the gels, and one of the box where there is one."""
+    collections = [_collection("gelbots", [gels for gels, _ in grids])]
+    boxes = [box for _, box in grids if box is not None]
+    if boxes:
+        collections.append(_collection("solution", boxes))
     return (
         '<?xml version="1.0" encoding="utf-8"?>\n<Xdmf Version="3.0">\n  <Domain>\n    '
-        + collection
+        + "\n    ".join(collections)
         + "\n  </Domain>\n</Xdmf>\n"
+    )
+
+
+def _frame_grids(h5_name: str, index: int, frame: _Frame, mesh_data) -> tuple[str, str | None]:
+    """The gels' and the solution box's ``Grid`` texts of one frame."""
+    return (
+        _grid_text(h5_name, index, frame, mesh_data),
+        _solution_grid_text(h5_name, index, frame, mesh_data.get("origin_zyx")),
     )
 
 
@@ -327,10 +426,18 @@ def xdmf_text(h5: h5py.File, h5_name: str) -> str:
     str
         The complete XML document.
     """
-    mesh_data = {name: h5[f"topology/{name}"] for name in ("connectivity", "cell_gel_id")}
+    mesh_data = _mesh_data(h5)
     return _xdmf_document(
-        [_grid_text(h5_name, k, _stored_frame(h5, k), mesh_data) for k in range(len(h5["time"]))]
+        [_frame_grids(h5_name, k, _stored_frame(h5, k), mesh_data) for k in range(len(h5["time"]))]
     )
+
+
+def _mesh_data(h5: h5py.File) -> dict[str, Any]:
+    """The stored datasets the frames' grids refer to (shapes and dtypes)."""
+    data = {name: h5[f"topology/{name}"] for name in ("connectivity", "cell_gel_id")}
+    if "solution" in h5:
+        data["origin_zyx"] = h5["solution/origin_zyx"]
+    return data
 
 
 def write_xdmf(h5_path: str | os.PathLike[str]) -> Path:
@@ -446,6 +553,10 @@ class SeriesWriter:
         XDMF reader included), "lzf" only by h5py-based readers; None stores them raw.
     attrs : mapping of str to str, int, float or bool, optional
         Extra root attributes of a new file (mode "w").
+    solution_grid : SolutionGrid, optional
+        The cells of a solution box, whose fields :meth:`append` then takes
+        (``solution_fields``) as the series' second mesh (mode "w"; mode "a" takes the
+        file's).
 
     Examples
     --------
@@ -464,6 +575,7 @@ class SeriesWriter:
         flush_every: int | None = None,
         compression: str | None = DEFAULT_COMPRESSION,
         attrs: Mapping[str, Any] | None = None,
+        solution_grid: SolutionGrid | None = None,
     ) -> None:
         self.path = Path(path)
         self.xdmf_path = self.path.with_suffix(".xdmf")
@@ -477,8 +589,10 @@ class SeriesWriter:
             raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
         self.compression = compression
         self._attrs = dict(attrs or {})
+        self.solution_grid = solution_grid
         self._buffer: list[_Frame] = []
-        self._grids: list[str] = []  # XDMF grids of the written frames, once known
+        # XDMF grids (gels, solution box) of the written frames, once known
+        self._grids: list[tuple[str, str | None]] = []
         self._closed = False
         self._xdmf_current = False
         if mode not in ("w", "a"):
@@ -522,6 +636,7 @@ class SeriesWriter:
         node_fields: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
         *,
         time_seconds: float | None = None,
+        solution_fields: Mapping[str, Any] | None = None,
     ) -> None:
         """Buffer one frame (copied: the caller may reuse its arrays).
 
@@ -539,6 +654,9 @@ class SeriesWriter:
             contact.
         time_seconds : float, optional
             The same time in seconds (stored as NaN when omitted).
+        solution_fields : mapping of str to array-like (nx, ny, nz), optional
+            Cell fields of the solution box (the writer's ``solution_grid``), e.g. reagent,
+            heating.
         """
         self._check_open()
         time = float(time)
@@ -547,6 +665,8 @@ class SeriesWriter:
                 f"frame time {time} must be greater than the previous frame's {self._last_time}"
             )
         frame = self._make_frame(time, positions, element_fields, node_fields, time_seconds)
+        if solution_fields:
+            frame = replace(frame, solution_fields=self._solution_fields(solution_fields))
         self._buffer.append(frame)
         self._last_time = time
         if self.flush_every is not None and len(self._buffer) >= self.flush_every:
@@ -601,6 +721,13 @@ class SeriesWriter:
                     f"series file {self.path}: its topology differs from the given masks"
                 )
             times = h5["time"][...]
+            if "solution" in h5:
+                attrs = h5["solution"].attrs
+                self.solution_grid = SolutionGrid(
+                    tuple(float(v) for v in attrs["lower"]),
+                    tuple(float(v) for v in attrs["spacing"]),
+                    tuple(int(v) for v in attrs["shape"]),
+                )
         if resume_time is not None:
             times = times[times <= resume_time]
         return len(times), float(times[-1]) if len(times) else -math.inf
@@ -614,6 +741,21 @@ class SeriesWriter:
         _check_field_names(nodes, "node")
         seconds = math.nan if time_seconds is None else float(time_seconds)
         return _Frame(time, seconds, geometry, cells, nodes)
+
+    def _solution_fields(self, fields: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        if self.solution_grid is None:
+            raise ValueError("solution_fields given, but the writer has no solution_grid")
+        stored = {}
+        for name, values in fields.items():
+            values = np.asarray(values, dtype=np.float64)
+            if values.shape != tuple(self.solution_grid.shape):
+                raise ValueError(
+                    f"solution field {name!r} has shape {values.shape}, the grid "
+                    f"{tuple(self.solution_grid.shape)}"
+                )
+            stored[str(name)] = np.ascontiguousarray(values.T)  # x fastest (XDMF order)
+        _check_field_names(stored, "solution")
+        return stored
 
     @staticmethod
     def _per_gel(fields: Any, n_gels: int) -> list[Any]:
@@ -633,7 +775,7 @@ class SeriesWriter:
                 _copy_file(self.path, temporary)
             with h5py.File(temporary, "w" if self._new_file else "a") as h5:
                 if self._new_file:
-                    _write_header(h5, self.mesh, self.gel_names, self._attrs)
+                    _write_header(h5, self.mesh, self.gel_names, self._attrs, self.solution_grid)
                 _truncate(h5, self._n_written)
                 for offset, frame in enumerate(self._buffer):
                     _write_frame(h5, self._n_written + offset, frame, self.compression)
@@ -642,15 +784,12 @@ class SeriesWriter:
                 # frames, not the whole series (after a resume they are read once)
                 known = len(self._grids) if len(self._grids) == self._n_written else 0
                 name = self.path.name
-                mesh_data = {
-                    "connectivity": self.mesh.connectivity,
-                    "cell_gel_id": self.mesh.cell_gel_id,
-                }
+                mesh_data = _mesh_data(h5)
                 self._grids[known:] = [
-                    _grid_text(name, k, _stored_frame(h5, k), mesh_data)
+                    _frame_grids(name, k, _stored_frame(h5, k), mesh_data)
                     for k in range(known, self._n_written)
                 ] + [
-                    _grid_text(name, self._n_written + k, frame, mesh_data)
+                    _frame_grids(name, self._n_written + k, frame, mesh_data)
                     for k, frame in enumerate(self._buffer)
                 ]
                 text = _xdmf_document(self._grids)

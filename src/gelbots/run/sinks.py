@@ -28,12 +28,18 @@ import numpy as np
 
 from gelbots.engine import State
 from gelbots.errors import GelbotsInputError
-from gelbots.io import DEFAULT_COMPRESSION, SeriesWriter, checkpoint_name, save_checkpoint
+from gelbots.io import (
+    DEFAULT_COMPRESSION,
+    SeriesWriter,
+    SolutionGrid,
+    checkpoint_name,
+    save_checkpoint,
+)
 from gelbots.io.checkpoint import CHECKPOINT_PATTERN
 from gelbots.lattice import World
 from gelbots.physics.chemistry import local_temperature
 from gelbots.run.loop import next_on_grid
-from gelbots.stimuli.chemistry import CHEMISTRY_FIELDS
+from gelbots.stimuli.chemistry import CHEMISTRY, CHEMISTRY_FIELDS, cell_fields
 from gelbots.stimuli.light import LIGHT_FIELDS
 from gelbots.units import TAU0_SECONDS
 
@@ -170,7 +176,8 @@ def open_series(
     path : path-like
         The HDF5 file (the XDMF sidecar goes beside it).
     world : World
-        Gives the element masks and gel names.
+        Gives the element masks and gel names, and with a chemistry stimulus the solution
+        box's grid (the series' second mesh).
     resume_time : float, optional
         Continue an existing file, dropping its frames after this time (tau0).
     flush_every : int
@@ -190,7 +197,15 @@ def open_series(
     names = [g.name for g in world.gels]
     common = {"gel_names": names, "flush_every": flush_every, "compression": compression}
     if resume_time is None:
-        return SeriesWriter(path, masks, attrs=attrs, **common)
+        grid = None
+        if CHEMISTRY in world.stimuli:
+            box = world.stimuli[CHEMISTRY].box
+            grid = SolutionGrid(
+                tuple(float(v) for v in box.lower),
+                tuple(float(v) for v in box.spacing),
+                tuple(box.shape),
+            )
+        return SeriesWriter(path, masks, attrs=attrs, solution_grid=grid, **common)
     return SeriesWriter(path, masks, mode="a", resume_time=resume_time, **common)
 
 
@@ -202,8 +217,9 @@ class SeriesSink:
     ``temperature`` (°C; the local temperature, with the reaction's heating), ``region``
     (world region index, :attr:`World.region_names`) and ``volume`` (Delta0^3), and with a light stimulus ``light`` (local intensity) and ``Z``
     (hydrophobic chromophore fraction), with a chemistry stimulus ``reagent`` (in the solvent),
-    ``heating`` (K) and, with a signal, ``signal``; its time in tau0 and in seconds
-    (``t * tau0_seconds``).
+    ``heating`` (K) and, with a signal, ``signal``, and the solution box's cell fields
+    (:func:`gelbots.stimuli.chemistry.cell_fields`) on its own grid; its time in tau0 and in
+    seconds (``t * tau0_seconds``).
 
     Parameters
     ----------
@@ -248,6 +264,7 @@ class SeriesSink:
         self.interval = interval
         self.tau0_seconds = float(tau0_seconds)
         self._regions = [np.asarray(r, dtype=np.int32) for r in world.region_index]
+        self._chemistry = world.stimuli.get(CHEMISTRY)
         self._calls = 0
         self._due = -math.inf
         self._last = float(last_time)
@@ -291,12 +308,16 @@ class SeriesSink:
             | {name: np.asarray(aux[key][g]) for name, key in self.node_aux.items()}
             for g, v in enumerate(state.velocities)
         ]
+        box = None
+        if self._chemistry is not None:
+            box = cell_fields(self._chemistry, state.stimulus_state[CHEMISTRY])
         self.writer.append(
             t,
             [np.asarray(x) for x in state.positions],
             fields,
             nodes,
             time_seconds=t * self.tau0_seconds,
+            solution_fields=box,
         )
         self._last = t
         if self.interval is not None:
