@@ -828,7 +828,7 @@ def explicit_chunk(
     -------
     State
     """
-    t_end = np.float64(t_end)
+    t_end = jnp.asarray(float(t_end), dtype=jnp.float64)
     return _run_chunk(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
 
 
