@@ -11,7 +11,7 @@ import time
 import pandas as pd
 import pytest
 
-from gelbots.design.evaluation import Task, anchor_slip, evaluate, gel_volume
+from gelbots.design.evaluation import RESULT_FIELDS, Task, anchor_slip, evaluate, gel_volume
 from gelbots.design.spec import load_design
 from gelbots.design.variables import GAIT_ORDERS, trial_overrides, trial_values
 from gelbots.errors import GelbotsInputError
@@ -253,6 +253,7 @@ def _task(tmp_path, overrides=(), volume_tolerance=None, base_volume=56.0):
 
 def test_a_design_outside_the_volume_is_infeasible_without_a_run(tmp_path):
     result = evaluate(_task(tmp_path, ["scenario.middle_size=[12, 2, 2]"], 0.1))
+    assert set(result) == {"number", *RESULT_FIELDS}  # what the study keeps and tabulates
     assert not result["feasible"] and result["volume"] == 2 * 16 + 48
     assert "gel volume 80" in result["failure"] and "[50.4, 61.6]" in result["failure"]
     assert not (tmp_path / "trial").exists()

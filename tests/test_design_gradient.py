@@ -1,6 +1,7 @@
 """The forward-mode derivatives of the stride and the speed (gelbots.design.gradient) against
 central finite differences, on the small bot (2x2x4 end blocks, 6x2x2 middle, no loops), one
-short gait cycle at a fixed time step."""
+short gait cycle at a fixed time step: the report's six steps, and the two-step gait whose
+steps do several events together."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -24,23 +25,42 @@ def test_centroid_weights_give_the_centroid_of_the_element_centres():
     assert np.einsum("dijk,ijk->d", positions, weights) == pytest.approx(expected, rel=1e-12)
 
 
+TWO_STEP_GAIT = ("cool L + heat R + cool M", "cool R + heat L + heat M")
+
+
 @pytest.mark.slow
-def test_jvp_of_stride_and_speed_matches_central_differences():
-    path = gait_path(SMALL, {"cool M": 400.0, "heat M": 400.0}, 200.0, cycles=1, dt=2.0)
-    names = ["cold", "time_cool_M", "time_heat_L"]
-    point = np.array([15.0, 401.0, 151.0])  # durations off the 2 τ0 grid: smooth in them
-    steps = {"cold": 1e-4, "time_cool_M": 1e-2, "time_heat_L": 1e-2}  # the path has kinks
-    linearized = directional(path, names)  # (contacts, landing steps): small steps
-    zero = jnp.zeros(3)
+@pytest.mark.parametrize(
+    ("sequence", "point", "flat"),
+    [
+        # the report's six steps: durations off the 2 τ0 grid, so smooth in them
+        (None, {"cold": 15.0, "time_cool_M": 401.0, "time_heat_L": 151.0}, None),
+        # events done together: the step "cool L + heat R + cool M" lasts the longest of its
+        # events' durations, so its derivative goes to cool M and none to the shorter heat R
+        (TWO_STEP_GAIT, {"time_cool_M": 401.0, "time_heat_R": 151.0}, "time_heat_R"),
+    ],
+    ids=["six-steps", "merged-steps"],
+)
+def test_jvp_of_stride_and_speed_matches_central_differences(sequence, point, flat):
+    path = gait_path(
+        SMALL, {"cool M": 400.0, "heat M": 400.0}, 200.0, cycles=1, dt=2.0, sequence=sequence
+    )
+    names = list(point)
+    steps = {"cold": 1e-4}  # the path has kinks (contacts, landing steps): small steps
+    linearized = directional(path, names)
+    point = np.array(list(point.values()))
+    zero = jnp.zeros(len(names))
     values, _ = linearized(jnp.asarray(point), zero)
     assert values[3] == 0.0 and values[0] > 0.1  # no failure; the bot walks forwards
     for k, name in enumerate(names):
         _, derivative = linearized(jnp.asarray(point), zero.at[k].set(1.0))
-        shift = np.zeros(3)
-        shift[k] = steps[name]
+        shift = np.zeros(len(names))
+        shift[k] = steps.get(name, 1e-2)
         plus, _ = linearized(jnp.asarray(point + shift), zero)
         minus, _ = linearized(jnp.asarray(point - shift), zero)
-        central = (np.asarray(plus[:2]) - np.asarray(minus[:2])) / (2 * steps[name])
+        central = (np.asarray(plus[:2]) - np.asarray(minus[:2])) / (2 * shift[k])
+        if name == flat:  # a shorter event of a joined step: no effect at all
+            assert np.all(np.asarray(derivative) == 0.0) and np.all(central == 0.0)
+            continue
         assert np.asarray(derivative) == pytest.approx(central, rel=1e-3), name
         assert abs(central[0]) > 1e-5  # a derivative that can fail the check
 

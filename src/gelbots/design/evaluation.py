@@ -37,6 +37,22 @@ from gelbots.scenarios import registry
 #: Summary key of the run's stride metric (the gelbot headline).
 STRIDE_KEY = "stride_mean"
 SECONDS_PER_HOUR = 3600.0
+#: The fields of an evaluation's result besides ``number`` (:func:`evaluate`): kept as the
+#: trial's user attributes by the study and the columns of the evaluations table.
+RESULT_FIELDS = (
+    "stride",
+    "speed",
+    "volume",
+    "slip",
+    "stretch",
+    "plates_held",
+    "converged",
+    "feasible",
+    "failure",
+    "wall_time",
+    "run_dir",
+    "key",
+)
 
 
 @dataclass(frozen=True)
@@ -125,8 +141,9 @@ def evaluate(task: Task) -> dict:
     -------
     dict
         ``number``, ``stride`` (Δ0/cycle), ``speed`` (µm/h), ``volume`` (Δ0³), ``slip`` (Δ0),
-        ``stretch`` (largest element stretch), ``plates_held``, ``converged``, ``feasible``, ``failure`` (the reason, "" when feasible), ``wall_time``
-        (s), ``run_dir`` and ``key``.
+        ``stretch`` (largest element stretch), ``plates_held``, ``converged``, ``feasible``,
+        ``failure`` (the reason, "" when feasible), ``wall_time`` (s), ``run_dir`` and
+        ``key``: ``number`` and :data:`RESULT_FIELDS`.
     """
     from gelbots.sweep import Point, resolved_scenario, run_point
 
@@ -183,4 +200,4 @@ def evaluate(task: Task) -> dict:
     )
 
 
-__all__ = ["STRIDE_KEY", "Task", "anchor_slip", "evaluate", "gel_volume"]
+__all__ = ["RESULT_FIELDS", "STRIDE_KEY", "Task", "anchor_slip", "evaluate", "gel_volume"]

@@ -4,8 +4,10 @@ and the figures.
 * ``evaluations.csv``, ``evaluations.parquet``: one row per trial: ``trial``, ``state``
   ("complete", "interrupted" for a trial killed while running, "running"), one column per
   variable, ``stride`` (Δ0/cycle), ``speed`` (µm/h), ``volume`` (Δ0³), ``slip`` (Δ0),
-  ``stretch`` (the largest element stretch), ``plates_held``, ``converged``, ``feasible``, ``failure`` (the reason), ``wall_time`` (s), ``reused``,
-  ``baseline`` and ``run_dir``;
+  ``stretch`` (the largest element stretch), ``plates_held``, ``converged``, ``feasible``,
+  ``failure`` (the reason), ``wall_time`` (s), ``run_dir``, ``key`` (the content key of the
+  resolved scenario; these are :data:`gelbots.design.evaluation.RESULT_FIELDS`), ``reused``
+  and ``baseline``;
 * ``best.toml``: the base scenario with the spec's and the best trial's overrides: ``gelbots
   run best.toml`` replays the best evaluation (the same scenario, so the same objective);
 * ``history.png`` (the first objective against the evaluation, and the best so far),
@@ -23,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from gelbots import config
+from gelbots.design.evaluation import RESULT_FIELDS
 from gelbots.design.spec import OBJECTIVE_UNITS, Design
 from gelbots.io.atomic import atomic_path, atomic_write_text
 
@@ -43,22 +46,10 @@ def evaluations_table(study, design: Design):
             state = "interrupted"
         row = {"trial": trial.number, "state": state}
         row.update({name: trial.params.get(name) for name in design.names})
-        for name in (
-            "stride",
-            "speed",
-            "volume",
-            "slip",
-            "stretch",
-            "plates_held",
-            "converged",
-            "feasible",
-        ):
-            row[name] = attrs.get(name)
-        row["failure"] = attrs.get("failure", "")
-        row["wall_time"] = attrs.get("wall_time")
+        row.update({name: attrs.get(name) for name in RESULT_FIELDS})
+        row["failure"] = row["failure"] or ""
         row["reused"] = bool(attrs.get("reused", False))
         row["baseline"] = bool(attrs.get("baseline", False))
-        row["run_dir"] = attrs.get("run_dir")
         rows.append(row)
     table = pd.DataFrame(rows)
     for name in ("stride", "speed", "volume", "slip", "stretch", "wall_time"):
@@ -106,9 +97,9 @@ def write_tables(design: Design, table) -> None:
     with atomic_path(design.out / EVALUATIONS_CSV) as path:
         table.to_csv(path, index=False)
     parquet = table.copy()
-    for column in ("plates_held", "converged", "feasible", "failure", "run_dir"):
+    for column in ("plates_held", "converged", "feasible", "failure", "run_dir", "key"):
         parquet[column] = parquet[column].astype(
-            "string" if column in ("failure", "run_dir") else "boolean"
+            "string" if column in ("failure", "run_dir", "key") else "boolean"
         )
     with atomic_path(design.out / EVALUATIONS_PARQUET) as path:
         parquet.to_parquet(path, index=False)

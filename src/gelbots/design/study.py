@@ -31,7 +31,7 @@ from typing import Any
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from gelbots.design.evaluation import Task, evaluate, gel_volume
+from gelbots.design.evaluation import RESULT_FIELDS, Task, evaluate, gel_volume
 from gelbots.design.spec import OBJECTIVE_UNITS, Design
 from gelbots.design.variables import VARIABLES, trial_values
 from gelbots.errors import GelbotsInputError
@@ -47,21 +47,6 @@ COMPILE_CACHE_DIR = "jax-cache"
 CACHE_MIN_COMPILE_TIME = 0.5
 #: Objective value told for an infeasible design (every objective is maximised).
 PENALTY = -1e9
-#: The result fields kept as user attributes of a trial.
-RESULT_FIELDS = (
-    "stride",
-    "speed",
-    "volume",
-    "slip",
-    "stretch",
-    "plates_held",
-    "converged",
-    "feasible",
-    "failure",
-    "wall_time",
-    "run_dir",
-    "key",
-)
 
 
 class CompilationCache(WorkerPlugin):
