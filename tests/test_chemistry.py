@@ -11,11 +11,13 @@ import pytest
 from test_config import CUBE, assert_file_refused, assert_one_error_line, cli, write
 
 from gelbots import batch, engine, lattice, solution
+from gelbots.errors import GelbotsInputError
 from gelbots.io import load_checkpoint, save_checkpoint
 from gelbots.physics import chemistry as chem
 from gelbots.physics import flory_huggins
 from gelbots.physics.material import GelMaterial
-from gelbots.run.loop import advance_to
+from gelbots.protocol import Protocol, ProtocolStep
+from gelbots.run.loop import advance_to, protocol_phases
 from gelbots.run.sinks import state_from_arrays, state_to_arrays
 from gelbots.stimuli import chemistry
 
@@ -246,6 +248,8 @@ def test_box_state_resumes_bit_for_bit_from_a_checkpoint(tmp_path):
 # the [chemistry] table: bad input is one error line, exit 2
 
 BOX = "[chemistry]\nlower = [-2, -2, -2]\nupper = [4, 4, 4]\ncells = [6, 6, 6]\n"
+#: a key of CUBE's protocol step: it holds the reagent at 0.5 on the box's x- face
+STEP_FEEDS_X = 'reagent = { "x-" = 0.5 }\n'
 
 BAD_CHEMISTRY = [
     ("negative rate", BOX + "rate = -1\n", ["chemistry.rate", "greater than or equal to 0"]),
@@ -265,6 +269,21 @@ BAD_CHEMISTRY = [
         "unknown catalyst region",
         BOX + "catalyst = { arm = 0.5 }\n",
         ["chemistry.catalyst", "unknown region 'arm'"],
+    ),
+    (
+        "step feeds a no-flux face",
+        STEP_FEEDS_X + BOX + 'faces."x-" = { reagent = "no_flux" }\n',
+        ["protocol.steps.0.reagent.x-", "no_flux"],
+    ),
+    (
+        "step feeds without a box",
+        STEP_FEEDS_X,
+        ["protocol.steps.0.reagent.x-", "no [chemistry] table"],
+    ),
+    (
+        "negative supply",
+        STEP_FEEDS_X.replace("0.5", "-0.5") + BOX,
+        ["protocol.steps.0.reagent.x-", "greater than or equal to 0"],
     ),
 ]
 
@@ -321,3 +340,32 @@ def test_batched_box_equals_individual_runs():
             np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-9, atol=1e-12)
         heating.append(float(together.stimulus_state[chemistry.CHEMISTRY][1].max()))
     assert heating[1] > 2.0 * heating[0] > 0.0  # the members really differ
+
+
+# ---------------------------------------------------------------------------------------------
+# protocol steps switch the reagent held on box faces (a fuel supply)
+
+
+def test_protocol_steps_switch_the_reagent_held_on_faces():
+    _, world = _world()
+    start = dict.fromkeys(world.region_names, 25.0)
+    steps = (
+        ProtocolStep("feed", start, 1.0, reagent={"x-": 0.25}),
+        ProtocolStep("wash", {}, 1.0, reagent={"x+": 0.0}),
+    )
+    phases = protocol_phases(world, Protocol(tuple(world.region_names), initial=steps), None)
+    held = [p.world.stimuli[chemistry.CHEMISTRY].reagent_faces.value for p in phases.phases]
+    assert np.asarray(held[0]).tolist() == [0.25, 1.0, 1.0, 1.0, 1.0, 1.0]
+    assert np.asarray(held[1]).tolist() == [0.25, 0.0, 1.0, 1.0, 1.0, 1.0]
+    plain, _ = _world()
+    with pytest.raises(GelbotsInputError, match="no chemistry stimulus"):
+        protocol_phases(plain, Protocol(tuple(plain.region_names), initial=steps), None)
+    with pytest.raises(GelbotsInputError, match="'w\\+' is not a face"):
+        ProtocolStep("feed", start, 1.0, reagent={"w+": 1.0})
+
+
+def test_gelbot_with_explicit_steps_needs_a_plate_gap(tmp_path, capsys):
+    """The gap rule needs the walking gait's temperatures (a fuel-driven bot gives the gap)."""
+    steps = CUBE.split("[protocol]")[1].replace("{ cube = 15 }", "{ L = 15, M = 15, R = 15 }")
+    text = '[scenario]\nkind = "gelbot"\n[protocol]' + steps
+    assert_file_refused("validate", write(tmp_path, text), tmp_path, capsys, ["plates.gap"])

@@ -803,6 +803,11 @@ class StepConfig(StrictModel):
     light: dict[Name, NonNegativeFloat] = Field(
         {}, description="Intensity per [light] source; sources not named keep theirs."
     )
+    reagent: dict[Face, NonNegativeFloat] = Field(
+        {},
+        description='Reagent held per [chemistry] box face ("x-" ... "z+"; 0 washes it out) '
+        "from the step's start; faces not named keep theirs.",
+    )
     duration: PositiveFloat | None = Field(None, description="Fixed duration, τ0.")
     until_rest: UntilRest | None = Field(None, description="Or run until rest (tol, cap).")
     ramp: NonNegativeFloat = Field(0.0, description="Linear ramp time, τ0 (0 = jump).")
@@ -831,12 +836,18 @@ class StepConfig(StrictModel):
             temperatures = dict(self.temperatures)
         if self.until_rest is None:
             return ProtocolStep(
-                self.name or label, temperatures, self.duration, ramp=self.ramp, light=self.light
+                self.name or label,
+                temperatures,
+                self.duration,
+                ramp=self.ramp,
+                light=self.light,
+                reagent=self.reagent,
             )
         return ProtocolStep(
             self.name or label,
             temperatures,
             light=self.light,
+            reagent=self.reagent,
             until_rest=True,
             speed_tol=self.until_rest.tol,
             t_cap=self.until_rest.cap,
@@ -873,6 +884,15 @@ class StepsProtocol(StrictModel):
             for where, steps in (("steps", self.steps), ("cycle", self.cycle))
             for i, step in enumerate(steps)
             for source in step.light
+        ]
+
+    def reagent_references(self) -> list[tuple[str, str]]:
+        """(key path, box face) of every face whose reagent a step sets."""
+        return [
+            (f"protocol.{where}.{i}.reagent.{face}", face)
+            for where, steps in (("steps", self.steps), ("cycle", self.cycle))
+            for i, step in enumerate(steps)
+            for face in step.reagent
         ]
 
     def to_protocol(self, regions: Sequence[str]):
@@ -959,6 +979,10 @@ class WalkingProtocol(GaitTemperatures):
         if self.driver != "light":
             return []
         return [("protocol.driver", r) for r in ("L", "M", "R")]
+
+    def reagent_references(self) -> list[tuple[str, str]]:
+        """None: the walking gait switches temperatures or light."""
+        return []
 
     def to_protocol(self, regions: Sequence[str]):
         """The library ``Protocol`` (``protocol.walking_gait``, mirrored when reversed)."""

@@ -2,9 +2,10 @@
 
 A :class:`Protocol` is a list of initial steps followed by a cycle of steps repeated N times.
 Each :class:`ProtocolStep` sets the temperature of some regions (the others keep theirs), and the
-intensity of some light sources (:mod:`gelbots.stimuli.light`; the others keep theirs), for a
-fixed time or until the gel comes to rest, optionally with a linear ramp from the previous
-temperatures (light switches at the step's start). Two ways to run one:
+intensity of some light sources (:mod:`gelbots.stimuli.light`; the others keep theirs) and the
+reagent held on some faces of the solution box (:mod:`gelbots.stimuli.chemistry`; the others keep
+theirs), for a fixed time or until the gel comes to rest, optionally with a linear ramp from the
+previous temperatures (light and reagent switch at the step's start). Two ways to run one:
 
 * all steps of fixed duration (and one ramp time): :func:`temperature_schedule` gives the whole
   protocol as one :class:`gelbots.stimuli.schedule.TemperatureSchedule` (a JAX pytree,
@@ -27,6 +28,7 @@ from numbers import Real
 from types import MappingProxyType
 
 from gelbots.errors import GelbotsInputError
+from gelbots.solution import FACES
 from gelbots.stimuli import schedule
 
 INITIAL = -1  # cycle index of the initial (non-repeated) steps
@@ -72,6 +74,10 @@ class ProtocolStep:
     light : mapping of str to float
         Intensity (>= 0, 1 = full) per light source name from the step's start on; sources
         not named keep their previous intensity (at first, their own).
+    reagent : mapping of str to float
+        Reagent (>= 0, in units of the bath) held on solution-box faces ("x-" ... "z+") from
+        the step's start on (a switched supply; 0 washes with reagent-free solvent); faces not
+        named keep their previous value (at first, the [chemistry] table's).
     """
 
     name: str
@@ -82,12 +88,22 @@ class ProtocolStep:
     t_cap: float | None = None
     ramp: float = 0.0
     light: Mapping[str, float] = field(default_factory=dict)
+    reagent: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise GelbotsInputError(f"step name = {self.name!r} must be a non-empty string")
         object.__setattr__(self, "temperatures", MappingProxyType(dict(self.temperatures)))
         object.__setattr__(self, "light", MappingProxyType(dict(self.light)))
+        object.__setattr__(self, "reagent", MappingProxyType(dict(self.reagent)))
+        for face, value in self.reagent.items():
+            self._require(face in FACES, "reagent", face, "is not a face " + ", ".join(FACES))
+            self._require(
+                _is_number(value) and value >= 0.0,
+                f"reagent[{face!r}]",
+                value,
+                "must be a concentration >= 0",
+            )
         for source, value in self.light.items():
             self._require(
                 _is_number(value) and value >= 0.0,
@@ -148,6 +164,8 @@ class ScheduledStep:
         step does not name keep their previous temperature).
     light : mapping of str to float
         Intensity of every light source set by this step or an earlier one.
+    reagent : mapping of str to float
+        Reagent held on every box face set by this step or an earlier one.
     """
 
     cycle: int
@@ -157,6 +175,7 @@ class ScheduledStep:
     start_temperatures: tuple[float, ...]
     temperatures: tuple[float, ...]
     light: Mapping[str, float] = field(default_factory=dict)
+    reagent: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -246,10 +265,12 @@ class Protocol:
         cycle, with temperatures resolved (unnamed regions carried over)."""
         current: dict[str, float] = {}
         light: dict[str, float] = {}
+        reagent: dict[str, float] = {}
         for cycle, index, step in self._placed():
             start = tuple(current.get(r, step.temperatures.get(r)) for r in self.regions)
             current.update(step.temperatures)
             light.update(step.light)
+            reagent.update(step.reagent)
             yield ScheduledStep(
                 cycle=cycle,
                 index=index,
@@ -258,6 +279,7 @@ class Protocol:
                 start_temperatures=start,
                 temperatures=tuple(current[r] for r in self.regions),
                 light=MappingProxyType(dict(light)),
+                reagent=MappingProxyType(dict(reagent)),
             )
 
     def to_dict(self) -> dict:
@@ -267,6 +289,7 @@ class Protocol:
             return {f.name: getattr(step, f.name) for f in fields(step)} | {
                 "temperatures": dict(step.temperatures),
                 "light": dict(step.light),
+                "reagent": dict(step.reagent),
             }
 
         return {
@@ -305,6 +328,7 @@ class Protocol:
                 name=" ".join(swap.get(word, word) for word in step.name.split(" ")),
                 temperatures={swap.get(r, r): v for r, v in step.temperatures.items()},
                 light={swap.get(r, r): v for r, v in step.light.items()},
+                reagent=step.reagent,
                 duration=step.duration,
                 until_rest=step.until_rest,
                 speed_tol=step.speed_tol,

@@ -45,6 +45,7 @@ from gelbots.errors import GelbotsInputError
 from gelbots.lattice import World
 from gelbots.protocol import INITIAL, SETTLE_TIME, Protocol, ScheduledStep, step_schedule
 from gelbots.run.signals import RunInterrupted
+from gelbots.stimuli.chemistry import CHEMISTRY
 from gelbots.stimuli.light import LIGHT
 
 #: Time stepping of :func:`advance_to` and :func:`advance_to_rest` when none is given.
@@ -871,16 +872,23 @@ def protocol_phases(
 
 def _step_world(world: World, placed: ScheduledStep, start: float) -> World:
     """The world of one step: its temperature schedule and, where the step or an earlier one
-    set light intensities, the light stimulus with them (same shapes: no recompilation)."""
+    set light intensities or the reagent of box faces, the light or chemistry stimulus with
+    them (same shapes: no recompilation)."""
     stepped = world.with_schedule(step_schedule(placed, start))
-    if not placed.light:
-        return stepped
-    if LIGHT not in world.stimuli:
-        raise GelbotsInputError(
-            f"protocol step {placed.name!r} sets light {dict(placed.light)} but the world has "
-            "no light stimulus"
-        )
-    return stepped.with_stimulus(LIGHT, world.stimuli[LIGHT].with_intensities(placed.light))
+    switched = (
+        (LIGHT, placed.light, "light", "with_intensities"),
+        (CHEMISTRY, placed.reagent, "reagent on faces", "with_reagent_faces"),
+    )
+    for name, values, what, method in switched:
+        if not values:
+            continue
+        if name not in world.stimuli:
+            raise GelbotsInputError(
+                f"protocol step {placed.name!r} sets {what} {dict(values)} but the world has "
+                f"no {name} stimulus"
+            )
+        stepped = stepped.with_stimulus(name, getattr(world.stimuli[name], method)(values))
+    return stepped
 
 
 __all__ = [

@@ -394,8 +394,16 @@ def check_light(config: ScenarioConfig) -> None:
 
 
 def check_chemistry(config: ScenarioConfig) -> None:
-    """Cross-checks of the ``[chemistry]`` table: catalyst and signal regions exist."""
+    """Cross-checks of the ``[chemistry]`` table: catalyst and signal regions exist, and the
+    faces whose reagent protocol steps switch hold a value (not "no_flux")."""
     chemistry = config.chemistry
+    for path, face in config.resolved_protocol().reagent_references():
+        rule(chemistry is not None, f"{path}: the file has no [chemistry] table")
+        rule(
+            chemistry.face(face).reagent != "no_flux",
+            f"{path}: face {face!r} lets no reagent through (chemistry.faces.{face}.reagent = "
+            '"no_flux"); give it a held value to switch',
+        )
     if chemistry is None:
         return
     regions = config.region_names()

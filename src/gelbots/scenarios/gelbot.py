@@ -489,15 +489,19 @@ class GelBotScenario(GelBotBody, ScenarioTable):
     material below (loops only in ``loop_blocks``), between a bottom plate at z = 0 and the top
     plate of [plates] (``gap = "rule"`` and friction :data:`FRICTION` = 1e5 unless set), under
     the walking gait of [protocol] (its cold and hot temperatures set the gap rule; its step
-    defaults are those of ``gelbots walk``). [[boundaries]] name the gel "gelbot".
+    defaults are those of ``gelbots walk``), or under explicit protocol steps, e.g. a switched
+    reagent supply of [chemistry] (examples/fuel_bot.toml; then ``plates.gap`` is a number and
+    the summary's hot and cold stretches are those of the default 15/30 °C gait).
+    [[boundaries]] name the gel "gelbot".
     """
 
     kind: Literal["gelbot"] = "gelbot"
     generated_tables: ClassVar[frozenset[str]] = frozenset({"materials", "gels"})
 
     def check(self, config: ScenarioConfig) -> None:
-        """No [[gels]] or [materials], a walking gait, the saddle/Gaussian chain models, and
-        plates with the bottom at z = 0 and one friction."""
+        """No [[gels]] or [materials], a walking gait or explicit steps with a numeric plate
+        gap, the saddle/Gaussian chain models, and plates with the bottom at z = 0 and one
+        friction."""
         rule(not config.gels, "gels: leave [[gels]] out with scenario.kind = 'gelbot'")
         rule(
             "materials" not in config.model_fields_set,
@@ -505,8 +509,10 @@ class GelBotScenario(GelBotBody, ScenarioTable):
             "loop_length, ... in [scenario])",
         )
         rule(
-            isinstance(config.resolved_protocol(), WalkingProtocol),
-            "protocol: scenario.kind = 'gelbot' needs gait = 'walking'",
+            isinstance(config.resolved_protocol(), WalkingProtocol)
+            or (config.plates is not None and config.plates.top_z() is not None),
+            "plates.gap: the gap rule of scenario.kind = 'gelbot' needs gait = 'walking' (its "
+            "temperatures); with explicit protocol steps give plates.gap or plates.top in Δ0",
         )
         rule(
             config.model.density == "saddle" and config.model.closure == "gaussian",
@@ -578,10 +584,12 @@ def file_design(
 
 
 def build_file_bot(config: ScenarioConfig, protocol: Protocol) -> WorldParts:
-    """World, start positions, plates and :class:`GelBotInfo` of a gelbot scenario file."""
-    design = config.scenario.design(
-        config.resolved_protocol(), config.plates, config.model.strand, config.light
-    )
+    """World, start positions, plates and :class:`GelBotInfo` of a gelbot scenario file (with
+    explicit protocol steps, the default gait temperatures for the summary's stretches)."""
+    gait = config.resolved_protocol()
+    if not isinstance(gait, WalkingProtocol):
+        gait = GaitTemperatures()
+    design = config.scenario.design(gait, config.plates, config.model.strand, config.light)
     world, plates, info = build_gelbot(design)
     return WorldParts(world, [info.initial_positions], plates, info)
 

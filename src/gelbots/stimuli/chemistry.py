@@ -47,7 +47,7 @@ Units: Delta0, tau0, K (theta), °C (reference temperature), bath concentration.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar
 
 import jax
@@ -180,6 +180,23 @@ class Chemistry(Stimulus):
             values[chem.SIGNAL] = read[2]
             values[chem.SIGNAL_CHI] = chem.signal_chi(self.chi_signal, read[2])
         return values
+
+    def with_reagent_faces(self, values) -> Chemistry:
+        """The stimulus with the reagent held at new values on some box faces (a protocol
+        step's switched supply; the others and every resistance unchanged, the same shapes: no
+        recompilation).
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            Reagent (bath units) per face name of :data:`gelbots.solution.FACES`.
+        """
+        held = self.reagent_faces.value
+        for face, value in values.items():
+            held = held.at[solution.FACES.index(face)].set(float(value))
+        return replace(
+            self, reagent_faces=solution.FaceConditions(held, self.reagent_faces.resistance)
+        )
 
     # -- the world state ----------------------------------------------------------------------
 
