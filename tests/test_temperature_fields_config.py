@@ -24,21 +24,25 @@ def test_file_fields_equal_the_python_profiles(tmp_path):
         _field('kind = "gradient"\ngradient = [1, 0, 0.5]\norigin = [0, 1, 0]\n')
         + '[[temperature_fields]]\nkind = "band"\naxis = "y"\nposition = 0.5\nspeed = 0.1\n'
         + "width = 1.5\namplitude = 4\nedge = 0.2\nbounds = [0, 3]\nstart = 2\nramp = 1\n"
+        + 'motion = "repeat"\n'
         + '[[temperature_fields]]\nkind = "spot"\ncentre = [1, 1]\nradius = 0.8\namplitude = -3\n'
+        + 'velocity = [0.1, 0]\nbounds = [0, 3]\nmotion = "repeat"\n'
         + '[[temperature_fields]]\nkind = "array"\nfile = "offsets.npy"\nstop = 50\n'
     )
     built = registry.build(registry.load_scenario(write(tmp_path, text)))
     expected = [
         profiles.timed(profiles.gradient([1, 0, 0.5], [0, 1, 0])),
-        profiles.timed(profiles.band("y", 0.5, 0.1, 1.5, 4.0, 0.2, (0, 3)), start=2, ramp=1),
-        profiles.timed(profiles.spot((1, 1), (0, 0), 0.8, -3.0)),
+        profiles.timed(
+            profiles.band("y", 0.5, 0.1, 1.5, 4.0, 0.2, (0, 3), "repeat"), start=2, ramp=1
+        ),
+        profiles.timed(profiles.spot((1, 1), (0.1, 0), 0.8, -3.0, 0.0, (0, 3), "repeat")),
         profiles.timed(profiles.element_array([values], [(2, 2, 2)]), stop=50),
     ]
     python = built.world.with_stimulus(
         "temperature", built.world.temperature.with_profiles(expected)
     )
     state = built.state
-    for t in (0.0, 2.5, 10.0, 60.0):
+    for t in (0.0, 2.5, 10.0, 25.0, 40.0, 60.0):  # at 25 and 40 "repeat" has wrapped around
         from_file = engine.environment(built.world, state.positions, t, {})[0]["temperature"]
         from_python = engine.environment(python, state.positions, t, {})[0]["temperature"]
         np.testing.assert_array_equal(from_file, from_python)

@@ -344,10 +344,17 @@ def apply_temperature_fields(world, fields: Sequence[Any]):
                 entry.amplitude,
                 entry.edge,
                 None if entry.bounds is None else tuple(entry.bounds),
+                entry.motion,
             )
         elif isinstance(entry, SpotField):
             profile = profiles.spot(
-                entry.centre, entry.velocity, entry.radius, entry.amplitude, entry.edge
+                entry.centre,
+                entry.velocity,
+                entry.radius,
+                entry.amplitude,
+                entry.edge,
+                None if entry.bounds is None else tuple(entry.bounds),
+                entry.motion,
             )
         else:
             arrays = profiles.load_element_arrays(entry.file, [g.name for g in world.gels])
