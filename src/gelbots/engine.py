@@ -29,6 +29,13 @@ docs/model.md §4.6, dt_stable = min_a Vbar_a / (Lambda_a k_a),
 k_a = sum_{m ∋ a} (c0 zeta_eff K_aa + |P_eff| + phi |dP_eff/dphi|), K_aa = 1/3.
 
 Time in tau0 (Lambda0 = 1), lengths in Delta0, forces in (kT/v0) Delta0^2.
+
+Importing this module turns off JAX's asynchronous dispatch on the CPU
+(``jax_cpu_enable_async_dispatch``; it takes effect when no JAX computation has run yet): a run
+reads its state after every compiled chunk (rest checks, observations), so dispatching the
+chunk to another thread only adds a hand-off, and with two runs side by side (``gelbots walk``)
+those threads compete for the cores (docs/performance.md: the main job 2 s faster, a lone run
+of the loops bot 18 s instead of 23 s). GPU dispatch is not affected.
 """
 
 from __future__ import annotations
@@ -48,6 +55,8 @@ from gelbots import kinematics as kin
 from gelbots.errors import GelbotsInputError, SimulationError
 from gelbots.lattice import World
 from gelbots.stimuli import base as stimulus_base
+
+jax.config.update("jax_cpu_enable_async_dispatch", False)
 
 P_U_MODES = ("steady", "kinetic")
 FORCE_PATHS = ("analytic", "autodiff")
@@ -653,7 +662,7 @@ def init_state(
         fail_element=jnp.asarray(-1, dtype=jnp.int32),
         fail_reason=jnp.asarray(OK, dtype=jnp.int32),
     )
-    evaluated = _run_chunk(world, _step_config(numerics), blank, t0 + 1.0, 1)
+    evaluated = compiled_chunk()(world, _step_config(numerics), blank, t0 + 1.0, 1)
     if int(evaluated.status) != 0:
         raise step_failure(world, evaluated, "the initial configuration is invalid")
     return replace(
@@ -795,8 +804,25 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
     return State(**new)
 
 
-@jax.jit
-def _run_chunk(world: World, numerics: _StepConfig, state: State, t_end, max_steps) -> State:
+#: XLA option of the compiled chunk: the CPU's loop emitters instead of its newer MLIR fusion
+#: emitters. The same results to round-off (the walking strides of ``gelbots walk`` to all
+#: digits); on the default bot a step is about 10 % cheaper and the chunk compiles in about 2/3
+#: of the time (docs/performance.md). Used where XLA knows the option.
+CHUNK_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+@lru_cache(maxsize=1)
+def chunk_compiler_options() -> dict | None:
+    """:data:`CHUNK_COMPILER_OPTIONS` if this XLA accepts them (one trivial compile, once),
+    else None (XLA's defaults)."""
+    try:
+        jax.jit(jnp.negative, compiler_options=CHUNK_COMPILER_OPTIONS).lower(0.0).compile()
+    except Exception:  # noqa: BLE001 - an XLA without the option rejects it at compile time
+        return None
+    return CHUNK_COMPILER_OPTIONS
+
+
+def _chunk(world: World, numerics: _StepConfig, state: State, t_end, max_steps) -> State:
     def running(carry):
         i, s = carry
         return (i < max_steps) & (s.status == 0) & (s.t < t_end)
@@ -806,6 +832,13 @@ def _run_chunk(world: World, numerics: _StepConfig, state: State, t_end, max_ste
         return i + 1, step(world, numerics, s, t_end)
 
     return jax.lax.while_loop(running, body, (0, state))[1]
+
+
+@lru_cache(maxsize=1)
+def compiled_chunk():
+    """The jitted chunk of explicit step attempts, ``f(world, step_config, state, t_end,
+    max_steps) -> State`` (built at first use, with :func:`chunk_compiler_options`)."""
+    return jax.jit(_chunk, compiler_options=chunk_compiler_options())
 
 
 def explicit_chunk(
@@ -829,7 +862,7 @@ def explicit_chunk(
     State
     """
     t_end = jnp.asarray(float(t_end), dtype=jnp.float64)
-    return _run_chunk(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
+    return compiled_chunk()(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
 
 
 # ---------------------------------------------------------------------------------------------
