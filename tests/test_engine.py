@@ -137,7 +137,7 @@ def test_chunk_compiler_options_do_not_change_the_steps():
     start = engine.init_state(world, NUMERICS)
     config = engine._step_config(NUMERICS)  # noqa: SLF001 - the chunk's traced numerics
     t_end = jnp.asarray(50.0, dtype=jnp.float64)
-    tuned = engine.compiled_chunk()(world, config, start, t_end, 64)
+    tuned = engine.compiled_chunk(small=True)(world, config, start, t_end, 64)
     default = jax.jit(engine._chunk)(world, config, start, t_end, 64)  # noqa: SLF001
     assert int(tuned.steps) == int(default.steps) > 10
     assert int(tuned.rejections) == int(default.rejections)
