@@ -82,6 +82,11 @@ def member(template: World, materials: Sequence | None = None) -> World:
     return world
 
 
+def _dtype(leaf) -> np.dtype:
+    """The dtype of an array leaf, or of a Python scalar as numpy stores it (no copy)."""
+    return np.dtype(leaf.dtype) if hasattr(leaf, "dtype") else np.asarray(leaf).dtype
+
+
 def batch_key(world: World) -> tuple:
     """What must be equal for two worlds to share a batch (hashable; see :func:`can_batch`).
 
@@ -103,7 +108,7 @@ def batch_key(world: World) -> tuple:
         world.node_velocity,
         world.project,
         world.extra_energy,
-        tuple((np.shape(a), np.result_type(a)) for a in leaves),
+        tuple((np.shape(a), _dtype(a)) for a in leaves),
     )
 
 
