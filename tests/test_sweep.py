@@ -1,5 +1,5 @@
-"""Sweeps on a real dask LocalCluster: all rows, a failing point recorded, resumable, batched
-points equal to separate runs."""
+"""Sweeps on a real dask LocalCluster: all rows, a failing point recorded, resumable (a rerun
+skips the finished points), batched points equal to separate runs."""
 
 from __future__ import annotations
 
@@ -73,18 +73,10 @@ def test_sweep_records_failures_and_resumes(tmp_path, capsys):
         True,
         False,
     ]
-
-
-@pytest.mark.slow
-def test_rerun_skips_finished_points(tmp_path, capsys):
-    write(tmp_path, CUBE, "cube.toml")
-    path = write(tmp_path, SWEEP.split("# forward")[0], "sweep.toml")
-    out = tmp_path / "sweep"
-    code, _, err = cli(["sweep", str(path), "--workers", "1", "--out", str(out)], capsys)
-    assert code == 0, err
-    code, stdout, _ = cli(["sweep", str(path), "--out", str(out)], capsys)
-    assert code == 0 and "2 points: 0 ok, 0 failed, 2 skipped" in stdout
-    assert list(pd.read_csv(out / "results.csv")["status"]) == ["skipped", "skipped"]
+    # A rerun skips the finished points and runs the failed one again (one worker).
+    code, stdout, _ = cli(["sweep", str(path), "--workers", "1", "--out", str(out)], capsys)
+    assert code == 0 and "3 points: 0 ok, 1 failed, 2 skipped" in stdout
+    assert list(pd.read_csv(out / "results.csv")["status"]) == ["skipped", "skipped", "failed"]
 
 
 @pytest.mark.parametrize(
