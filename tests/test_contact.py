@@ -391,6 +391,38 @@ def test_pruned_repulsion_equals_the_all_pairs_sum_with_its_gradient():
     assert pair_budget_overflow([surface] * 4, positions, params) is None
 
 
+@pytest.mark.slow
+def test_contact_report_gives_each_pairs_force_and_the_smallest_gap():
+    """Three bars in a row (the middle one crossed into the first, the third 2 apart: out of
+    range): the report's force on a from b is −∂U_ab/∂x_a of the exact pair law summed over
+    a's nodes, action = reaction, and the smallest gap is the most negative exact signed
+    distance of a node to another bar; two bars apart give the gap of their boxes."""
+    surface, positions = _bar_row(3, 0.25)
+    positions[1] = positions[1] - np.array([0.4, 0.0, 0.0])[:, None, None, None]  # crossed
+    positions[2] = positions[2] + np.array([1.75, 0.0, 0.0])[:, None, None, None]  # far
+    params = RepulsionParams()
+    report = jax.jit(make_repulsion_energy([surface] * 3, params).contact_report)
+    forces, gap = (np.asarray(v) for v in report(tuple(positions)))
+
+    def pair_force(a, b):
+        grad_a = jax.grad(lambda x: repulsion_energy(x, positions[b], surface, surface, params))
+        return -np.asarray(grad_a(positions[a])).reshape(3, -1).sum(axis=1)
+
+    np.testing.assert_allclose(forces[0, 1], pair_force(0, 1), atol=1e-14)
+    np.testing.assert_allclose(forces[1, 0], -forces[0, 1], atol=1e-14)
+    assert forces[0, 1, 0] < -1e-3  # pushed back along -x, out of the crossed bar
+    np.testing.assert_array_equal(forces[:, 2], 0.0)
+    nodes = [x.reshape(3, -1)[:, surface.nodes] for x in positions]
+    exact = min(
+        float(np.min(signed_distance(nodes[i], positions[j], surface))) for i, j in ((0, 1), (1, 0))
+    )
+    assert exact < 0.0 and float(gap) == pytest.approx(exact, abs=1e-12)
+    shift = np.array([30.0, 0.0, 0.0])[:, None, None, None]
+    _, far_gap = report((positions[0], positions[2], positions[2] + shift))
+    box = float(np.min(positions[2][0]) - np.max(positions[0][0]))
+    assert float(far_gap) == pytest.approx(box, rel=1e-12) and box > params.cutoff
+
+
 def test_pair_budget_grows_linearly_and_its_overflow_is_named():
     surface, positions = _bar_row(2, 0.2)
     assert pair_budget([surface] * 16).max_pairs == 4 * 16  # not 16 * 15

@@ -188,7 +188,9 @@ def make_repulsion_energy(
         (3, X_i, Y_i, Z_i). Equal to the sum of :func:`gelbots.contact.repulsion_energy` over
         all pairs while the budget holds every close node, face and pair. Its attribute
         ``node_stiffness(positions_tuple)`` estimates the stiffness per node (the engine's
-        stable time step includes it: the penalty is far stiffer than a soft gel).
+        stable time step includes it: the penalty is far stiffer than a soft gel), and
+        ``contact_report(positions_tuple)`` gives the force between every pair and the
+        smallest gap (a run's summary).
     """
     surfaces = tuple(gel_surfaces)
     params = RepulsionParams() if params is None else params
@@ -201,6 +203,9 @@ def make_repulsion_energy(
         jnp.asarray(a) for a in (node_valid, quad_valid, neighbours)
     )
     pairs = jnp.asarray(np.array(repelling_pairs(len(surfaces), excluded), np.int32).reshape(-1, 2))
+    node_gel = jnp.asarray(  # the gel of every joined node
+        np.repeat(np.arange(len(surfaces)), [int(np.prod(s.grid_shape)) for s in surfaces])
+    )
 
     def extra_energy(positions_tuple):
         if len(positions_tuple) != len(surfaces):
@@ -221,6 +226,14 @@ def make_repulsion_energy(
         )
 
     def _close_pairs_energy(nodes, points, corners, slots, used, box):
+        p, quad_corners, live, _, _ = _close_terms(nodes, points, corners, slots, used, box)
+        s = distance_to_quads(p, quad_corners)
+        return jnp.sum(jnp.where(live, repulsion_penalty(s, params), 0.0))
+
+    def _close_terms(nodes, points, corners, slots, used, box):
+        """Stage 3's inputs: every contact entry's node p (3-tuple of (C, 1)), the corners
+        of its candidate faces (4-tuple of 3-tuples of (C, 1 + V)), whether it holds a node
+        (C,), the gel of the node and the gel of the faces (C,) each."""
         points_a, faces, face_used, face_gel, live = _contacts(
             jax.lax.stop_gradient(points), jax.lax.stop_gradient(corners), slots, used, box
         )
@@ -239,8 +252,7 @@ def make_repulsion_energy(
         quad_corners = tuple(
             tuple(nodes[k][corner_nodes[..., i]] + pad for k in range(3)) for i in range(4)
         )
-        s = distance_to_quads(p, quad_corners)
-        return jnp.sum(jnp.where(live, repulsion_penalty(s, params), 0.0))
+        return p, quad_corners, live, node_gel[points_a], face_gel
 
     def _slots(points):
         """Stage 1 from points (3, G, P): the slots (K,) of the close ordered pairs, whether
@@ -307,7 +319,46 @@ def make_repulsion_energy(
         pieces = jnp.split(stiffness, np.cumsum(sizes)[:-1])
         return tuple(k.reshape(x.shape[1:]) for k, x in zip(pieces, positions_tuple, strict=True))
 
+    def contact_report(positions_tuple):
+        """The force between every pair of gels and the smallest gap, for a run's summary.
+
+        Returns ``forces`` (G, G, 3), the force on gel a from gel b summed over the nodes
+        of a (−∂U_ab/∂x_a; forces[b, a] = −forces[a, b]; 0 for pairs out of range and for
+        excluded ones), (kT/v0) Δ0², and ``gap`` (scalar), the smallest signed distance
+        of a boundary node to another gel's surface (negative: a node inside), Δ0; at least
+        r_c where no node is within r_c of another gel (the gap of the nearest pair's boxes,
+        or r_c itself when boxes are within range but no node is); inf without repelling
+        pairs. Exact while the budget holds (as the energy). Entry k (a node of gel a
+        against faces of gel b) contributes −∂E_k/∂p_k to forces[a, b] and its negative to
+        forces[b, a] (E_k is translation-invariant: its gradient over the faces' corners
+        sums to −∂E_k/∂p_k). Not differentiable; vmappable over frames.
+        """
+        count = len(surfaces)
+        forces = jnp.zeros((count, count, 3))
+        if pairs.shape[0] == 0:
+            return forces, jnp.asarray(jnp.inf)
+        nodes = jax.lax.stop_gradient(
+            jnp.concatenate([x.reshape(3, -1) for x in positions_tuple], axis=1)
+        )
+        points, corners = nodes[:, global_nodes], nodes[:, global_quads]
+        slots, used, box = _slots(points)
+        p, quad_corners, live, gel_a, gel_b = _close_terms(nodes, points, corners, slots, used, box)
+
+        def entry_energy(p):
+            s = distance_to_quads(p, quad_corners)
+            return jnp.sum(jnp.where(live, repulsion_penalty(s, params), 0.0)), s
+
+        gradient, s = jax.grad(entry_energy, has_aux=True)(p)
+        on_node = -jnp.where(live[:, None], jnp.concatenate(gradient, axis=1), 0.0)  # (C, 3)
+        forces = forces.at[gel_a, gel_b].add(on_node).at[gel_b, gel_a].add(-on_node)
+        lo, hi = box
+        a, b = pairs[:, 0], pairs[:, 1]
+        box_gap = jnp.min(jnp.max(jnp.maximum(lo[a] - hi[b], lo[b] - hi[a]), axis=1))
+        close = jnp.min(jnp.where(live, s, jnp.inf))
+        return forces, jnp.minimum(close, jnp.maximum(box_gap, params.cutoff))
+
     extra_energy.node_stiffness = node_stiffness
+    extra_energy.contact_report = contact_report
     return extra_energy
 
 
