@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from PIL import Image
 from test_config import assert_file_refused, write
 
 from gelbots import scenario_run
+from gelbots.analysis import GelLayout
+from gelbots.plotting.swarm import write_swarm_animation
 from gelbots.scenarios import registry
 from gelbots.scenarios.swarm import bot_trajectories
 
@@ -173,3 +176,31 @@ def test_without_friction_or_stimulus_change_a_swarm_does_not_drift(tmp_path):
     assert x[1, -1] - x[0, -1] > x[1, 0] - x[0, 0] + 1e-3  # pushed apart
     np.testing.assert_allclose(x.mean(axis=0), x.mean(axis=0)[0], atol=1e-9)
     assert summary["peak_contact_force"] > 0.0
+
+
+def test_the_swarm_animation_is_a_gif_of_the_subsampled_frames(tmp_path):
+    """Two 3x1x2 boxes, one sliding along +x over 7 frames, capped at 5 frames: a looping GIF
+    of 5 distinct frames whose size is a multiple of 16."""
+    layout = GelLayout(np.ones((3, 1, 2), bool), np.zeros((3, 1, 2), int), ("box",))
+    grid = np.indices((4, 2, 3)).astype(float)
+    moving = np.stack([grid + np.array([0.5 * f, 0, 0])[:, None, None, None] for f in range(7)])
+    still = np.stack([grid + np.array([0.0, 3.0, 0.0])[:, None, None, None]] * 7)
+    path = write_swarm_animation(
+        tmp_path / "swarm.gif",
+        np.arange(7.0) * 100,
+        [moving, still],
+        [layout, layout],
+        ["a", "b"],
+        bottom_z=0.0,
+        top_z=2.5,
+        max_frames=5,
+        width_px=320,
+    )
+    with Image.open(path) as gif:
+        assert gif.format == "GIF" and gif.n_frames == 5
+        assert gif.size[0] % 16 == 0 and gif.size[1] % 16 == 0
+        frames = []
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            frames.append(np.asarray(gif.convert("RGB")))
+    assert all(np.any(a != b) for a, b in zip(frames, frames[1:], strict=False))

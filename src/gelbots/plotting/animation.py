@@ -115,7 +115,7 @@ def animation_snapshots(
                 layout=layout,
                 bottom_z=bottom_z,
                 top_z=top_z,
-                label=_step_label(step),
+                label=step_label(step),
                 temperatures=dict(step.temperatures) if step else {},  # picklable
                 time=float(t[f]),
                 shading=None if shading is None else shading[f],
@@ -124,7 +124,7 @@ def animation_snapshots(
     return out
 
 
-def _step_label(step) -> str:
+def step_label(step) -> str:
     if step is None:
         return ""
     return f"{step.label} (cycle {step.cycle + 1})" if step.cycle >= 0 else step.label
@@ -211,9 +211,8 @@ def render_frames(
         artist.set_animated(True)
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
-    box = ax.get_window_extent()
-    title_anchor = ((box.x0 + box.x1) / 2.0, height - box.y1 - 0.06 * dpi)  # pixels from the top
-    font = ImageFont.truetype(findfont(FontProperties()), size=round(_TITLE_POINTS * dpi / 72.0))
+    title_anchor = title_position(ax, height, dpi)
+    font = title_font(dpi)
     last_time = max((s.time for s in snapshots if s.time is not None), default=0.0)
     unit = time_unit(last_time * (seconds_per_tau0 or 0.0))  # one clock unit for every frame
     for snapshot in snapshots:
@@ -224,15 +223,29 @@ def render_frames(
         canvas.restore_region(background)
         for artist in moving:
             fig.draw_artist(artist)
-        image = Image.frombuffer("RGBA", (width, height), canvas.buffer_rgba()).convert("RGB")
-        ImageDraw.Draw(image).text(
-            title_anchor,
-            _frame_title(snapshot, seconds_per_tau0, unit),
-            fill="black",
-            font=font,
-            anchor="md",
+        yield titled_frame(
+            canvas, title_anchor, _frame_title(snapshot, seconds_per_tau0, unit), font
         )
-        yield np.asarray(image)
+
+
+def title_position(ax, height: int, dpi: int) -> tuple[float, float]:
+    """Where a frame's title goes: centred above ``ax``, pixels from the top-left corner."""
+    box = ax.get_window_extent()
+    return (box.x0 + box.x1) / 2.0, height - box.y1 - 0.06 * dpi
+
+
+def title_font(dpi: int) -> ImageFont.FreeTypeFont:
+    """The figure's font at the frame titles' size, for pillow."""
+    return ImageFont.truetype(findfont(FontProperties()), size=round(_TITLE_POINTS * dpi / 72.0))
+
+
+def titled_frame(canvas: FigureCanvasAgg, anchor, title: str, font) -> np.ndarray:
+    """The canvas as an RGB frame (H, W, 3) of uint8 with ``title`` drawn at ``anchor`` by
+    pillow (matplotlib's text layout per frame would cost more than the rest of it)."""
+    width, height = canvas.get_width_height()
+    image = Image.frombuffer("RGBA", (width, height), canvas.buffer_rgba()).convert("RGB")
+    ImageDraw.Draw(image).text(anchor, title, fill="black", font=font, anchor="md")
+    return np.asarray(image)
 
 
 def write_animation(
@@ -276,16 +289,30 @@ def write_animation(
     GelbotsInputError
         On an unknown suffix, no snapshots, or a bad fps / max_frames.
     """
-    path = Path(path)
-    suffix = path.suffix.lower()
-    require(suffix in _SUFFIXES, f"animation path {path} must end in .gif or .mp4")
-    require(fps > 0, f"fps = {fps!r} must be > 0")
     chosen = [snapshots[i] for i in subsample(len(snapshots), max_frames)]
     images = render_frames(
         chosen, width_px, seconds_per_tau0=seconds_per_tau0, vmin=vmin, vmax=vmax
     )
+    return encode_animation(path, images, fps)
+
+
+def check_animation_path(path: str | os.PathLike, fps: float) -> None:
+    """Refuse an animation path not ending in .gif or .mp4, or an fps that is not > 0."""
+    require(
+        Path(path).suffix.lower() in _SUFFIXES, f"animation path {path} must end in .gif or .mp4"
+    )
+    require(fps > 0, f"fps = {fps!r} must be > 0")
+
+
+def encode_animation(path: str | os.PathLike, images: Iterator[np.ndarray], fps: float) -> Path:
+    """Encode RGB frames (H, W, 3) of uint8, all of one size, into ``path`` (.gif: pillow,
+    looping; .mp4: H.264, sizes multiples of 16), written to a temporary name and renamed
+    into place. The frames are drawn (a generator is advanced) only after the path and
+    ``fps`` are checked (:func:`check_animation_path`)."""
+    path = Path(path)
+    check_animation_path(path, fps)
     with atomic_path(path) as tmp:
-        if suffix == ".gif":
+        if path.suffix.lower() == ".gif":
             _write_gif(tmp, images, fps)
         else:
             _write_mp4(tmp, images, fps)

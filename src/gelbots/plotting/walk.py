@@ -496,31 +496,48 @@ class SideSnapshot:
 
 @dataclass(frozen=True, eq=False)
 class SideColumns:
-    """The (i, k) columns of a gel seen along y (for :func:`side_view_faces`).
+    """The (i, k) columns of a gel seen along y, or along z for a top view
+    (for :func:`side_view_faces`).
 
     Attributes
     ----------
     columns : int array, shape (Q, 2)
         (i, k) of every column with at least one active element.
     regions : int array, shape (Q,)
-        Region id of each column (its first active element along y).
+        Region id of each column (its first active element along the view).
     """
 
     columns: np.ndarray
     regions: np.ndarray
 
 
-def side_view_columns(layout: GelLayout) -> SideColumns:
-    """The element columns (i, k) that appear in the side view, and their regions."""
-    active = layout.mask.any(axis=1)  # (Nx, Nz)
+def side_view_columns(layout: GelLayout, across: int = 1) -> SideColumns:
+    """The element columns (i, k) that appear in the side view, and their regions.
+
+    ``across`` is the axis looked along: 1 (y, the side view: columns (i, k) over x and z) or
+    2 (z, the top view: columns (i, j) over x and y)."""
+    mask, region_ids = (_looking_along(a, across) for a in (layout.mask, layout.region_ids))
+    active = mask.any(axis=1)
     columns = np.argwhere(active)
-    first = np.argmax(layout.mask, axis=1)  # first active j of each (i, k)
+    first = np.argmax(mask, axis=1)  # first active element along the view of each column
     j = first[columns[:, 0], columns[:, 1]]
-    regions = layout.region_ids[columns[:, 0], j, columns[:, 1]]
+    regions = region_ids[columns[:, 0], j, columns[:, 1]]
     return SideColumns(columns=columns, regions=regions)
 
 
-def side_view_faces(positions, layout: GelLayout, shading=None) -> tuple[np.ndarray, np.ndarray]:
+def _looking_along(array, across: int):
+    """``array`` of shape (..., X, Y, Z) (its last three axes the grid's) with the axis looked
+    along (``across``: 1 = y, 2 = z) moved to the middle of the three, where the side view
+    has y."""
+    require(across in (1, 2), f"across = {across!r} must be 1 (side view) or 2 (top view)")
+    a = np.asarray(array)
+    lead = a.ndim - 3
+    return np.moveaxis(a, lead + across, lead + 1)
+
+
+def side_view_faces(
+    positions, layout: GelLayout, shading=None, across: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
     """Quadrilaterals of the side view: y-averaged x-z faces of every element column.
 
     Parameters
@@ -531,20 +548,25 @@ def side_view_faces(positions, layout: GelLayout, shading=None) -> tuple[np.ndar
         Mask and regions of the gel.
     shading : array, shape (Nx, Ny, Nz), optional
         Per-element value, averaged over the active elements of each column.
+    across : {1, 2}
+        The axis looked along and averaged over: 1 (y: the side view, x-z quads) or 2 (z:
+        the top view, x-y quads).
 
     Returns
     -------
     quads : ndarray, shape (Q, 4, 2)
-        (x, z) corners of each column in the order (0,0), (1,0), (1,1), (0,1), Δ0, in the
-        order of :func:`side_view_columns`.
+        (x, z) corners (x, y for the top view) of each column in the order (0,0), (1,0),
+        (1,1), (0,1), Δ0, in the order of :func:`side_view_columns`.
     values : ndarray, shape (Q,)
         Column mean of ``shading`` (NaN when none is given).
     """
-    r = np.asarray(positions, dtype=float)[[0, 2]]  # (2, X, Y, Z)
-    weights = layout.mask.astype(float)  # (Nx, Ny, Nz)
-    count = weights.sum(axis=1)  # (Nx, Nz)
-    nx, ny, nz = layout.shape
-    sides = side_view_columns(layout)
+    seen = [0, 2] if across == 1 else [0, 1]
+    r = _looking_along(np.asarray(positions, dtype=float)[seen], across)  # (2, X, V, Z')
+    mask = _looking_along(layout.mask, across)
+    weights = mask.astype(float)  # (Nx, Nv, Nz')
+    count = weights.sum(axis=1)
+    nx, ny, nz = mask.shape
+    sides = side_view_columns(layout, across)
     i, k = sides.columns[:, 0], sides.columns[:, 1]
     corners = []
     for a, c in ((0, 0), (1, 0), (1, 1), (0, 1)):
@@ -554,10 +576,8 @@ def side_view_faces(positions, layout: GelLayout, shading=None) -> tuple[np.ndar
     quads = np.stack(corners, axis=1)
     values = np.full(i.size, np.nan)
     if shading is not None:
-        f = np.asarray(shading, dtype=float)
-        values = (
-            np.einsum("ijk,ijk->ik", np.where(layout.mask, f, 0.0), weights)[i, k] / count[i, k]
-        )
+        f = _looking_along(np.asarray(shading, dtype=float), across)
+        values = np.einsum("ijk,ijk->ik", np.where(mask, f, 0.0), weights)[i, k] / count[i, k]
     return quads, values
 
 

@@ -19,7 +19,8 @@ driving. The start state is every gel's reference scaled by its free-swelling st
 
 Summary (:func:`swarm_metrics`): per-bot strides and trajectories, the contact force between
 every pair of gels at every frame (the signals by which bots "talk"), the smallest gap
-between gels over the run. Figures: ``trajectories.png``, ``contact_forces.png``. Units:
+between gels over the run. Figures: ``trajectories.png``, ``contact_forces.png``,
+``swarm.gif`` (top and side view). Units:
 lengths in Δ0, time in τ0, temperatures in °C, forces in (kT/v0) Δ0².
 """
 
@@ -57,6 +58,7 @@ MIN_GLUE_OVERLAP = 1.0
 #: The summary keys a swarm file may choose as its headline.
 HEADLINES = (
     "stride_mean",
+    "speed_mean",
     "peak_contact_force",
     "min_gap",
     "last_bot_displacement",
@@ -572,9 +574,16 @@ def bot_trajectories(built, data) -> np.ndarray:
     return gel_trajectories(built, data)[list(built.info.bots)]
 
 
-def pair_forces(built, data) -> tuple[list[tuple[int, int]], np.ndarray]:
-    """The force on gel a from gel b for every pair (a < b) at every frame: the repulsion,
-    or for a glued pair the glue (:func:`gelbots.glue.interface_force`).
+#: Frames evaluated at once by :func:`contact_series` (vmapped; the rest in sequence).
+CONTACT_FRAMES_PER_BATCH = 16
+
+
+def contact_series(built, data) -> tuple[list[tuple[int, int]], np.ndarray, float | None]:
+    """The force between every pair of gels at every frame and the smallest gap of the run.
+
+    One compiled evaluation over all frames (:meth:`contact_report` of the run's pruned
+    repulsion, :mod:`gelbots.repulsion`, batched over frames); a glued pair's force is the
+    glue's (:func:`gelbots.glue.interface_force`).
 
     Returns
     -------
@@ -582,29 +591,34 @@ def pair_forces(built, data) -> tuple[list[tuple[int, int]], np.ndarray]:
         World indices (a, b), a < b.
     forces : ndarray, shape (pairs, F, 3)
         −∂U_ab/∂x_a summed over the nodes of a (x, y, z), (kT/v0) Δ0²; the force on b is
-        its negative. 0 where unglued gels are farther apart than the range.
+        its negative. 0 where unglued gels are farther apart than the range, and for every
+        unglued pair with the repulsion disabled.
+    min_gap : float or None
+        The smallest signed distance of a boundary node of one gel to another gel's surface
+        over every frame, Δ0 (negative: a node inside another gel); at least the range where
+        no node came within it (then the gap of the nearest pair's bounding boxes, or the
+        range); glued pairs are left out (with the repulsion disabled, the default range
+        0.5 Δ0). None with one gel or only glued pairs.
     """
+    from gelbots.contact import RepulsionParams
     from gelbots.glue import interface_force
 
     info: SwarmInfo = built.info
     n = len(info.names)
     pairs = list(combinations(range(n), 2))
-    forces = np.zeros((len(pairs), len(data.frames), 3))
-    for p, (a, b) in enumerate(pairs):
-        if (a, b) in info.glued:
-            for f, frame in enumerate(data.frames):
-                x = [np.nan_to_num(gel.positions) for gel in frame]
-                forces[p, f] = interface_force(info.bonds, x, a, b)
-            continue
-        if info.repulsion is None:
-            continue
-        gradient = _pair_gradient(_mask_key(built, a), _mask_key(built, b), info.repulsion)
-        for f, frame in enumerate(data.frames):
-            xa, xb = np.nan_to_num(frame[a].positions), np.nan_to_num(frame[b].positions)
-            if _box_gap(xa, xb) < info.repulsion.cutoff:
-                grad_a, _ = gradient((xa, xb))
-                forces[p, f] = -np.asarray(grad_a).reshape(3, -1).sum(axis=1)
-    return pairs, forces
+    frames = [[np.nan_to_num(gel.positions) for gel in frame] for frame in data.frames]
+    params = info.repulsion if info.repulsion is not None else RepulsionParams()
+    report = _contact_report(tuple(_mask_key(built, g) for g in range(n)), params, info.glued)
+    matrix, gaps = report(tuple(np.stack([frame[g] for frame in frames]) for g in range(n)))
+    a, b = (np.array([pair[k] for pair in pairs], dtype=int) for k in (0, 1))
+    forces = np.zeros((len(pairs), len(frames), 3))
+    if info.repulsion is not None and pairs:
+        forces = np.moveaxis(np.asarray(matrix)[:, a, b], 0, 1)
+    for p, pair in enumerate(pairs):
+        if pair in info.glued:
+            forces[p] = [interface_force(info.bonds, frame, *pair) for frame in frames]
+    smallest = float(np.min(gaps))
+    return pairs, forces, None if np.isinf(smallest) else smallest
 
 
 def _mask_key(built, g: int) -> tuple:
@@ -613,61 +627,31 @@ def _mask_key(built, g: int) -> tuple:
 
 
 @lru_cache(maxsize=16)
-def _pair_gradient(key_a: tuple, key_b: tuple, params):
-    """The compiled gradient of the repulsion of two gels given by their element masks
-    ((shape, bytes) keys), shared by the metrics and figures of a run and by later runs."""
+def _contact_report(keys: tuple, params, glued: frozenset):
+    """The compiled contact report (forces per pair, smallest gap) over a stack of frames, for
+    gels given by their element masks ((shape, bytes) keys), shared by the metrics and
+    figures of a run and by later runs of the same gels."""
     import jax
 
     from gelbots.contact import boundary_surface
     from gelbots.repulsion import make_repulsion_energy
 
     surfaces = tuple(
-        boundary_surface(np.frombuffer(data, dtype=bool).reshape(shape))
-        for shape, data in (key_a, key_b)
+        boundary_surface(np.frombuffer(data, dtype=bool).reshape(shape)) for shape, data in keys
     )
-    return jax.jit(jax.grad(make_repulsion_energy(surfaces, params)))
-
-
-def _box_gap(xa, xb) -> float:
-    a, b = xa.reshape(3, -1), xb.reshape(3, -1)
-    return float(np.max(np.maximum(a.min(1) - b.max(1), b.min(1) - a.max(1))))
-
-
-def min_gap(built, data) -> float | None:
-    """The smallest signed distance of a boundary node of one gel to another gel's surface
-    over every frame, Δ0 (negative: a node inside another gel); a pair whose bounding boxes
-    are farther apart than the repulsion range counts with the gap of its boxes (a lower
-    bound of its distance, and at least the range); glued pairs are left out. None with one
-    gel or only glued pairs."""
-    from gelbots import contact
-
-    info: SwarmInfo = built.info
-    cutoff = info.repulsion.cutoff if info.repulsion is not None else 0.5
-    smallest = np.inf
-    for frame in data.frames:
-        x = [np.nan_to_num(gel.positions) for gel in frame]
-        for a, b in combinations(range(len(x)), 2):
-            if (a, b) in info.glued:
-                continue
-            box_gap = _box_gap(x[a], x[b])
-            if box_gap >= cutoff:
-                smallest = min(smallest, box_gap)
-                continue
-            for i, j in ((a, b), (b, a)):
-                points = x[i].reshape(3, -1)[:, info.surfaces[i].nodes]
-                s = contact.signed_distance(points, x[j], info.surfaces[j])
-                smallest = min(smallest, float(np.min(s)))
-    return None if np.isinf(smallest) else smallest
+    report = make_repulsion_energy(surfaces, params, excluded=glued).contact_report
+    return jax.jit(lambda frames: jax.lax.map(report, frames, batch_size=CONTACT_FRAMES_PER_BATCH))
 
 
 def swarm_metrics(config: ScenarioConfig, built, data) -> dict[str, Any]:
     """Per-bot strides and displacement, contact forces per pair, the smallest gap.
 
-    Keys: ``bots`` (per bot: name, walking, stride_per_cycle, stride_mean, displacement),
-    ``stride_mean`` (mean over the walking bots), ``last_bot_displacement`` (of the last
+    Keys: ``bots`` (per bot: name, walking, stride_per_cycle, stride_mean, speed (the mean
+    stride over the mean duration of the cycles it averages, Δ0/τ0; 0 without cycles),
+    displacement), ``stride_mean`` and ``speed_mean`` (means over the walking bots), ``last_bot_displacement`` (of the last
     bot), ``cargo`` (per box: name, displacement of its centroid along x),
     ``cargo_displacement`` (their mean; 0 without cargo), ``contact_pairs`` (names "a|b"), ``peak_contact_force`` (largest |F_x| of any pair
-    over the run), ``contact_force_peak`` per pair, ``min_gap`` (:func:`min_gap`), and a
+    over the run), ``contact_force_peak`` per pair, ``min_gap`` (:func:`contact_series`), and a
     ``warnings`` line when the pruned repulsion's budget overflowed at some frame.
     """
     from gelbots import analysis
@@ -675,24 +659,29 @@ def swarm_metrics(config: ScenarioConfig, built, data) -> dict[str, Any]:
 
     info: SwarmInfo = built.info
     x = gel_trajectories(built, data)
+    durations = analysis.cycle_durations(data.steps)
+    used = [c - 1 for c in analysis.mean_stride_cycles(durations.size)]
+    cycle_time = float(np.mean(durations[used])) if used else np.inf
     bots = []
     for k, g in enumerate(info.bots):
         strides = analysis.stride_per_cycle(data.times, x[k], data.steps)
+        stride = analysis.mean_stride(strides) if len(strides) else 0.0
         bots.append(
             {
                 "name": info.names[g],
                 "walking": info.walking[k],
                 "stride_per_cycle": [float(v) for v in strides],
-                "stride_mean": analysis.mean_stride(strides) if len(strides) else 0.0,
+                "stride_mean": stride,
+                "speed": stride / cycle_time,
                 "displacement": float(x[k, -1] - x[k, 0]),
             }
         )
-    walking = [b["stride_mean"] for b in bots if b["walking"]]
+    walking = [b for b in bots if b["walking"]]
     cargo = [
         {"name": info.names[g], "displacement": float(x[g, -1] - x[g, 0])}
         for g in range(len(info.bots), len(info.names))
     ]
-    pairs, forces = pair_forces(built, data)
+    pairs, forces, smallest = contact_series(built, data)
     peaks = np.abs(forces[..., 0]).max(axis=1) if forces.size else np.zeros(len(pairs))
     warnings = []
     if info.repulsion is not None:
@@ -705,26 +694,28 @@ def swarm_metrics(config: ScenarioConfig, built, data) -> dict[str, Any]:
                 break
     return {
         "bots": bots,
-        "stride_mean": float(np.mean(walking)) if walking else 0.0,
+        "stride_mean": float(np.mean([b["stride_mean"] for b in walking])) if walking else 0.0,
+        "speed_mean": float(np.mean([b["speed"] for b in walking])) if walking else 0.0,
         "last_bot_displacement": bots[-1]["displacement"],
         "cargo": cargo,
         "cargo_displacement": float(np.mean([c["displacement"] for c in cargo])) if cargo else 0.0,
         "contact_pairs": [f"{info.names[a]}|{info.names[b]}" for a, b in pairs],
         "contact_force_peak": [float(v) for v in peaks],
         "peak_contact_force": float(peaks.max()) if peaks.size else 0.0,
-        "min_gap": min_gap(built, data),
+        "min_gap": smallest,
         "warnings": warnings,
     }
 
 
 def swarm_figures(config: ScenarioConfig, built, data, summary) -> list:
-    """``trajectories.png`` (every bot's centroid x against time) and ``contact_forces.png``
-    (|F_x| of every pair against time, a heat map)."""
-    from gelbots.plotting.swarm import plot_contact_map, plot_trajectories
+    """``trajectories.png`` (every bot's centroid x against time), ``contact_forces.png``
+    (|F_x| of every pair against time, a heat map) and ``swarm.gif`` (every gel from above
+    and from the side)."""
+    from gelbots.plotting.swarm import plot_contact_map, plot_trajectories, write_swarm_animation
 
     info: SwarmInfo = built.info
     names = [info.names[g] for g in info.bots]
-    pairs, forces = pair_forces(built, data)
+    pairs, forces, _ = contact_series(built, data)
     labels = [f"{info.names[a]}|{info.names[b]}" for a, b in pairs]
     return [
         plot_trajectories(
@@ -741,6 +732,16 @@ def swarm_figures(config: ScenarioConfig, built, data, summary) -> list:
             np.abs(forces[..., 0]),
             labels,
             config.title,
+        ),
+        write_swarm_animation(
+            data.run_dir / "swarm.gif",
+            data.times,
+            [_gel_positions(data, g) for g in range(len(info.names))],
+            info.layouts,
+            info.names,
+            data.steps,
+            info.bottom_z,
+            info.top_z,
         ),
     ]
 
@@ -764,9 +765,8 @@ __all__ = [
     "SwarmScenario",
     "bot_trajectories",
     "build_swarm",
+    "contact_series",
     "gel_trajectories",
-    "min_gap",
-    "pair_forces",
     "swarm_gait",
     "swarm_layout",
     "swarm_metrics",
