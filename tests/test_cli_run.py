@@ -109,6 +109,15 @@ SHORT = {
         "protocol.step_time=1500",
         *SWARM[7:],
     ],
+    # the file's four small bots under one sweep of a band twice as fast (8000 τ0)
+    "swarm_band.toml": [
+        "temperature_fields.0.speed=0.004",
+        "temperature_fields.0.position=-20",
+        "protocol.cycle.0.duration=8000",
+        "protocol.repeat=1",
+        "outputs.figures=true",
+        "outputs.series_every=1000",
+    ],
     # small bots and a 2x2x4 bridge, every face 0.01 apart
     "swarm_bridge.toml": [
         *SWARM[:4],
@@ -223,6 +232,15 @@ HEADLINES = {
             s["cargo_displacement"] > 0.0 and s["peak_contact_force"] > 0.0 and s["min_gap"] > -0.05
         ),
     ),
+    # one sweep of the band walks every bot forward, the four identical bots in step
+    "swarm_band.toml": (
+        "speed_mean",
+        lambda s: (
+            s["speed_mean"] > 0.0
+            and min(b["stride_per_cycle"][0] for b in s["bots"]) > 0.1
+            and np.ptp([b["stride_per_cycle"][0] for b in s["bots"]]) < 1e-6 * s["stride_mean"]
+        ),
+    ),
     # the leader walks on; the passive follower is moved through the bridge and moves with it
     # as one (in the short cycle the leader's rear foot, swelling, shoves both back:
     # docs/swarm.md)
@@ -270,6 +288,7 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     figure = "walk.png" if "bot" in name and "band" not in name else "stretch.png"
     figure = "trajectories.png" if name.startswith("swarm") else figure
     assert (out / figure).is_file()
+    assert not name.startswith("swarm") or (out / "swarm.gif").is_file()
     assert latest_checkpoint(out / CHECKPOINT_DIR) is not None
     resolved = registry.validate_data(
         tomllib.loads((out / "config.resolved.toml").read_text()), "resolved"
