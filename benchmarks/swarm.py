@@ -1,18 +1,29 @@
-"""Cost of a swarm step against the number of bots: the pruned gel-gel repulsion is O(G).
+"""Cost of a swarm step against the number of bots (the pruned gel-gel repulsion is O(G)), and
+one swarm run end to end with where its time goes.
 
-For each count of default-size bots (4x4x8 end blocks, a 12x4x4 middle block) in a row between
-the gelbot's plates, ``--gap`` Δ0 apart (default 0.3: every neighbour inside the repulsion
-range r_c = 0.5, so every bot is in contact), one compiled chunk of ``--steps`` explicit step
-attempts is timed after a warm-up (best of ``--repeats``; fixed dt, so every count does the
-same steps). The issue's target: 16 bots cost at most 2.5x per bot what 2 bots cost per bot.
+Step cost (the default): for each count of default-size bots (4x4x8 end blocks, a 12x4x4
+middle block) in a row between the gelbot's plates, ``--gap`` Δ0 apart (default 0.3: every
+neighbour inside the repulsion range r_c = 0.5, so every bot is in contact), one compiled
+chunk of ``--steps`` explicit step attempts is timed after a warm-up (best of ``--repeats``;
+fixed dt, so every count does the same steps). The issue's target: 16 bots cost at most 2.5x
+per bot what 2 bots cost per bot.
+
+End to end (``--run``): ``--bots`` default bots walk ``--cycles`` cycles of the walking gait
+(steps until rest, the swarm examples' settings: friction 1e5, rest at 3e-5 Δ0/τ0 capped at
+``--step-time`` τ0, the soft contact r_c = 1, ε_r = 2.5e-3), side by side in lanes
+(``--layout lanes``, 6 Δ0 apart in y: out of each other's range) or in a row along x
+(``--layout row``, 3 Δ0 apart: the fast bot behind meets the next); timed in phases: build,
+the run (compilation included; the first observation interval is reported apart), the
+summary, the figures (and the GIF among them).
+
 The machine may be shared: the 1-minute load average is printed with the table.
 
 Usage::
 
     python benchmarks/swarm.py --bots 1 2 4 8 16 --steps 100
+    python benchmarks/swarm.py --run --bots 8 --cycles 2
 
-Prints a table (bots, compile s, ms per step, ms per step per bot, ratio of the per-bot cost
-to that of 2 bots) and, last, one JSON line with all results.
+Prints a table and, last, one JSON line with all results.
 """
 
 from __future__ import annotations
@@ -20,12 +31,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import tempfile
 import time
+from pathlib import Path
 
 import jax
 from _common import machine_info, print_table
 
-from gelbots import engine
+from gelbots import engine, scenario_run
 from gelbots.scenarios import registry
 
 BOT_LENGTH = 20  # elements along x of a default bot
@@ -75,13 +88,120 @@ def measure(bots: int, gap: float, steps: int, repeats: int) -> dict:
     }
 
 
+def run_config(bots: int, cycles: int, step_time: float, layout: str):
+    """A swarm file of ``bots`` default bots walking ``cycles`` cycles (the examples'
+    settings), in lanes along y or in a row along x (module doc)."""
+    stretch = 1.1467
+    if layout == "lanes":
+        positions = [[0.0, 6.0 * i] for i in range(bots)]
+    else:
+        positions = [[i * (BOT_LENGTH * stretch + 3.0), 0.0] for i in range(bots)]
+    entries = [{"name": f"bot{i}", "position": p} for i, p in enumerate(positions)]
+    data = {
+        "title": f"{bots} bots, {layout}",
+        "scenario": {"kind": "swarm", "bots": entries},
+        "plates": {"gap": "rule", "friction": 1e5},
+        "repulsion": {"cutoff": 1.0, "strength": 2.5e-3},
+        "protocol": {
+            "gait": "walking",
+            "cycles": cycles,
+            "step_time": step_time,
+            "until_rest": True,
+            "speed_tol": 3e-5,
+        },
+        "numerics": {"dt_max": 4.0, "safety": 2.0},
+        "outputs": {"series_every": 500.0, "checkpoint_every": 10000.0, "figures": False},
+    }
+    return registry.validate_data(data, "benchmark")
+
+
+def run_end_to_end(bots: int, cycles: int, step_time: float, layout: str) -> dict:
+    """One swarm run in a temporary directory, timed in phases (seconds of wall time, and
+    the process's CPU time over the whole): build (to the world and start state), run
+    (build to the last observation interval; the first one, compilation mostly, also apart),
+    summary (the final checkpoint, reading the series back, the summary), figures."""
+    cfg = run_config(bots, cycles, step_time, layout)
+    marks = {}
+
+    def on_start(plan, built):
+        marks["built"] = time.perf_counter()
+        marks["world"] = built  # the built scenario, for the figures
+
+    def sink(t, state, observables):
+        marks.setdefault("first_interval", time.perf_counter())
+        marks["last_interval"] = time.perf_counter()
+
+    cpu, start = time.process_time(), time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        result = scenario_run.run_scenario(cfg, Path(tmp) / "run", sinks=(sink,), on_start=on_start)
+        done = time.perf_counter()
+        data = registry.run_data(result.outcome)
+        registry.write_figures(cfg, marks["world"], data, result.summary)
+        figures = time.perf_counter() - done
+    summary = result.summary
+    return {
+        "bots": bots,
+        "cycles": cycles,
+        "layout": layout,
+        "build_s": marks["built"] - start,
+        "first_interval_s": marks["first_interval"] - marks["built"],
+        "run_s": marks["last_interval"] - marks["built"],
+        "summary_s": done - marks["last_interval"],
+        "figures_s": figures,
+        "total_s": done - start + figures,
+        "cpu_s": time.process_time() - cpu,
+        "simulated_tau0": float(data.times[-1]),
+        "accepted_steps": summary.get("accepted_steps"),
+        "frames": len(data.times),
+        "status": summary["status"],
+        "stride_mean": summary["stride_mean"],
+        "min_gap": summary["min_gap"],
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bots", type=int, nargs="+", default=[1, 2, 4, 8, 16])
     parser.add_argument("--gap", type=float, default=0.3)
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--run", action="store_true", help="time one swarm run end to end")
+    parser.add_argument("--cycles", type=int, default=2)
+    parser.add_argument("--step-time", type=float, default=20000.0)
+    parser.add_argument("--layout", choices=("lanes", "row"), default="lanes")
     args = parser.parse_args()
+    info = machine_info(jax.devices()[0])
+    if args.run:
+        rows = [run_end_to_end(n, args.cycles, args.step_time, args.layout) for n in args.bots]
+        print_table(
+            [
+                ("bots", ">5"),
+                ("build s", ">8.1f"),
+                ("1st interval s", ">15.1f"),
+                ("run s", ">8.1f"),
+                ("summary s", ">10.1f"),
+                ("figures s", ">10.1f"),
+                ("total s", ">8.1f"),
+                ("cpu s", ">8.1f"),
+                ("steps", ">8"),
+            ],
+            [
+                (
+                    r["bots"],
+                    r["build_s"],
+                    r["first_interval_s"],
+                    r["run_s"],
+                    r["summary_s"],
+                    r["figures_s"],
+                    r["total_s"],
+                    r["cpu_s"],
+                    r["accepted_steps"],
+                )
+                for r in rows
+            ],
+        )
+        print(json.dumps({"benchmark": "swarm_run", **info, "results": rows}))
+        return
     rows = [measure(n, args.gap, args.steps, args.repeats) for n in args.bots]
     base = next((r for r in rows if r["bots"] == 2), rows[0])["ms_per_step_per_bot"]
     for r in rows:
@@ -105,7 +225,6 @@ def main() -> None:
             for r in rows
         ],
     )
-    info = machine_info(jax.devices()[0])
     print(json.dumps({"benchmark": "swarm", **info, "results": rows}))
 
 
