@@ -126,6 +126,25 @@ def test_one_step_balances_with_mixed_faces_and_fields():
     assert min(abs(float(balance.inflow)), float(balance.consumed)) > 1.0  # all terms act
 
 
+def test_a_field_washed_out_to_tiny_values_scales_linearly():
+    """A supply switched off washes the reagent out towards 0 (faces held at 0): the step of
+    1e-250 c is 1e-250 times the step of c (conjugate gradients on the scaled system; unscaled,
+    their products underflowed and gave 0/0 = NaN after ~2000 τ0 of washing)."""
+    keys = jax.random.split(jax.random.PRNGKey(1), 2)
+    box = solution.SolutionBox(jnp.zeros(3), jnp.ones(3), (6, 5, 4))
+    faces = _faces([0.0] * 6, [0.0, 0.0] + [NO_FLUX] * 4)
+    solver = solution.box_solver(box, faces, 7.0)
+    conductivity = jax.random.uniform(keys[0], box.shape, minval=2.0, maxval=7.0)
+    content = jax.random.uniform(keys[1], box.shape)
+    step = jax.jit(
+        lambda c: solution.implicit_step(
+            solver, c, 1.0, conductivity=conductivity, capacity=0.9, sink=0.1, guess=c / 0.9
+        )[0]
+    )
+    tiny = 1e-250
+    np.testing.assert_allclose(np.asarray(step(tiny * content)) / tiny, step(content), rtol=1e-7)
+
+
 def test_cell_weights_spread_and_gather_conservatively():
     box = solution.SolutionBox(jnp.zeros(3), jnp.array([1.0, 2.0, 0.5]), (5, 4, 6))
     points = jnp.array([[0.1, 2.5, 4.9, 3.0], [0.2, 4.0, 7.9, 1.0], [0.05, 1.3, 2.9, 1.5]])

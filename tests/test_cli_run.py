@@ -98,6 +98,13 @@ SHORT = {
     "self_heating_gel.toml": ["protocol.steps.0.duration=60", *QUICK],
     "chemical_gradient.toml": ["protocol.steps.0.until_rest.cap=400", *QUICK],
     "signalling_gels.toml": ["protocol.steps.0.duration=60", *QUICK],
+    # the supply switched every few hundred τ0 (the example's steps run to rest, ~6000 τ0)
+    "fuel_bot.toml": [
+        "protocol.steps.0.until_rest.cap=400",
+        *(f"protocol.cycle.{i}.until_rest.cap={cap}" for i, cap in enumerate((250, 500, 500, 250))),
+        "outputs.figures=true",
+        "outputs.series_every=250",
+    ],
     "swarm_follow_leader.toml": SWARM,
     "swarm_head_on.toml": [*SWARM, "scenario.bots.1.position=[11.8, 0]"],
     # the small bot with a 2x2x4 block held cold 1 Δ0 ahead of it once swollen, 1500 τ0 steps
@@ -127,6 +134,12 @@ SHORT = {
         *SWARM[5:],
     ],
 }
+
+
+def _fuel_moves_the_bot_on(summary) -> bool:
+    """Feeding x- moves L forward and washing x- moves the bot forward (docs/chemistry.md)."""
+    steps = {step["label"]: step for step in summary["steps"]}
+    return steps["feed x-"]["block_dx"]["L"] > 0.2 and steps["wash x-"]["centroid_dx"] > 0.02
 
 
 def _walks_forwards(summary) -> bool:
@@ -211,6 +224,9 @@ HEADLINES = {
     # the bots touch (the rear bot's swelling R block reaches the front one's L in the short
     # cycle and shoves it on: docs/swarm.md), the front bot walks forward, and no node enters
     # the other gel
+    # feeding x- collapses L, which lets go and is pulled on by M (R holds); washing x- then
+    # swells L and M with R fed and free: M pushes the bot forward
+    "fuel_bot.toml": ("stride_mean", _fuel_moves_the_bot_on),
     "swarm_follow_leader.toml": (
         "stride_mean",
         lambda s: (

@@ -383,15 +383,20 @@ def implicit_step(
             return diagonal_local * v + diffusion_operator(couplings, v)
 
         start = content / capacity if guess is None else guess
-        u, _ = cg(
+        # solved for u / scale: a field washed out towards 0 (a switched-off supply) would
+        # otherwise underflow in the products of the iteration and give 0/0
+        largest = jnp.max(jnp.abs(rhs))
+        scale = jnp.where(largest > 0.0, largest, 1.0)
+        scaled, _ = cg(
             operator,
-            rhs,
-            x0=start,
+            rhs / scale,
+            x0=start / scale,
             tol=tol,
             atol=0.0,
             maxiter=maxiter,
             M=lambda r: solver.inverse(r, shift),
         )
+        u = scale * scaled
     # the content from the fluxes at u (conservative whatever the solver's residual)
     rate = source - sink * u - diffusion_operator(couplings, u)
     new_content = content + dt * (rate + _boundary_source(couplings, faces, box.shape))
