@@ -11,7 +11,8 @@ per bot what 2 bots cost per bot.
 End to end (``--run``): ``--bots`` default bots walk ``--cycles`` cycles of the walking gait
 (steps until rest, the swarm examples' settings: friction 1e5, rest at 3e-5 Δ0/τ0 capped at
 ``--step-time`` τ0, the soft contact r_c = 1, ε_r = 2.5e-3), side by side in lanes
-(``--layout lanes``, 6 Δ0 apart in y: out of each other's range) or in a row along x
+(``--layout lanes``, 10 Δ0 apart in y: a default bot is 7 Δ0 wide swollen, so out of each
+other's range; at 6 Δ0 the swollen bots overlapped) or in a row along x
 (``--layout row``, 3 Δ0 apart: the fast bot behind meets the next); timed in phases: build,
 the run (compilation included; the first observation interval is reported apart), the
 summary, the figures (and the GIF among them).
@@ -93,7 +94,7 @@ def run_config(bots: int, cycles: int, step_time: float, layout: str):
     settings), in lanes along y or in a row along x (module doc)."""
     stretch = 1.1467
     if layout == "lanes":
-        positions = [[0.0, 6.0 * i] for i in range(bots)]
+        positions = [[0.0, 10.0 * i] for i in range(bots)]
     else:
         positions = [[i * (BOT_LENGTH * stretch + 3.0), 0.0] for i in range(bots)]
     entries = [{"name": f"bot{i}", "position": p} for i, p in enumerate(positions)]
