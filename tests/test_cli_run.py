@@ -116,10 +116,20 @@ SHORT = {
         "protocol.step_time=1500",
         *SWARM[7:],
     ],
-    # the file's four small bots under one sweep of a band twice as fast (8000 τ0)
+    # two of the file's small bots, swollen for 1500 τ0, under one sweep of a band twice as
+    # fast (8000 τ0)
     "swarm_band.toml": [
+        "scenario.bots=["
+        + ", ".join(
+            f'{{name = "bot{i}", position = [0, {7 * i}], end_size = [2, 2, 4], '
+            "middle_size = [6, 2, 2]}"
+            for i in (1, 2)
+        )
+        + "]",
+        "protocol.steps.0.duration=1500",
+        "temperature_fields.0.start=1500",
         "temperature_fields.0.speed=0.004",
-        "temperature_fields.0.position=-20",
+        "temperature_fields.0.position=-14",
         "protocol.cycle.0.duration=8000",
         "protocol.repeat=1",
         "outputs.figures=true",
@@ -248,7 +258,7 @@ HEADLINES = {
             s["cargo_displacement"] > 0.0 and s["peak_contact_force"] > 0.0 and s["min_gap"] > -0.05
         ),
     ),
-    # one sweep of the band walks every bot forward, the four identical bots in step
+    # one sweep of the band walks every bot forward, the identical bots in step
     "swarm_band.toml": (
         "speed_mean",
         lambda s: (
