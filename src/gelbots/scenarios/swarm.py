@@ -609,11 +609,14 @@ def contact_series(built, data) -> tuple[list[tuple[int, int]], np.ndarray, floa
     frames = [[np.nan_to_num(gel.positions) for gel in frame] for frame in data.frames]
     params = info.repulsion if info.repulsion is not None else RepulsionParams()
     report = _contact_report(tuple(_mask_key(built, g) for g in range(n)), params, info.glued)
-    matrix, gaps = report(tuple(np.stack([frame[g] for frame in frames]) for g in range(n)))
+    # padded with the last frame to whole batches: lax.map compiles no remainder batch
+    padding = [frames[-1]] * (-len(frames) % CONTACT_FRAMES_PER_BATCH)
+    stacked = tuple(np.stack([frame[g] for frame in frames + padding]) for g in range(n))
+    matrix, gaps = (np.asarray(v)[: len(frames)] for v in report(stacked))
     a, b = (np.array([pair[k] for pair in pairs], dtype=int) for k in (0, 1))
     forces = np.zeros((len(pairs), len(frames), 3))
     if info.repulsion is not None and pairs:
-        forces = np.moveaxis(np.asarray(matrix)[:, a, b], 0, 1)
+        forces = np.moveaxis(matrix[:, a, b], 0, 1)
     for p, pair in enumerate(pairs):
         if pair in info.glued:
             forces[p] = [interface_force(info.bonds, frame, *pair) for frame in frames]
