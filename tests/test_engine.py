@@ -126,25 +126,6 @@ def test_split_run_is_bit_identical(cubes):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
-def test_chunk_compiler_options_do_not_change_the_steps():
-    """The compiled chunk's XLA options (engine.CHUNK_COMPILER_OPTIONS) change how fast it
-    runs, not what it computes: a loop gel and a plain one take the same steps as under XLA's
-    defaults, to round-off (the kernels may order a sum or fuse a multiply-add differently)."""
-    world = lattice.make_world(
-        [lattice.box((2, 2, 2), LOOPS, name="loops"), lattice.box((2, 1, 1), FJC, name="fjc")],
-        temperature=15.0,
-    )
-    start = engine.init_state(world, NUMERICS)
-    config = engine._step_config(NUMERICS)  # noqa: SLF001 - the chunk's traced numerics
-    t_end = jnp.asarray(50.0, dtype=jnp.float64)
-    tuned = engine.compiled_chunk(small=True)(world, config, start, t_end, 64)
-    default = jax.jit(engine._chunk)(world, config, start, t_end, 64)  # noqa: SLF001
-    assert int(tuned.steps) == int(default.steps) > 10
-    assert int(tuned.rejections) == int(default.rejections)
-    for a, b in zip(tuned.positions, default.positions, strict=True):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-13)
-
-
 @pytest.fixture(scope="module")
 def bar():
     return lattice.make_world(lattice.box((3, 1, 1), NEO), temperature=15.0)

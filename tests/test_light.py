@@ -208,10 +208,10 @@ def test_switching_intensities_does_not_recompile():
     lit = _lit(world, [("a", Uniform(), 0.0), ("b", Uniform(), 0.0)], attenuate=False)
     state = engine.init_state(lit, NUMERICS)
     engine.explicit_chunk(lit, state, 1.0, NUMERICS)
-    before = engine.chunk_program(lit)._cache_size()
+    before = engine._run_chunk._cache_size()
     switched = lit.with_stimulus(LIGHT, lit.stimuli[LIGHT].with_intensities({"b": 0.7}))
     after_state = engine.explicit_chunk(switched, state, 1.0, NUMERICS)
-    assert engine.chunk_program(lit)._cache_size() == before
+    assert engine._run_chunk._cache_size() == before
     assert float(np.max(after_state.stimulus_state[LIGHT][0])) > 0.0
     assert isinstance(switched.stimuli[LIGHT], Light)
 

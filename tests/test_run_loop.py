@@ -102,9 +102,9 @@ def test_switching_temperatures_does_not_recompile(world):
     first = Protocol(regions=protocol.regions, initial=protocol.initial[:1], cycles=0)
     state = engine.init_state(world, numerics)
     run_phases(protocol_phases(world, first, None).phases, state, numerics)
-    compiled = engine.chunk_program(world)._cache_size()
+    compiled = engine._run_chunk._cache_size()
     run_phases(protocol_phases(world, protocol, None).phases, state, numerics)
-    assert engine.chunk_program(world)._cache_size() == compiled
+    assert engine._run_chunk._cache_size() == compiled
 
 
 def test_until_rest_steps_stop_at_rest_after_the_settle_time(world):

@@ -227,10 +227,10 @@ def test_changing_a_stimulus_between_steps_does_not_recompile():
     first = _with_profiles(world, profiles.band(speed=0.1, width=2.0, amplitude=5.0))
     state = engine.init_state(first)
     state = engine.explicit_chunk(first, state, 1.0)
-    compiled = engine.chunk_program(first)._cache_size()  # noqa: SLF001 - the compiled chunk's cache
+    compiled = engine._run_chunk._cache_size()  # noqa: SLF001 - the compiled chunk's cache
     second = _with_profiles(
         world, profiles.band(speed=-0.3, width=1.0, amplitude=9.0, position=2.0)
     )
     state = engine.explicit_chunk(second, state, 2.0)
     state = engine.explicit_chunk(second.with_schedule(25.0), state, 3.0)
-    assert engine.chunk_program(first)._cache_size() == compiled  # noqa: SLF001
+    assert engine._run_chunk._cache_size() == compiled  # noqa: SLF001

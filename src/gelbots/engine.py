@@ -662,7 +662,7 @@ def init_state(
         fail_element=jnp.asarray(-1, dtype=jnp.int32),
         fail_reason=jnp.asarray(OK, dtype=jnp.int32),
     )
-    evaluated = chunk_program(world)(world, _step_config(numerics), blank, t0 + 1.0, 1)
+    evaluated = _run_chunk(world, _step_config(numerics), blank, t0 + 1.0, 1)
     if int(evaluated.status) != 0:
         raise step_failure(world, evaluated, "the initial configuration is invalid")
     return replace(
@@ -804,28 +804,8 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
     return State(**new)
 
 
-#: XLA option of the compiled chunk of small worlds: the CPU's loop emitters instead of its
-#: newer MLIR fusion emitters. The same results to round-off (the walking strides of
-#: ``gelbots walk`` to all digits); on the default bot (640 elements) a step is about 10 %
-#: cheaper and the chunk compiles in about 2/3 of the time, but from 16³ elements on a step
-#: costs 15-20 % more (docs/performance.md), hence :data:`SMALL_WORLD_ELEMENTS`.
-CHUNK_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
-#: Worlds of at most this many elements (all gels, masked elements included) are "small".
-SMALL_WORLD_ELEMENTS = 1000
-
-
-@lru_cache(maxsize=1)
-def chunk_compiler_options() -> dict | None:
-    """:data:`CHUNK_COMPILER_OPTIONS` if this XLA accepts them (one trivial compile, once),
-    else None (XLA's defaults)."""
-    try:
-        jax.jit(jnp.negative, compiler_options=CHUNK_COMPILER_OPTIONS).lower(0.0).compile()
-    except Exception:  # noqa: BLE001 - an XLA without the option rejects it at compile time
-        return None
-    return CHUNK_COMPILER_OPTIONS
-
-
-def _chunk(world: World, numerics: _StepConfig, state: State, t_end, max_steps) -> State:
+@jax.jit
+def _run_chunk(world: World, numerics: _StepConfig, state: State, t_end, max_steps) -> State:
     def running(carry):
         i, s = carry
         return (i < max_steps) & (s.status == 0) & (s.t < t_end)
@@ -835,20 +815,6 @@ def _chunk(world: World, numerics: _StepConfig, state: State, t_end, max_steps) 
         return i + 1, step(world, numerics, s, t_end)
 
     return jax.lax.while_loop(running, body, (0, state))[1]
-
-
-@lru_cache(maxsize=2)
-def compiled_chunk(small: bool = False):
-    """The jitted chunk of explicit step attempts, ``f(world, step_config, state, t_end,
-    max_steps) -> State``, built at first use; for small worlds with
-    :func:`chunk_compiler_options`."""
-    return jax.jit(_chunk, compiler_options=chunk_compiler_options() if small else None)
-
-
-def chunk_program(world: World):
-    """:func:`compiled_chunk` for the size of ``world`` (:data:`SMALL_WORLD_ELEMENTS`)."""
-    elements = sum(math.prod(g.shape) for g in world.gels)
-    return compiled_chunk(elements <= SMALL_WORLD_ELEMENTS)
 
 
 def explicit_chunk(
@@ -872,7 +838,7 @@ def explicit_chunk(
     State
     """
     t_end = jnp.asarray(float(t_end), dtype=jnp.float64)
-    return chunk_program(world)(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
+    return _run_chunk(world, _step_config(numerics), state, t_end, numerics.chunk_steps)
 
 
 # ---------------------------------------------------------------------------------------------
