@@ -97,7 +97,14 @@ SHORT = {
     ],
     "self_heating_gel.toml": ["protocol.steps.0.duration=60", *QUICK],
     "chemical_gradient.toml": ["protocol.steps.0.until_rest.cap=400", *QUICK],
-    "signalling_gels.toml": ["protocol.steps.0.duration=60", *QUICK],
+    # the gels stay over 4 Δ0 apart (the repulsion acts within 0.5 Δ0): the run without its
+    # compiled repulsion (the test's cost is the compile: 57 -> 32 s wall, 44 -> 24 s CPU)
+    "signalling_gels.toml": [
+        "protocol.steps.0.duration=60",
+        "repulsion.enabled=false",
+        "outputs.figures=true",
+        "outputs.series_every=15",
+    ],
     # the supply switched every few hundred τ0 (the example's steps run to rest, ~6000 τ0)
     "fuel_bot.toml": [
         "protocol.steps.0.until_rest.cap=400",
