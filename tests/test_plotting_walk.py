@@ -133,6 +133,24 @@ def test_plot_gait_one_and_two_columns(tmp_path):
     assert two[1] == pytest.approx(one[1], rel=0.1)
 
 
+
+def test_gait_snapshots_are_drawn_by_a_spawned_painter_as_here(tmp_path):
+    """``gelbots walk`` sends the gait snapshots to a worker process (spawned, so pickled):
+    a step's read-only temperatures must not stop them, and the drawing is the same."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    layout, times, positions, steps, p_u = walking_series()
+    snapshots = {"loops": gait_snapshots(times, positions, layout, steps, shading=p_u)}
+    here = plot_gait(tmp_path / "here.png", snapshots, shading_label="p_U")
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=context) as painter:
+        there = painter.submit(
+            plot_gait, tmp_path / "there.png", snapshots, shading_label="p_U"
+        ).result()
+    assert np.array_equal(np.asarray(Image.open(here)), np.asarray(Image.open(there)))
+
+
 def _bands(ax) -> int:
     """Step bands (axvspan rectangles) behind a centroid track."""
     return sum(1 for patch in ax.patches if patch.get_width() > 0)

@@ -14,6 +14,7 @@ The command modules import JAX and the engine only inside their command bodies, 
 
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Sequence
 
@@ -94,13 +95,28 @@ def main(argv: Sequence[str] | None = None) -> None:
     Parameters
     ----------
     argv : sequence of str, optional
-        The arguments after ``gelbots`` (default: ``sys.argv[1:]``).
+        The arguments after ``gelbots`` (default: ``sys.argv[1:]``). Without it (the
+        console script) the process ends after the command, and the heap is frozen first
+        (:func:`gc.freeze`): the interpreter's last garbage collection then skips the
+        objects of JAX and matplotlib, which saves about 0.4 s at every exit.
     """
     # Imported for its side effect: every command module registers itself on ``app``.
     from gelbots.cli import commands  # noqa: F401
 
     try:
-        code = app(args=argv, prog_name="gelbots", standalone_mode=False)
+        code = _run(argv)
+    finally:
+        if argv is None:
+            gc.freeze()
+    if isinstance(code, int) and code != 0:
+        sys.exit(code)
+
+
+def _run(argv: Sequence[str] | None):
+    """The command's return value; bad input and interruptions end in :func:`_fail` or an
+    exit code."""
+    try:
+        return app(args=argv, prog_name="gelbots", standalone_mode=False)
     except RunDirectoryNotEmpty as error:  # the API's "overwrite" in the CLI's words
         _fail(
             f"{error.path} is not empty; choose another --out, or add --overwrite to replace "
@@ -120,5 +136,3 @@ def main(argv: Sequence[str] | None = None) -> None:
         sys.exit(130)
     except OSError as error:
         _fail(os_message(error))
-    if isinstance(code, int) and code != 0:
-        sys.exit(code)

@@ -132,9 +132,10 @@ def run_summary(name: str, result, wall_time: float) -> dict:
     }
 
 
-def _write_figures(out: Path, results: dict, animation: str, reverse: bool, painter) -> list[Path]:
-    """Write walk.png, strides.png, gait.png and the animation; the animation is rendered and
-    encoded by ``painter`` (a one-process pool) while this process draws the figures."""
+def _write_figures(out: Path, results: dict, animation: str, reverse: bool, painters) -> list[Path]:
+    """Write walk.png, strides.png, gait.png and the animation. The animation and gait.png,
+    the two largest drawings, are made by ``painters`` (a pool of :data:`PAINTERS` processes)
+    while this process draws walk.png and strides.png."""
     from gelbots.plotting.animation import animation_snapshots, write_animation
     from gelbots.plotting.walk import REPORT_STRIDES, WalkRun, plot_gait, plot_strides, plot_walk
     from gelbots.units import TAU0_SECONDS
@@ -151,9 +152,11 @@ def _write_figures(out: Path, results: dict, animation: str, reverse: bool, pain
         shading=result.p_u if result.info.design.has_loops else None,
         max_frames=ANIMATION_FRAMES,
     )
-    animated = painter.submit(
+    animated = painters.submit(
         write_animation, out / f"walk.{animation}", frames, seconds_per_tau0=TAU0_SECONDS
     )
+    snapshots = {RUN_LABELS[name]: r.snapshots(cycle=0) for name, r in results.items()}
+    gait = painters.submit(plot_gait, out / "gait.png", snapshots, shading_label="p_U")
     runs = [
         WalkRun(RUN_LABELS[name], r.times, r.centroid[:, 0], r.steps) for name, r in results.items()
     ]
@@ -163,25 +166,29 @@ def _write_figures(out: Path, results: dict, animation: str, reverse: bool, pain
         sign = -1.0 if reverse else 1.0  # the mirrored gait walks towards -x
         references = {label: sign * value for label, value in REPORT_STRIDES.items()}
         written.append(plot_strides(out / "strides.png", strides, references=references))
-    snapshots = {RUN_LABELS[name]: r.snapshots(cycle=0) for name, r in results.items()}
-    written.append(plot_gait(out / "gait.png", snapshots, shading_label="p_U"))
-    written.append(animated.result())
+    written += [gait.result(), animated.result()]
     return written
 
 
-def _animation_painter():
-    """A pool of one worker process for the animation (started on first use, with a fresh
-    interpreter: ``spawn``, as JAX's threads do not survive a fork)."""
+#: Worker processes that draw the animation and gait.png beside this one.
+PAINTERS = 2
+
+
+def _painters():
+    """A pool of :data:`PAINTERS` worker processes for the figures (started on first use,
+    with fresh interpreters: ``spawn``, as JAX's threads do not survive a fork)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(max_workers=PAINTERS, mp_context=context)
 
 
 def _load_plotting() -> None:
-    """Import the animation module (and with it matplotlib and pillow): run in the painter
-    while the slower run finishes, so that the animation starts at once."""
+    """Import the plotting modules (and with them matplotlib and pillow): run in every
+    painter while the slower run finishes, so that the drawing starts at once."""
     import gelbots.plotting.animation  # noqa: F401
+    import gelbots.plotting.walk  # noqa: F401
 
 
 def _print_table(console, summary: dict, wall_total: float) -> None:
@@ -309,14 +316,14 @@ def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, st
     return result, entry
 
 
-def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, series_filter, painter):
+def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, series_filter, painters):
     """Run every run of the walk at once, one thread each (:func:`_run_one`).
 
     The runs do not share a compiled program (the loops run has the loop physics), so they
     run side by side: the compiled chunks release the GIL, and on a machine with two or more
     cores the runs (and their compilations) overlap. Each run sees exactly the states it
     would see alone. When the first run ends, the plotting modules are imported (here and in
-    the animation's ``painter`` process) while the other one finishes.
+    the ``painters`` processes) while the other one finishes.
 
     Returns
     -------
@@ -348,7 +355,8 @@ def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, seri
         }
         _, running = wait(futures.values(), return_when=FIRST_COMPLETED)
         if running:  # while the slower run steps, load what the figures need (≈1 s each)
-            painter.submit(_load_plotting)
+            for _ in range(PAINTERS):  # each takes about 1 s: one per painter process
+                painters.submit(_load_plotting)
             _load_plotting()
         outcomes = {}
         for name, future in futures.items():
@@ -507,7 +515,7 @@ def walk(
     console = Console(quiet=quiet)
     results, summary_runs = {}, {}
     hint = f"gelbots walk --resume --out {out} (finished runs are kept)"
-    with _animation_painter() as painter:  # the animation is encoded beside the figures
+    with _painters() as painters:  # the animation and gait.png are drawn beside the figures
         with progress_output(quiet) as bar, guarded_run(hint) as stop:
             progress = Progress(
                 TextColumn("{task.description}"),
@@ -526,7 +534,7 @@ def walk(
                     progress,
                     stop,
                     SeriesCompression(compression).value,
-                    painter,
+                    painters,
                 )
             for name, (result, entry) in outcomes.items():
                 if isinstance(result, Exception):
@@ -547,7 +555,7 @@ def walk(
             if base and math.isfinite(base):
                 summary["ratio_loops_to_noloops"] = summary_runs["loops"]["stride_mean"] / base
         written = _write_figures(
-            out, results, Animation(animation).value, settings["reverse"], painter
+            out, results, Animation(animation).value, settings["reverse"], painters
         )
     write_json(out / "summary.json", summary)  # last: its presence marks a complete walk
     wall_total = time.perf_counter() - started

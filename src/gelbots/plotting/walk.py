@@ -479,6 +479,8 @@ class SideSnapshot:
         require(r.shape == expected, f"positions must have shape {expected}; got {r.shape}")
         require(bool(np.all(np.isfinite(r))), "positions must be finite")
         object.__setattr__(self, "positions", r)
+        # a plain dict (a step's read-only mapping does not pickle: snapshots go to painters)
+        object.__setattr__(self, "temperatures", dict(self.temperatures))
         if self.shading is not None:
             f = np.asarray(self.shading, dtype=float)
             require(
