@@ -67,14 +67,20 @@ def test_implicit_batch_equals_individual_implicit_runs(members):
     numerics = engine.Numerics(dt=0.5, dt_max=100.0, chunk_steps=16, integrator="implicit")
     result = batch.simulate_batch(template, worlds[:2], 300.0, numerics)
     newton_tol = implicit.ImplicitOptions().newton_tol
-    for i, world in enumerate(worlds[:2]):
-        alone = advance_to(world, engine.init_state(world, numerics), 300.0, numerics)
-        assert int(result.state(i).steps) == int(alone.steps)
-        # The float32 multigrid V-cycle rounds differently under vmap, so the Newton solves
-        # stop at slightly different points, well inside the solver tolerance.
-        np.testing.assert_allclose(
-            np.asarray(result.state(i).positions[0]),
-            np.asarray(alone.positions[0]),
-            rtol=0.0,
-            atol=1e-2 * newton_tol,
-        )
+    # The second member (not the template's material) against its run alone: every run
+    # alone compiles its own implicit program, which is most of this test's time.
+    world = worlds[1]
+    alone = advance_to(world, engine.init_state(world, numerics), 300.0, numerics)
+    assert int(result.state(1).steps) == int(alone.steps)
+    # The float32 multigrid V-cycle rounds differently under vmap, so the Newton solves stop
+    # at slightly different points, well inside the solver tolerance.
+    np.testing.assert_allclose(
+        np.asarray(result.state(1).positions[0]),
+        np.asarray(alone.positions[0]),
+        rtol=0.0,
+        atol=1e-2 * newton_tol,
+    )
+    # ... and the batch's members really differ
+    assert not np.allclose(
+        np.asarray(result.state(0).positions[0]), np.asarray(result.state(1).positions[0])
+    )
