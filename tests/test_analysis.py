@@ -21,6 +21,7 @@ from gelbots.analysis import (
     element_centres,
     equilibrium_reached,
     frame_index_at,
+    heating_behaviour,
     mean_stride,
     mean_stride_cycles,
     plate_contacts,
@@ -418,3 +419,43 @@ def test_plates_held_asks_for_both_plates_in_every_frame_of_the_cycles():
     outside[4, 2][~layout.region_node_masks().any(axis=0)] = 4.0  # nodes outside the gel
     outside[4, 2][layout.region_node_masks().any(axis=0)] *= 0.5
     assert not plates_held(times, outside, layout, steps, 0.0, 4.0)
+
+
+T = np.linspace(0.0, 1000.0, 201)
+
+
+@pytest.mark.parametrize(
+    ("theta", "behaviour", "cycles"),
+    [
+        (5.0 * (1.0 - np.exp(-T / 100.0)), "settles", 0),  # a first-order lag
+        # a lag with an overshoot of 0.05 K, below the 0.1 K that counts
+        (
+            5.0 * (1.0 - np.exp(-T / 100.0)) + 0.05 * np.sin(T / 50.0) * np.exp(-T / 300.0),
+            "settles",
+            0,
+        ),
+        (5.0 + 2.0 * np.sin(2.0 * np.pi * T / 200.0), "oscillates", 5),  # 5 periods
+        # one and a half periods only: not two cycles
+        (5.0 + 2.0 * np.sin(2.0 * np.pi * np.minimum(T, 300.0) / 200.0), "settles", 1),
+        (np.exp(T / 300.0), "runaway", 0),  # rising faster and faster
+        (10.0 * (1.0 - np.exp(-T / 600.0)), "still rising", 0),  # a level beyond the run
+        (10.0 * np.exp(-T / 600.0), "still falling", 0),
+    ],
+)
+def test_heating_behaviour_classifies_known_histories(theta, behaviour, cycles):
+    result = heating_behaviour(T, theta, amplitude=0.1)
+    assert result["behaviour"] == behaviour
+    assert result["cycles"] == cycles
+    assert result["final"] == theta[-1] and result["max"] == theta.max()
+
+
+def test_heating_behaviour_measures_the_swings_and_period():
+    """A sustained sine: swings of twice its amplitude, its period; a damped one: the last
+    swing below the first by the decay over the time between them."""
+    sustained = heating_behaviour(T, 5.0 + 2.0 * np.sin(2.0 * np.pi * T / 200.0))
+    assert sustained["period"] == pytest.approx(200.0)
+    assert sustained["first_swing"] == pytest.approx(4.0) == sustained["last_swing"]
+    damped = heating_behaviour(T, 5.0 + 2.0 * np.exp(-T / 400.0) * np.cos(2.0 * np.pi * T / 200.0))
+    assert damped["behaviour"] == "oscillates"
+    assert damped["last_swing"] < damped["first_swing"]
+    assert damped["period"] == pytest.approx(200.0, abs=5.0)  # frames every 5 τ0

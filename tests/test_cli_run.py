@@ -327,6 +327,10 @@ def test_example_runs_shortened(name, tmp_path, capsys):
         tomllib.loads((out / "config.resolved.toml").read_text()), "resolved"
     )
     assert resolved == registry.load_scenario(EXAMPLES / name, SHORT[name])
+    # with a solution box: what theta(t) did and its figure (docs/chemistry.md)
+    assert resolved.chemistry is None or (
+        np.isfinite(summary["heating_final"]) and (out / "chemistry.png").is_file()
+    )
     with h5py.File(out / "series.h5", "r") as h5:  # a solution box is the second mesh
         assert ("solution" in h5) == (resolved.chemistry is not None)
         assert resolved.chemistry is None or "reagent" in h5["frames/000000/solution"]

@@ -214,6 +214,22 @@ def test_sweep_figure_joins_the_points_of_a_grid_by_lines():
     assert first.get_ylabel() == "stride_mean (Δ0 per cycle)"
 
 
+def test_sweep_figure_names_a_table_axis_by_its_values():
+    """An axis whose values are tables (six box faces with one heat coefficient) is a
+    categorical axis labelled by the distinct values, in the grid's order."""
+    faces = [{f: {"heat": h} for f in ("x-", "x+", "y-", "y+", "z-", "z+")} for h in (0.08, 0.005)]
+    rows = [
+        {"chemistry.heat_rise": q, "chemistry.faces": table, "value": q * h}
+        for q in (20, 55)
+        for table, h in zip(faces, (0.08, 0.005), strict=True)
+    ]
+    fig = sweep_figure(rows, ["chemistry.heat_rise", "chemistry.faces"], "heating_final")
+    first, second = fig.axes
+    assert [line.get_label() for line in first.lines] == ["heat = 0.08", "heat = 0.005"]
+    assert list(second.lines[0].get_xdata()) == ["heat = 0.08", "heat = 0.005"]
+    assert [line.get_label() for line in second.lines] == ["heat_rise = 20", "heat_rise = 55"]
+
+
 def test_loops_have_one_colour_in_every_figure():
     fig = stretch_figure(
         [0.0, 1.0], {"with": [1, 2], "without": [1, 1]}, colors={"with": LOOP_COLORS["loops"]}

@@ -672,6 +672,99 @@ def swelling_ratio(volumes, reference) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
+# Self-heating: what the heating theta(t) did
+
+
+#: Behaviours of :func:`heating_behaviour`.
+HEATING_BEHAVIOURS = ("settles", "oscillates", "runaway", "still rising", "still falling")
+
+
+def heating_behaviour(times, theta, amplitude: float = 0.1, cycles: int = 2) -> dict:
+    """Classify a heating history theta(t): it settles, oscillates, or runs away.
+
+    The criterion (docs/chemistry.md). A *reversal* is a turn of theta by at least
+    ``amplitude`` from its last extreme (a turning point detector with that hysteresis, so
+    wiggles below it count for nothing); a full cycle is two reversals. Then, in order:
+
+    * "oscillates": at least ``2 cycles`` reversals;
+    * "settles": theta changed by less than ``amplitude`` over the last fifth of the run;
+    * "runaway": still rising by ``amplitude`` or more over the last fifth, and not slower
+      over its second half than over its first (no sign of an approach to a level);
+    * "still rising" (slowing down: approaching a hotter level not reached within the run) or
+      "still falling".
+
+    Parameters
+    ----------
+    times : array (F,)
+        Frame times, τ0, increasing, F >= 2.
+    theta : array (F,)
+        Heating (temperature rise above the bath), K.
+    amplitude : float
+        Smallest swing that counts, K (> 0).
+    cycles : int
+        Full cycles that make an oscillation (>= 1).
+
+    Returns
+    -------
+    dict
+        ``behaviour`` (one of :data:`HEATING_BEHAVIOURS`), ``reversals``, ``cycles`` (full
+        ones), ``first_swing``, ``last_swing`` (K, the first and last
+        complete swings from one turn to the next, 0 with fewer than two turns: a damped
+        oscillation has a last swing below its first), ``period``
+        (τ0, the mean time between successive maxima; None with fewer than two), ``final``,
+        ``max`` (K) and ``drift`` (K, the change over the last fifth of the run).
+    """
+    t = np.asarray(times, dtype=float)
+    y = np.asarray(theta, dtype=float)
+    require(t.ndim == 1 and t.shape == y.shape and t.size >= 2, "times and theta: two or more")
+    require(bool(np.all(np.isfinite(y))), "theta must be finite")
+    require(amplitude > 0 and cycles >= 1, "amplitude must be > 0 and cycles >= 1")
+    # turning points with hysteresis: the trend is set once theta has moved by amplitude;
+    # then ext follows the running extreme and a move back by amplitude is a reversal
+    direction, high, low, ext, turns = 0, 0, 0, 0, []
+    for k in range(1, y.size):
+        if direction == 0:
+            high, low = (k if y[k] >= y[high] else high), (k if y[k] <= y[low] else low)
+            if y[high] - y[low] >= amplitude:
+                direction = 1 if high > low else -1
+                ext = high if direction > 0 else low
+        elif direction * (y[k] - y[ext]) > 0:
+            ext = k
+        elif direction * (y[ext] - y[k]) >= amplitude:
+            turns.append(ext)
+            direction, ext = -direction, k
+    extremes = [*turns, ext]
+    swings = np.abs(np.diff(y[turns]))  # complete swings, from one turn to the next
+    # a turn is a maximum when theta fell from it to the next extreme
+    maxima = [t[i] for n, i in enumerate(turns) if y[i] > y[extremes[n + 1]]]
+    start = int(np.searchsorted(t, t[-1] - 0.2 * (t[-1] - t[0])))
+    start = min(start, y.size - 2)
+    drift = float(y[-1] - y[start])
+    middle = (start + y.size - 1) // 2
+    if len(turns) >= 2 * cycles:
+        behaviour = "oscillates"
+    elif abs(drift) < amplitude:
+        behaviour = "settles"
+    elif drift > 0:
+        first = (y[middle] - y[start]) / max(t[middle] - t[start], 1e-300)
+        second = (y[-1] - y[middle]) / max(t[-1] - t[middle], 1e-300)
+        behaviour = "runaway" if second >= first else "still rising"
+    else:
+        behaviour = "still falling"
+    return {
+        "behaviour": behaviour,
+        "reversals": len(turns),
+        "cycles": len(turns) // 2,
+        "first_swing": float(swings[0]) if swings.size else 0.0,
+        "last_swing": float(swings[-1]) if swings.size else 0.0,
+        "period": float(np.mean(np.diff(maxima))) if len(maxima) >= 2 else None,
+        "final": float(y[-1]),
+        "max": float(y.max()),
+        "drift": drift,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
 # Summary
 
 

@@ -58,6 +58,28 @@ def _is_number(value) -> bool:
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
 
 
+def _leaves(value, key: str = ""):
+    """(last key, value) of every scalar inside nested tables and lists."""
+    if isinstance(value, Mapping):
+        return [leaf for k, v in value.items() for leaf in _leaves(v, str(k))]
+    if isinstance(value, list | tuple):
+        return [leaf for v in value for leaf in _leaves(v, key)]
+    return [(key, value)]
+
+
+def _text(value) -> str:
+    """A value as a label: a number by %g; a table (e.g. six box faces) by its distinct
+    leaves, ``heat = 0.02`` for six faces that hold the same."""
+    if _is_number(value):
+        return f"{value:g}"
+    if isinstance(value, Mapping | list | tuple):
+        leaves = dict.fromkeys(
+            f"{k} = {v:g}" if _is_number(v) else f"{k} = {v}" for k, v in _leaves(value)
+        )
+        return ", ".join(leaves)
+    return str(value)
+
+
 def sweep_figure(
     rows: Sequence[Mapping],
     axes: Sequence[str],
@@ -89,17 +111,15 @@ def sweep_figure(
         others = [a for a in axes if a != axis]
         groups: dict[tuple, list] = {}
         for row in rows:
-            groups.setdefault(tuple(row.get(a) for a in others), []).append(row)
+            groups.setdefault(tuple(_text(row.get(a)) for a in others), []).append(row)
         xs = [row.get(axis) for row in rows]
         numeric = all(_is_number(x) for x in xs)
         for index, (key, members) in enumerate(groups.items()):
-            members = sorted(members, key=lambda r: r.get(axis) if numeric else str(r.get(axis)))
-            x = [m.get(axis) if numeric else str(m.get(axis)) for m in members]
+            if numeric:
+                members = sorted(members, key=lambda r: r.get(axis))
+            x = [m.get(axis) if numeric else _text(m.get(axis)) for m in members]
             label = ", ".join(
-                f"{a.rsplit('.', 1)[-1]} = {v:g}"
-                if _is_number(v)
-                else f"{a.rsplit('.', 1)[-1]} = {v}"
-                for a, v in zip(others, key)
+                v if " = " in v else f"{a.rsplit('.', 1)[-1]} = {v}" for a, v in zip(others, key)
             )
             ax.plot(
                 x, [m["value"] for m in members], "o-", color=f"C{index % 10}", label=label or None

@@ -188,8 +188,18 @@ def _band_color(label: str) -> str:
     return bands.get(word, _OTHER_BAND)
 
 
-def _shade_steps(ax: Axes, steps, t_range: float) -> None:
-    """Step bands (blue: cooling, red: heating, grey: other) with labels, cycle boundaries."""
+def shade_steps(ax: Axes, steps, t_range: float) -> None:
+    """Step bands (blue: cooling, red: heating, grey: other) with labels, cycle boundaries.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Axes with time (τ0) along x.
+    steps : sequence of StepInterval
+        The protocol steps (:func:`gelbots.analysis.as_step_intervals`).
+    t_range : float
+        Time span of the axes, τ0 (steps shorter than 1.4 % of it get no label).
+    """
     text_at_top = blended_transform_factory(ax.transData, ax.transAxes)
     for index, step in enumerate(steps):
         ax.axvspan(
@@ -287,7 +297,7 @@ def walk_figure(
             t_min, t_max = min(t_min, run.steps[0].t_start), max(t_max, run.steps[-1].t_end)
     span = max(t_max - t_min, 1e-12)
     for index, (ax, run) in enumerate(zip(axes, runs)):
-        _shade_steps(ax, run.steps, span)
+        shade_steps(ax, run.steps, span)
         color = series_color(run.label, index)
         ax.plot(run.times, run.centroid_x, color=color, lw=2.0, label=run.label, zorder=3)
         ax.plot(run.times[-1], run.centroid_x[-1], "o", color=color, ms=4, zorder=3)

@@ -625,16 +625,89 @@ def mean_stretch(volume, mask) -> float:
     return float(np.mean(np.cbrt(np.asarray(volume)[np.asarray(mask)])))
 
 
-def region_stretch(world, gel_frames) -> dict[str, float]:
-    """Mean V^(1/3) of every world region in one frame."""
+def region_means(world, gel_frames, value) -> dict[str, float]:
+    """Mean over the elements of every world region in one frame of ``value(frame)`` (an
+    element array (Nx, Ny, Nz) of a gel's frame)."""
     out = {}
     for name_index, name in enumerate(world.region_names):
         values = [
-            np.cbrt(frame.element_fields["volume"][frame.mask & (np.asarray(index) == name_index)])
+            value(frame)[frame.mask & (np.asarray(index) == name_index)]
             for frame, index in zip(gel_frames, world.region_index, strict=True)
         ]
         out[name] = float(np.mean(np.concatenate(values)))
     return out
+
+
+def region_stretch(world, gel_frames) -> dict[str, float]:
+    """Mean V^(1/3) of every world region in one frame."""
+    return region_means(world, gel_frames, lambda frame: np.cbrt(frame.element_fields["volume"]))
+
+
+def heating_history(world, frames) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The reaction's heating theta (K) over a run's frames: the mean over every active
+    element (F,) and per region (F,) (:data:`gelbots.physics.chemistry.HEATING`)."""
+    from gelbots.physics.chemistry import HEATING
+
+    mean = np.array(
+        [
+            np.mean(np.concatenate([f.element_fields[HEATING][f.mask] for f in gel_frames]))
+            for gel_frames in frames
+        ]
+    )
+    regions = [region_means(world, g, lambda f: f.element_fields[HEATING]) for g in frames]
+    return mean, {name: np.array([r[name] for r in regions]) for name in world.region_names}
+
+
+#: Smallest swing of theta that counts as a reversal in the summary's classification, K.
+HEATING_SWING = 0.1
+
+
+def chemistry_metrics(config: ScenarioConfig, built: Built, data: RunData) -> dict:
+    """With a [chemistry] box: ``heating``, what the gels' mean heating theta(t) did
+    (:func:`gelbots.analysis.heating_behaviour` with reversals of :data:`HEATING_SWING` K and
+    two full cycles for an oscillation) and theta of every region at the end (``regions``,
+    K), and ``heating_final`` (the mean theta at the end, K); {} without a box. The
+    classification is that of a free response: under protocol steps that switch a supply,
+    theta follows the steps."""
+    from gelbots.analysis import heating_behaviour
+
+    if config.chemistry is None or not data.frames:
+        return {}
+    mean, regions = heating_history(built.world, data.frames)
+    behaviour = heating_behaviour(data.times, mean, amplitude=HEATING_SWING)
+    behaviour["regions"] = {name: float(curve[-1]) for name, curve in regions.items()}
+    return {"heating": behaviour, "heating_final": behaviour["final"]}
+
+
+def chemistry_figure(config: ScenarioConfig, built: Built, data: RunData, summary, centroid=None):
+    """``chemistry.png`` (:func:`gelbots.plotting.chemistry.plot_chemistry`): theta and stretch
+    of every region against time over the steps (``centroid``: a bot's centroid x per frame,
+    a panel on top), titled with what theta(t) did in a run of one step; [] without a box."""
+    from gelbots.plotting.chemistry import plot_chemistry
+
+    if config.chemistry is None or not data.frames:
+        return []
+    _, heating = heating_history(built.world, data.frames)
+    stretch = [region_stretch(built.world, g) for g in data.frames]
+    behaviour = summary["heating"]
+    note = None  # with several steps theta follows the protocol (e.g. a switched supply)
+    if len(data.steps) == 1:
+        note = (
+            f"mean θ: {behaviour['behaviour']}, {behaviour['final']:.3g} K at the end "
+            f"({behaviour['cycles']} cycles of ≥ {HEATING_SWING:g} K)"
+        )
+    return [
+        plot_chemistry(
+            data.run_dir / "chemistry.png",
+            data.times,
+            heating,
+            {name: np.array([s[name] for s in stretch]) for name in built.world.region_names},
+            centroid_x=centroid,
+            steps=data.steps,
+            title=config.title,
+            note=note,
+        )
+    ]
 
 
 def stretch_figure(config: ScenarioConfig, built: Built, data: RunData, references=None):
@@ -710,6 +783,8 @@ __all__ = [
     "apply_light",
     "apply_temperature_fields",
     "check_chemistry",
+    "chemistry_figure",
+    "chemistry_metrics",
     "check_light",
     "field_figure",
     "Built",
@@ -721,6 +796,8 @@ __all__ = [
     "check_boundaries",
     "mean_stretch",
     "read_series",
+    "heating_history",
+    "region_means",
     "region_stretch",
     "stretch_figure",
 ]

@@ -4,7 +4,8 @@
 
 Summary: the common run statistics and per-region stretch; headline ``mean_stretch`` (mean
 V^(1/3) over the regions at the end), or with several gels ``contact_gap`` (the smallest gap
-between their surfaces at the end). Figure: ``stretch.png``. Units: lengths in Δ0.
+between their surfaces at the end). Figures: ``stretch.png``; with a solution box
+``chemistry.png``. Units: lengths in Δ0.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from gelbots.scenarios.base import (
     ScenarioPlugin,
     ScenarioTable,
     WorldParts,
+    chemistry_figure,
     field_figure,
     plate_contact,
     stretch_figure,
@@ -170,6 +172,7 @@ PLUGIN = ScenarioPlugin(
     figures=lambda config, built, data, summary: [
         *stretch_figure(config, built, data),
         *field_figure(config, built, data),
+        *chemistry_figure(config, built, data, summary),
     ],
 )
 

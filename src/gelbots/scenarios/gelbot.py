@@ -69,6 +69,7 @@ from gelbots.scenarios.base import (
     ScenarioPlugin,
     ScenarioTable,
     WorldParts,
+    chemistry_figure,
 )
 from gelbots.units import MICRONS_PER_UNIT, TAU0_SECONDS
 
@@ -643,12 +644,16 @@ def file_metrics(config: ScenarioConfig, built: Built, data: RunData) -> dict[st
 
 
 def file_figures(config: ScenarioConfig, built: Built, data: RunData, summary) -> list:
-    """``walk.png``: the bot centroid against time with the gait steps."""
+    """``walk.png``: the bot centroid against time with the gait steps; with a solution box
+    also ``chemistry.png`` (the centroid over every block's heating and stretch)."""
     from gelbots.plotting.walk import WalkRun, plot_walk
 
     x = analysis.bot_centroid(_bot_positions(data), built.info.layout)[:, 0]
     run = WalkRun(config.title, data.times, x, tuple(data.steps))
-    return [plot_walk(data.run_dir / "walk.png", [run])]
+    return [
+        plot_walk(data.run_dir / "walk.png", [run]),
+        *chemistry_figure(config, built, data, summary, centroid=x),
+    ]
 
 
 PLUGIN = ScenarioPlugin(

@@ -59,6 +59,7 @@ from gelbots.scenarios.base import (
     check_boundaries,
     check_chemistry,
     check_light,
+    chemistry_metrics,
     read_series,
     region_stretch,
 )
@@ -277,6 +278,7 @@ def summarize(cfg: ScenarioConfig, built: Built, data: RunData, outcome) -> dict
         "protocol_steps": [record.to_dict() for record in outcome.records],
         "resumed_from": outcome.resumed_from,
     }
+    summary.update(chemistry_metrics(cfg, built, data))
     metrics = kind.summarize(cfg, built, data)
     summary["warnings"] += metrics.pop("warnings", [])
     summary.update(metrics)
