@@ -13,7 +13,7 @@ import numpy as np
 
 import gelbots.plotting  # noqa: F401  (Agg backend)
 from gelbots.analysis import as_step_intervals, require
-from gelbots.plotting.walk import shade_steps, save_figure
+from gelbots.plotting.walk import save_figure, shade_steps
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # isort: skip
 from matplotlib.figure import Figure  # isort: skip
