@@ -46,6 +46,8 @@ UNITS = {
     "stride_mean": "Δ0 per cycle",
     "stride_mean_um": "µm per cycle",
     "contact_gap": "Δ0",
+    "heat_rise": "K per unit reacted",
+    "heating_final": "K",
 }
 
 
