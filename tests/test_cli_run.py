@@ -37,21 +37,27 @@ BOT = [
     "outputs.series_every=2000",
     "outputs.checkpoint_every=8000",
 ]
-#: The swarm files with small bots (2x2x4 ends, 6x2x2 middle; the front one 2 Δ0 ahead) and
-#: one cycle of 600 τ0 steps.
-SWARM = [
-    *(
-        f"scenario.bots.{i}.{key}"
-        for i in (0, 1)
-        for key in ("end_size=[2, 2, 4]", "middle_size=[6, 2, 2]")
-    ),
-    "scenario.bots.1.position=[13.5, 0]",
-    "protocol.cycles=1",
-    "protocol.step_time=600",
-    "protocol.until_rest=false",
-    "outputs.figures=true",
-    "outputs.series_every=300",
+#: The swarm files' bots made small (2x2x4 ends, 6x2x2 middle).
+SMALL_BOTS = [
+    f"scenario.bots.{i}.{key}"
+    for i in (0, 1)
+    for key in ("end_size=[2, 2, 4]", "middle_size=[6, 2, 2]")
 ]
+
+
+def swarm_gait(step_time: int = 600, figures: bool = False) -> list[str]:
+    """One cycle of the walking gait in fixed steps of ``step_time`` τ0, frames every 300 τ0;
+    figures only where asked for (the follow-the-leader run draws them, and
+    tests/test_swarm.py checks the GIF's frames)."""
+    return [
+        "protocol.cycles=1",
+        f"protocol.step_time={step_time}",
+        "protocol.until_rest=false",
+        f"outputs.figures={str(figures).lower()}",
+        "outputs.series_every=300",
+    ]
+
+
 SHORT = {
     "clamped_slab.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10", *QUICK],
     "pulled_bar.toml": ["gels.0.size=[2, 1, 1]", "protocol.steps.0.until_rest.cap=10", *QUICK],
@@ -112,16 +118,19 @@ SHORT = {
         "outputs.figures=true",
         "outputs.series_every=250",
     ],
-    "swarm_follow_leader.toml": SWARM,
-    "swarm_head_on.toml": [*SWARM, "scenario.bots.1.position=[11.8, 0]"],
+    # the front bot 2 Δ0 ahead
+    "swarm_follow_leader.toml": [
+        *SMALL_BOTS,
+        "scenario.bots.1.position=[13.5, 0]",
+        *swarm_gait(figures=True),
+    ],
+    "swarm_head_on.toml": [*SMALL_BOTS, "scenario.bots.1.position=[11.8, 0]", *swarm_gait()],
     # the small bot with a 2x2x4 block held cold 1 Δ0 ahead of it once swollen, 1500 τ0 steps
     "swarm_cargo.toml": [
-        *SWARM[:2],
+        *SMALL_BOTS[:2],
         "scenario.cargo.0.size=[2, 2, 4]",
         "scenario.cargo.0.position=[12.73, 0]",
-        "protocol.cycles=1",
-        "protocol.step_time=1500",
-        *SWARM[7:],
+        *swarm_gait(step_time=1500),
     ],
     # two of the file's small bots, swollen for 1500 τ0, under one sweep of a band twice as
     # fast (8000 τ0)
@@ -139,16 +148,16 @@ SHORT = {
         "temperature_fields.0.position=-14",
         "protocol.cycle.0.duration=8000",
         "protocol.repeat=1",
-        "outputs.figures=true",
+        "outputs.figures=false",
         "outputs.series_every=1000",
     ],
     # small bots and a 2x2x4 bridge, every face 0.01 apart
     "swarm_bridge.toml": [
-        *SWARM[:4],
+        *SMALL_BOTS,
         "scenario.bots.0.position=[13.781, 0]",
         "scenario.cargo.0.size=[2, 2, 4]",
         "scenario.cargo.0.position=[11.477, 0]",
-        *SWARM[5:],
+        *swarm_gait(),
     ],
 }
 
@@ -318,10 +327,6 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     assert len(summary["warnings"]) >= len(capped)
     stability = summary.get("stability", {}).get("warning")  # steps beyond dt_stable
     assert stderr.count("warning: ") == len(summary["warnings"]) + (stability is not None)
-    figure = "walk.png" if "bot" in name and "band" not in name else "stretch.png"
-    figure = "trajectories.png" if name.startswith("swarm") else figure
-    assert (out / figure).is_file()
-    assert not name.startswith("swarm") or (out / "swarm.gif").is_file()
     assert latest_checkpoint(out / CHECKPOINT_DIR) is not None
     resolved = registry.validate_data(
         tomllib.loads((out / "config.resolved.toml").read_text()), "resolved"
@@ -331,9 +336,30 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     assert resolved.chemistry is None or (
         np.isfinite(summary["heating_final"]) and (out / "chemistry.png").is_file()
     )
+    if name.startswith("swarm"):
+        _check_swarm_outputs(out, resolved)
+    else:
+        figure = "walk.png" if "bot" in name and "band" not in name else "stretch.png"
+        assert (out / figure).is_file()
     with h5py.File(out / "series.h5", "r") as h5:  # a solution box is the second mesh
         assert ("solution" in h5) == (resolved.chemistry is not None)
         assert resolved.chemistry is None or "reagent" in h5["frames/000000/solution"]
+
+
+def _check_swarm_outputs(out: Path, resolved) -> None:
+    """The swarm's outputs: one ParaView series whose ``gel_id`` cell field gives every
+    element its gel (bots first, in file order, then the cargo: as many elements per gel as
+    its blocks or box hold), and, with figures on, the per-bot trajectories, the heat map of the contact
+    force of every pair against time and the top and side view animation."""
+    table = resolved.scenario
+    elements = [2 * np.prod(b.end_size) + np.prod(b.middle_size) for b in table.bots]
+    elements += [np.prod(box.size) for box in table.cargo]
+    with h5py.File(out / "series.h5", "r") as h5:
+        gel_id = h5["topology/cell_gel_id"][()]
+    assert np.bincount(gel_id).tolist() == [int(n) for n in elements]
+    assert 'Name="gel_id"' in (out / "series.xdmf").read_text()
+    figures = ("trajectories.png", "contact_forces.png", "swarm.gif")
+    assert all((out / f).is_file() == resolved.outputs.figures for f in figures)
 
 
 @pytest.mark.slow

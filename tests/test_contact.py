@@ -18,7 +18,12 @@ from gelbots.contact import (
     signed_distance,
 )
 from gelbots.errors import GelbotsInputError
-from gelbots.repulsion import make_repulsion_energy, pair_budget, pair_budget_overflow
+from gelbots.repulsion import (
+    make_repulsion_energy,
+    pair_budget,
+    pair_budget_overflow,
+    smallest_box_gap,
+)
 from gelbots.run.loop import advance_to
 
 # ------------------------------------------------------------------------------ helpers
@@ -418,9 +423,17 @@ def test_contact_report_gives_each_pairs_force_and_the_smallest_gap():
     )
     assert exact < 0.0 and float(gap) == pytest.approx(exact, abs=1e-12)
     shift = np.array([30.0, 0.0, 0.0])[:, None, None, None]
-    _, far_gap = report((positions[0], positions[2], positions[2] + shift))
+    far = (positions[0], positions[2], positions[2] + shift)
+    _, far_gap = report(far)
     box = float(np.min(positions[2][0]) - np.max(positions[0][0]))
     assert float(far_gap) == pytest.approx(box, rel=1e-12) and box > params.cutoff
+    # the swarm's summary skips the report when the boxes stay out of range: the same gap
+    frames = [np.stack([x, x + shift]) for x in far]  # two frames, the second farther apart
+    assert smallest_box_gap([surface] * 3, frames) == pytest.approx(box, rel=1e-12)
+    # with the first pair excluded (glued) the nearest is the third bar behind the second
+    length = float(np.max(positions[2][0]) - np.min(positions[2][0]))
+    first = [f[:1] for f in frames]
+    assert smallest_box_gap([surface] * 3, first, {(0, 1)}) == pytest.approx(30.0 - length)
 
 
 def test_pair_budget_grows_linearly_and_its_overflow_is_named():

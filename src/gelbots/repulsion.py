@@ -372,6 +372,37 @@ def repelling_pairs(gels: int, excluded: frozenset = frozenset()) -> list[tuple[
     ]
 
 
+def smallest_box_gap(gel_surfaces, positions, excluded=frozenset()) -> float:
+    """The smallest gap between the bounding boxes of two repelling gels' boundary nodes
+    over a stack of frames: what stage 1 compares with r_c (pairs farther apart than r_c
+    do not interact).
+
+    Parameters
+    ----------
+    gel_surfaces : sequence of GelSurface
+    positions : sequence of array (F, 3, X, Y, Z)
+        Node positions of every gel at F frames, Δ0.
+    excluded : frozenset of (int, int)
+        Gel pairs that do not repel (:func:`make_repulsion_energy`).
+
+    Returns
+    -------
+    float
+        The largest per-axis separation of the two boxes (negative when they overlap),
+        minimised over the repelling pairs and the frames, Δ0; inf without repelling pairs.
+    """
+    boxes = []
+    for x, surface in zip(positions, gel_surfaces, strict=True):
+        points = np.asarray(x).reshape(len(x), 3, -1)[:, :, surface.nodes]  # (F, 3, P)
+        boxes.append((points.min(axis=2), points.max(axis=2)))  # (F, 3) each
+    gaps = [
+        np.max(np.maximum(boxes[a][0] - boxes[b][1], boxes[b][0] - boxes[a][1]), axis=1)
+        for a, b in repelling_pairs(len(boxes), excluded)
+        if a < b
+    ]
+    return float(np.min(gaps)) if gaps else np.inf
+
+
 def pair_budget_overflow(
     gel_surfaces, positions, params: RepulsionParams | None = None, excluded=frozenset()
 ):
@@ -424,4 +455,5 @@ __all__ = [
     "pair_budget",
     "pair_budget_overflow",
     "repelling_pairs",
+    "smallest_box_gap",
 ]

@@ -582,8 +582,10 @@ def contact_series(built, data) -> tuple[list[tuple[int, int]], np.ndarray, floa
     """The force between every pair of gels at every frame and the smallest gap of the run.
 
     One compiled evaluation over all frames (:meth:`contact_report` of the run's pruned
-    repulsion, :mod:`gelbots.repulsion`, batched over frames); a glued pair's force is the
-    glue's (:func:`gelbots.glue.interface_force`).
+    repulsion, :mod:`gelbots.repulsion`, batched over frames), skipped (nothing compiled)
+    when no two repelling gels' bounding boxes came within the range at any frame (then every
+    force is 0 and the gap is that of the boxes, as the report gives); a glued pair's force
+    is the glue's (:func:`gelbots.glue.interface_force`).
 
     Returns
     -------
@@ -602,25 +604,28 @@ def contact_series(built, data) -> tuple[list[tuple[int, int]], np.ndarray, floa
     """
     from gelbots.contact import RepulsionParams
     from gelbots.glue import interface_force
+    from gelbots.repulsion import smallest_box_gap
 
     info: SwarmInfo = built.info
     n = len(info.names)
     pairs = list(combinations(range(n), 2))
     frames = [[np.nan_to_num(gel.positions) for gel in frame] for frame in data.frames]
     params = info.repulsion if info.repulsion is not None else RepulsionParams()
-    report = _contact_report(tuple(_mask_key(built, g) for g in range(n)), params, info.glued)
     # padded with the last frame to whole batches: lax.map compiles no remainder batch
     padding = [frames[-1]] * (-len(frames) % CONTACT_FRAMES_PER_BATCH)
     stacked = tuple(np.stack([frame[g] for frame in frames + padding]) for g in range(n))
-    matrix, gaps = (np.asarray(v)[: len(frames)] for v in report(stacked))
-    a, b = (np.array([pair[k] for pair in pairs], dtype=int) for k in (0, 1))
     forces = np.zeros((len(pairs), len(frames), 3))
-    if info.repulsion is not None and pairs:
-        forces = np.moveaxis(matrix[:, a, b], 0, 1)
+    smallest = smallest_box_gap(info.surfaces, stacked, info.glued)
+    if smallest < params.cutoff:
+        report = _contact_report(tuple(_mask_key(built, g) for g in range(n)), params, info.glued)
+        matrix, gaps = (np.asarray(v)[: len(frames)] for v in report(stacked))
+        smallest = float(np.min(gaps))
+        a, b = (np.array([pair[k] for pair in pairs], dtype=int) for k in (0, 1))
+        if info.repulsion is not None and pairs:
+            forces = np.moveaxis(matrix[:, a, b], 0, 1)
     for p, pair in enumerate(pairs):
         if pair in info.glued:
             forces[p] = [interface_force(info.bonds, frame, *pair) for frame in frames]
-    smallest = float(np.min(gaps))
     return pairs, forces, None if np.isinf(smallest) else smallest
 
 
