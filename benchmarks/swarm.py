@@ -15,9 +15,11 @@ End to end (``--run``): ``--bots`` default bots walk ``--cycles`` cycles of the 
 other's range; at 6 Δ0 the swollen bots overlapped) or in a row along x
 (``--layout row``, 3 Δ0 apart: the fast bot behind meets the next); timed in phases: build,
 the run (compilation included; the first observation interval is reported apart), the
-summary, the figures (and the GIF among them).
+summary, the figures (and the GIF among them); each in wall and in CPU seconds (the
+process's, all threads).
 
-The machine may be shared: the 1-minute load average is printed with the table.
+The machine may be shared: the 1-minute load average is printed with the table, and the CPU
+times are the ones to compare on a busy machine.
 
 Usage::
 
@@ -124,33 +126,43 @@ def run_end_to_end(bots: int, cycles: int, step_time: float, layout: str) -> dic
     cfg = run_config(bots, cycles, step_time, layout)
     marks = {}
 
+    def mark(name):
+        marks[name] = (time.perf_counter(), time.process_time())
+
     def on_start(plan, built):
-        marks["built"] = time.perf_counter()
+        mark("built")
         marks["world"] = built  # the built scenario, for the figures
 
     def sink(t, state, observables):
-        marks.setdefault("first_interval", time.perf_counter())
-        marks["last_interval"] = time.perf_counter()
+        if "first_interval" not in marks:
+            mark("first_interval")
+        mark("last_interval")
 
-    cpu, start = time.process_time(), time.perf_counter()
+    mark("start")
     with tempfile.TemporaryDirectory() as tmp:
         result = scenario_run.run_scenario(cfg, Path(tmp) / "run", sinks=(sink,), on_start=on_start)
-        done = time.perf_counter()
+        mark("done")
         data = registry.run_data(result.outcome)
         registry.write_figures(cfg, marks["world"], data, result.summary)
-        figures = time.perf_counter() - done
+        mark("figures")
     summary = result.summary
+    phases = {
+        "build": ("start", "built"),
+        "first_interval": ("built", "first_interval"),
+        "run": ("built", "last_interval"),
+        "summary": ("last_interval", "done"),
+        "figures": ("done", "figures"),
+        "total": ("start", "figures"),
+    }
+    times = {}
+    for phase, (begin, end) in phases.items():
+        times[f"{phase}_s"] = marks[end][0] - marks[begin][0]
+        times[f"{phase}_cpu_s"] = marks[end][1] - marks[begin][1]
     return {
         "bots": bots,
         "cycles": cycles,
         "layout": layout,
-        "build_s": marks["built"] - start,
-        "first_interval_s": marks["first_interval"] - marks["built"],
-        "run_s": marks["last_interval"] - marks["built"],
-        "summary_s": done - marks["last_interval"],
-        "figures_s": figures,
-        "total_s": done - start + figures,
-        "cpu_s": time.process_time() - cpu,
+        **times,
         "simulated_tau0": float(data.times[-1]),
         "accepted_steps": summary.get("accepted_steps"),
         "frames": len(data.times),
@@ -174,31 +186,15 @@ def main() -> None:
     info = machine_info(jax.devices()[0])
     if args.run:
         rows = [run_end_to_end(n, args.cycles, args.step_time, args.layout) for n in args.bots]
+        columns = ("build", "first_interval", "run", "summary", "figures", "total")
         print_table(
+            [("bots", ">5"), ("clock", ">6")]
+            + [(f"{c.replace('_', ' ')} s", ">15.1f") for c in columns]
+            + [("steps", ">8")],
             [
-                ("bots", ">5"),
-                ("build s", ">8.1f"),
-                ("1st interval s", ">15.1f"),
-                ("run s", ">8.1f"),
-                ("summary s", ">10.1f"),
-                ("figures s", ">10.1f"),
-                ("total s", ">8.1f"),
-                ("cpu s", ">8.1f"),
-                ("steps", ">8"),
-            ],
-            [
-                (
-                    r["bots"],
-                    r["build_s"],
-                    r["first_interval_s"],
-                    r["run_s"],
-                    r["summary_s"],
-                    r["figures_s"],
-                    r["total_s"],
-                    r["cpu_s"],
-                    r["accepted_steps"],
-                )
+                (r["bots"], clock, *(r[f"{c}{suffix}"] for c in columns), r["accepted_steps"])
                 for r in rows
+                for clock, suffix in (("wall", "_s"), ("cpu", "_cpu_s"))
             ],
         )
         print(json.dumps({"benchmark": "swarm_run", **info, "results": rows}))

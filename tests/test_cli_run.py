@@ -125,15 +125,16 @@ SHORT = {
         *swarm_gait(figures=True),
     ],
     "swarm_head_on.toml": [*SMALL_BOTS, "scenario.bots.1.position=[11.8, 0]", *swarm_gait()],
-    # the small bot with a 2x2x4 block held cold 1 Δ0 ahead of it once swollen, 1500 τ0 steps
+    # the small bot with a 2x2x4 block held cold 1 Δ0 ahead of it once swollen
     "swarm_cargo.toml": [
         *SMALL_BOTS[:2],
         "scenario.cargo.0.size=[2, 2, 4]",
         "scenario.cargo.0.position=[12.73, 0]",
-        *swarm_gait(step_time=1500),
+        *swarm_gait(),
     ],
     # two of the file's small bots, swollen for 1500 τ0, under one sweep of a band twice as
-    # fast (8000 τ0)
+    # fast (8000 τ0); their lanes are out of each other's range (the headline check asks),
+    # so the repulsion would never act: switched off, its step is not compiled
     "swarm_band.toml": [
         "scenario.bots=["
         + ", ".join(
@@ -148,6 +149,7 @@ SHORT = {
         "temperature_fields.0.position=-14",
         "protocol.cycle.0.duration=8000",
         "protocol.repeat=1",
+        "repulsion.enabled=false",
         "outputs.figures=false",
         "outputs.series_every=1000",
     ],
@@ -274,11 +276,13 @@ HEADLINES = {
             s["cargo_displacement"] > 0.0 and s["peak_contact_force"] > 0.0 and s["min_gap"] > -0.05
         ),
     ),
-    # one sweep of the band walks every bot forward, the identical bots in step
+    # one sweep of the band walks every bot forward, the identical bots in step, never
+    # within the file's repulsion range of each other (r_c = 1 Δ0)
     "swarm_band.toml": (
         "speed_mean",
         lambda s: (
             s["speed_mean"] > 0.0
+            and s["min_gap"] > 1.0
             and min(b["stride_per_cycle"][0] for b in s["bots"]) > 0.1
             and np.ptp([b["stride_per_cycle"][0] for b in s["bots"]]) < 1e-6 * s["stride_mean"]
         ),

@@ -135,11 +135,14 @@ def test_a_bridge_glues_the_facing_nodes_and_the_glued_pair_does_not_repel(tmp_p
 
 
 def _run(tmp_path, text, name="run"):
+    """Run a swarm file: its summary, the run's built scenario (kept by ``on_start``: built
+    again, it would compile the step again) and its data."""
     cfg = registry.load_scenario(write(tmp_path, text, f"{name}.toml"))
-    result = scenario_run.run_scenario(cfg, tmp_path / name)
-    built, _ = scenario_run.prepare(cfg)
-    data = registry.run_data(result.outcome)
-    return result.summary, built, data
+    kept = {}
+    result = scenario_run.run_scenario(
+        cfg, tmp_path / name, on_start=lambda plan, built: kept.setdefault("built", built)
+    )
+    return result.summary, kept["built"], registry.run_data(result.outcome)
 
 
 SHORT_GAIT = (
