@@ -133,7 +133,6 @@ def test_plot_gait_one_and_two_columns(tmp_path):
     assert two[1] == pytest.approx(one[1], rel=0.1)
 
 
-
 def test_gait_snapshots_are_drawn_by_a_spawned_painter_as_here(tmp_path):
     """``gelbots walk`` sends the gait snapshots to a worker process (spawned, so pickled):
     a step's read-only temperatures must not stop them, and the drawing is the same."""

@@ -316,7 +316,9 @@ def _run_one(name, design, protocol, run_dir: Path, settings: dict, progress, st
     return result, entry
 
 
-def _run_all(designs, protocols, out: Path, settings: dict, progress, stop, series_filter, painters):
+def _run_all(
+    designs, protocols, out: Path, settings: dict, progress, stop, series_filter, painters
+):
     """Run every run of the walk at once, one thread each (:func:`_run_one`).
 
     The runs do not share a compiled program (the loops run has the loop physics), so they
