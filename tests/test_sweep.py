@@ -170,3 +170,34 @@ def test_content_key_ignores_table_order_and_sees_the_version():
     assert content_key({"a": 1, "b": [1, 2]}) == content_key({"b": [1, 2], "a": 1})
     assert content_key({"a": 1}) != content_key({"a": 1.5})
     assert content_key({"a": 1}, "0.1.0") != content_key({"a": 1}, "0.2.0")
+
+
+@pytest.mark.slow
+def test_self_heating_sweep_example_settles_at_its_fast_loss_corner(tmp_path):
+    """examples/sweep_self_heating.toml's headline at its cheapest point: with the largest
+    heat-transfer coefficient (the box loses its heat in 31 τ0) and the smallest heat rise the
+    heating settles at the map's 0.74 K (docs/chemistry.md), run for 300 of the file's 800 τ0
+    without figures."""
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    import gelbots
+
+    examples = Path(gelbots.__file__).parent / "examples"
+    sweep = load_sweep(examples / "sweep_self_heating.toml", tmp_path)
+    (point,) = [
+        p
+        for p in sweep.points
+        if p.values["chemistry.heat_rise"] == 20
+        and p.values["chemistry.faces"]["x-"]["heat"] == 0.08
+    ]
+    shortened = dataclasses.replace(
+        point,
+        overrides=(*point.overrides, "protocol.steps.0.duration=300", "outputs.figures=false"),
+    )
+    row = run_point(sweep.base, sweep.source, shortened, sweep.metric)
+    assert row["status"] == "ok", row
+    summary = json.loads((point.run_dir / "summary.json").read_text(encoding="utf-8"))
+    assert summary["heating"]["behaviour"] == "settles"
+    assert row["value"] == summary["heating_final"] == pytest.approx(0.737, rel=0.02)
