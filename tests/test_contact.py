@@ -397,6 +397,24 @@ def test_pruned_repulsion_equals_the_all_pairs_sum_with_its_gradient():
 
 
 @pytest.mark.slow
+def test_pruned_repulsion_batches_under_vmap_as_one_by_one():
+    """Swarms batch (sweeps, docs/batching.md): the pruned energy and forces of a batch of two
+    configurations, one pair in contact and one far apart (where the unbatched step skips
+    the contact stages), equal each configuration's own."""
+    surface, near = _bar_row(2, 0.25)
+    _, far = _bar_row(2, 3.0, seed=1)
+    energy_and_forces = jax.value_and_grad(make_repulsion_energy([surface] * 2, RepulsionParams()))
+    stacked = tuple(np.stack([a, b]) for a, b in zip(near, far, strict=True))
+    energies, forces = jax.jit(jax.vmap(energy_and_forces))(stacked)
+    for k, positions in enumerate((near, far)):
+        energy, alone = jax.jit(energy_and_forces)(tuple(positions))
+        assert float(energies[k]) == pytest.approx(float(energy), rel=1e-13, abs=1e-300)
+        for got, want in zip(forces, alone, strict=True):
+            np.testing.assert_allclose(np.asarray(got[k]), np.asarray(want), atol=1e-15)
+    assert float(energies[0]) > 0.0 and float(energies[1]) == 0.0
+
+
+@pytest.mark.slow
 def test_contact_report_gives_each_pairs_force_and_the_smallest_gap():
     """Three bars in a row (the middle one crossed into the first, the third 2 apart: out of
     range): the report's force on a from b is −∂U_ab/∂x_a of the exact pair law summed over
