@@ -302,6 +302,13 @@ HEADLINES = {
     ),
 }
 
+# The light band's file is the warm band's with a band of light instead (a lit block is a 30 °C
+# block): the same short form and check (one sweep walks every bot on, in step).
+SHORT["swarm_light_band.toml"] = [
+    item.replace("temperature_fields.0.", "light.sources.0.") for item in SHORT["swarm_band.toml"]
+]
+HEADLINES["swarm_light_band.toml"] = HEADLINES["swarm_band.toml"]
+
 
 def test_every_example_has_a_short_form():
     scenarios = {
