@@ -63,6 +63,16 @@ BAD = [
         ["temperature_fields.0.speed", "speed > 0", "0.0"],
     ),
     (
+        "a light band that travels towards -x",
+        swarm(
+            ['name = "a"'],
+            "[protocol]\n[[protocol.steps]]\ntemperature = 15\nduration = 10\n"
+            '[light]\n[[light.sources]]\nkind = "band"\naxis = "x"\nposition = 0\n'
+            "speed = -0.002\nwidth = 4\nintensity = 0.4\n",
+        ),
+        ["light.sources.0.speed", "speed > 0", "-0.002"],
+    ),
+    (
         "a bridge names a missing gel",
         swarm(['name = "a"'], WALK, '[[scenario.bridges]]\ngels = ["a", "b"]\n'),
         ["bridges.0.gels", "no bot or cargo 'b'", "'a'"],

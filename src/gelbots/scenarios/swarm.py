@@ -36,6 +36,7 @@ from pydantic import Field, model_validator
 
 from gelbots.config import (
     BandField,
+    BandLight,
     GaitTemperatures,
     Name,
     PlatesConfig,
@@ -194,13 +195,23 @@ class SwarmScenario(GaitTemperatures, ScenarioTable):
                 f"scenario.cargo.{i}.temperature: only the walking gait holds a cargo's "
                 f"temperature; a steps protocol sets the region {box.name!r} itself",
             )
-        for i, field in enumerate(config.temperature_fields):
-            if isinstance(field, BandField):
-                rule(
-                    field.speed > 0.0,
-                    f"temperature_fields.{i}.speed: a swarm's band must travel along +x "
-                    f"(speed > 0), got {field.speed!r}",
-                )
+        bands = [
+            (f"temperature_fields.{i}", field)
+            for i, field in enumerate(config.temperature_fields)
+            if isinstance(field, BandField)
+        ]
+        if config.light is not None:
+            bands += [
+                (f"light.sources.{i}", source)
+                for i, source in enumerate(config.light.sources)
+                if isinstance(source, BandLight)
+            ]
+        for where, band in bands:  # warm or lit: the band walks the bots it passes
+            rule(
+                band.speed > 0.0,
+                f"{where}.speed: a swarm's band must travel along +x (speed > 0), "
+                f"got {band.speed!r}",
+            )
         plates = config.plates
         if plates is not None:
             rule(plates.bottom == 0.0, "plates.bottom: must be 0 for a swarm")
