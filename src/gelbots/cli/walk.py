@@ -185,8 +185,8 @@ def _painters():
 
 
 def _load_plotting() -> None:
-    """Import the plotting modules (and with them matplotlib and pillow): run in every
-    painter while the slower run finishes, so that the drawing starts at once."""
+    """Import the plotting modules (and with them matplotlib and pillow): run in the
+    painters while the slower run finishes, so that the drawing starts at once."""
     import gelbots.plotting.animation  # noqa: F401
     import gelbots.plotting.walk  # noqa: F401
 
@@ -357,7 +357,9 @@ def _run_all(
         }
         _, running = wait(futures.values(), return_when=FIRST_COMPLETED)
         if running:  # while the slower run steps, load what the figures need (≈1 s each)
-            for _ in range(PAINTERS):  # each takes about 1 s: one per painter process
+            # one task per painter: the pool starts a process for a task that finds none
+            # idle (an import takes about 1 s), so each is loaded in all but a race
+            for _ in range(PAINTERS):
                 painters.submit(_load_plotting)
             _load_plotting()
         outcomes = {}
