@@ -63,7 +63,7 @@ def make_world(model: str, size: int):
     if model.endswith(FUEL):
         fuel = chemistry_stimulus(
             _solution_box(size),
-            world.gels,
+            world,
             reagent_faces=face_conditions([(1.0, 0.0)] * 6),
             heat_faces=face_conditions([(0.0, 0.0)] * 6),
             rate=0.05,

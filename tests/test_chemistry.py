@@ -17,6 +17,7 @@ from gelbots.physics import chemistry as chem
 from gelbots.physics import flory_huggins
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import Protocol, ProtocolStep
+from gelbots.run import lockstep
 from gelbots.run.loop import advance_to, protocol_phases
 from gelbots.run.sinks import state_from_arrays, state_to_arrays
 from gelbots.stimuli import chemistry
@@ -182,18 +183,19 @@ def test_arrhenius_factor_and_local_temperature():
 # coupled to a gel
 
 
-def _world(rate=0.0, heat_rise=0.0, release=None):
+def _world(rate=0.0, heat_rise=0.0, release=None, feed=None):
     world = lattice.make_world(lattice.box((3, 3, 3), NEO), temperature=25.0)
     box = solution.SolutionBox(jnp.full(3, -4.5), jnp.full(3, 1.5), (8, 8, 8))
     stimulus = chemistry.chemistry_stimulus(
         box,
-        world.gels,
+        world,
         reagent_faces=chemistry.face_conditions([(1.0, 0.0)] * 6),
         heat_faces=chemistry.face_conditions([(0.0, 0.0)] * 4 + [(0.0, 2.0), (0.0, NO_FLUX)]),
         rate=rate,
         heat_rise=heat_rise,
         thermal_diffusivity=50.0,
         release=release,
+        feed=feed,
         signal_decay=0.1,
         interval=0.5,
     )
@@ -217,10 +219,12 @@ def test_reaction_off_gives_exactly_the_numbers_without_chemistry():
 
 @pytest.mark.slow
 def test_reacting_gel_balances_reagent_and_heat():
-    """Over a run of a reacting, heating, signalling gel: reagent in = change in content +
-    reacted, heat released + heat in = change in stored heat, and signal released + in =
-    change + decayed, each to 1e-10 relative."""
-    _, world = _world(rate=0.5, heat_rise=20.0, release=[jnp.ones((3, 3, 3))])
+    """Over a run of a reacting, heating, signalling, fed gel: reagent in + fed = change in
+    content + reacted, heat released + heat in = change in stored heat, and signal released +
+    in = change + decayed, each to 1e-10 relative."""
+    plain, _ = _world()
+    feed = {plain.region_names[0]: 0.3}
+    _, world = _world(rate=0.5, heat_rise=20.0, release=[jnp.ones((3, 3, 3))], feed=feed)
     start = engine.init_state(world, NUMERICS)
     end = advance_to(world, start, 20.0, NUMERICS)
     stimulus = world.stimuli[chemistry.CHEMISTRY]
@@ -228,7 +232,10 @@ def test_reacting_gel_balances_reagent_and_heat():
     before = chemistry.contents(stimulus, start.stimulus_state[chemistry.CHEMISTRY])
     after = chemistry.contents(stimulus, end.stimulus_state[chemistry.CHEMISTRY])
     assert totals["reagent_reacted"] > 100.0 and 19.0 <= totals["time"] <= 20.0
+    # 27 elements fed 0.3 each per tau0 from the box's first step (t = 0.5) on
+    assert totals["reagent_fed"] == pytest.approx(27 * 0.3 * totals["time"], rel=1e-12)
     reagent_error = after["reagent"] - before["reagent"] - totals["reagent_in"]
+    reagent_error -= totals["reagent_fed"]
     assert abs(reagent_error + totals["reagent_reacted"]) < 1e-10 * after["reagent"]
     heat_error = after["heat"] - before["heat"] - totals["heat_in"] - totals["heat_released"]
     assert abs(heat_error) < 1e-10 * totals["heat_released"]
@@ -304,6 +311,26 @@ BAD_CHEMISTRY = [
         STEP_FEEDS_X.replace("0.5", "-0.5") + BOX,
         ["protocol.steps.0.reagent.x-", "greater than or equal to 0"],
     ),
+    (
+        "unknown feed region",
+        BOX + "feed = { arm = 0.5 }\n",
+        ["chemistry.feed", "unknown region 'arm'"],
+    ),
+    (
+        "step feeds an unknown region",
+        "feed = { arm = 0.5 }\n" + BOX,
+        ["protocol.steps.0.feed.arm", "unknown region 'arm'"],
+    ),
+    (
+        "step feeds a region without a box",
+        "feed = { cube = 0.5 }\n",
+        ["protocol.steps.0.feed.cube", "no [chemistry] table"],
+    ),
+    (
+        "negative feed",
+        "feed = { cube = -0.5 }\n" + BOX,
+        ["protocol.steps.0.feed.cube", "greater than or equal to 0"],
+    ),
 ]
 
 
@@ -361,21 +388,37 @@ def test_batched_box_equals_individual_runs():
     assert heating[1] > 2.0 * heating[0] > 0.0  # the members really differ
 
 
+def test_lockstep_runs_worlds_with_a_solution_box_on_their_own():
+    """Batched, the box would be solved at every mechanical step instead of every interval:
+    run.lockstep groups two worlds with a box apart, two plain ones together."""
+    stacks = lockstep._Stacks()
+    (plain, boxed), (plain_again, boxed_again) = _world(), _world()
+    assert stacks.key(plain) == stacks.key(plain_again)
+    assert stacks.key(boxed) != stacks.key(boxed_again)
+    assert not chemistry.Chemistry.lockstep_batches
+
+
 # ---------------------------------------------------------------------------------------------
 # protocol steps switch the reagent held on box faces (a fuel supply)
 
 
-def test_protocol_steps_switch_the_reagent_held_on_faces():
+def test_protocol_steps_switch_the_reagent_held_on_faces_and_fed_to_regions():
     _, world = _world()
+    (region,) = world.region_names
     start = dict.fromkeys(world.region_names, 25.0)
     steps = (
-        ProtocolStep("feed", start, 1.0, reagent={"x-": 0.25}),
+        ProtocolStep("feed", start, 1.0, reagent={"x-": 0.25}, feed={region: 0.5}),
         ProtocolStep("wash", {}, 1.0, reagent={"x+": 0.0}),
+        ProtocolStep("starve", {}, 1.0, feed={region: 0.0}),
     )
     phases = protocol_phases(world, Protocol(tuple(world.region_names), initial=steps), None)
-    held = [p.world.stimuli[chemistry.CHEMISTRY].reagent_faces.value for p in phases.phases]
-    assert np.asarray(held[0]).tolist() == [0.25, 1.0, 1.0, 1.0, 1.0, 1.0]
-    assert np.asarray(held[1]).tolist() == [0.25, 0.0, 1.0, 1.0, 1.0, 1.0]
+    boxes = [p.world.stimuli[chemistry.CHEMISTRY] for p in phases.phases]
+    held = [np.asarray(box.reagent_faces.value).tolist() for box in boxes]
+    assert held[0] == [0.25, 1.0, 1.0, 1.0, 1.0, 1.0]
+    assert held[1] == held[2] == [0.25, 0.0, 1.0, 1.0, 1.0, 1.0]
+    assert [float(box.feed[0]) for box in boxes] == [0.5, 0.5, 0.0]
+    with pytest.raises(GelbotsInputError, match="feed: unknown region 'arm'"):
+        boxes[0].with_feed({"arm": 1.0})
     plain, _ = _world()
     with pytest.raises(GelbotsInputError, match="no chemistry stimulus"):
         protocol_phases(plain, Protocol(tuple(plain.region_names), initial=steps), None)

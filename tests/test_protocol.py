@@ -372,3 +372,36 @@ def test_a_scenario_file_with_a_bad_sequence_is_refused_in_one_line(tmp_path, ca
     )
     words = ["protocol.sequence", "'cool M + heat L'", "both end blocks are hot"]
     assert_file_refused("validate", path, tmp_path, capsys, words)
+
+
+@pytest.mark.parametrize("driver", ["light", "fuel"])
+def test_light_and_fuel_gaits_switch_the_blocks_the_temperature_gait_heats(driver):
+    """A light- or fuel-driven gait holds one temperature and switches every block on exactly
+    where the temperature gait heats it: lit at the intensity, or fed at its own rate."""
+    rates = {"L": 1.25, "M": 0.8, "R": 1.5}
+    switched = walking_gait(
+        cycles=2, driver=driver, temperature=18.0, intensity=0.7, feed_rate=rates
+    )
+    on = dict.fromkeys("LMR", 0.7) if driver == "light" else rates
+    words = ("light", "darken") if driver == "light" else ("feed", "starve")
+    by_heat = walking_gait(cycles=2)
+    for placed, heated in zip(switched.steps(), by_heat.steps(), strict=True):
+        values = placed.light if driver == "light" else placed.feed
+        hot = dict(zip("LMR", heated.temperatures, strict=True))
+        assert dict(values) == {b: on[b] if hot[b] == 30.0 else 0.0 for b in "LMR"}
+        assert set(placed.temperatures) == {18.0}
+        assert placed.name == heated.name.replace("heat", words[0]).replace("cool", words[1])
+    # mirrored: the initial "cool L" switches R off instead
+    mirrored_first = switched.mirrored().initial[1]
+    assert dict(mirrored_first.light if driver == "light" else mirrored_first.feed) == {"R": 0.0}
+
+
+def test_fuel_gait_rejects_bad_feed_rates():
+    with pytest.raises(GelbotsInputError, match="must name L, M and R"):
+        walking_gait(driver="fuel", feed_rate={"L": 1.0, "M": 1.0})
+    with pytest.raises(GelbotsInputError, match=r"feed_rate\['M'\] = -1.0 must be > 0"):
+        walking_gait(driver="fuel", feed_rate={"L": 1.0, "M": -1.0, "R": 1.0})
+    with pytest.raises(GelbotsInputError, match="not one of temperature, light, fuel"):
+        walking_gait(driver="steam")
+    with pytest.raises(GelbotsInputError, match=r"feed\['L'\]"):
+        ProtocolStep("feed", {}, 1.0, feed={"L": -0.5})

@@ -702,6 +702,11 @@ class ChemistryConfig(StrictModel):
     catalyst: dict[Name, NonNegativeFloat] = Field(
         {}, description="Catalyst loading per region (1 = full); regions not named have 1."
     )
+    feed: dict[Name, NonNegativeFloat] = Field(
+        {},
+        description="Reagent fed to each element of a region at the start (a supply aimed at "
+        "the block, following it), per Δ0³ of undeformed element and τ0; regions not named: 0.",
+    )
     faces: dict[Face, ChemistryFace] = Field(
         {}, description='Per box face ("x-" ... "z+"); faces not named: reagent 1, bath.'
     )
@@ -808,6 +813,11 @@ class StepConfig(StrictModel):
         description='Reagent held per [chemistry] box face ("x-" ... "z+"; 0 washes it out) '
         "from the step's start; faces not named keep theirs.",
     )
+    feed: dict[Name, NonNegativeFloat] = Field(
+        {},
+        description="Reagent fed to each element of a region, per Δ0³ and τ0, from the step's "
+        "start (a supply aimed at the block; 0 stops it); regions not named keep theirs.",
+    )
     duration: PositiveFloat | None = Field(None, description="Fixed duration, τ0.")
     until_rest: UntilRest | None = Field(None, description="Or run until rest (tol, cap).")
     ramp: NonNegativeFloat = Field(0.0, description="Linear ramp time, τ0 (0 = jump).")
@@ -842,12 +852,14 @@ class StepConfig(StrictModel):
                 ramp=self.ramp,
                 light=self.light,
                 reagent=self.reagent,
+                feed=self.feed,
             )
         return ProtocolStep(
             self.name or label,
             temperatures,
             light=self.light,
             reagent=self.reagent,
+            feed=self.feed,
             until_rest=True,
             speed_tol=self.until_rest.tol,
             t_cap=self.until_rest.cap,
@@ -893,6 +905,15 @@ class StepsProtocol(StrictModel):
             for where, steps in (("steps", self.steps), ("cycle", self.cycle))
             for i, step in enumerate(steps)
             for face in step.reagent
+        ]
+
+    def feed_references(self) -> list[tuple[str, str]]:
+        """(key path, region) of every region whose reagent feed a step sets."""
+        return [
+            (f"protocol.{where}.{i}.feed.{region}", region)
+            for where, steps in (("steps", self.steps), ("cycle", self.cycle))
+            for i, step in enumerate(steps)
+            for region in step.feed
         ]
 
     def to_protocol(self, regions: Sequence[str]):
@@ -946,19 +967,32 @@ class WalkingProtocol(GaitTemperatures):
         None, description="Duration of the first (hot) step; unset = step_time."
     )
     reverse: bool = Field(False, description="Walk the other way (L <-> R mirrored gait).")
-    driver: Literal["temperature", "light"] = Field(
+    driver: Literal["temperature", "light", "fuel"] = Field(
         "temperature",
-        description="What switches the blocks: temperature (cold/hot), or light at one "
-        "temperature (light = hot, dark = cold; needs [light] sources named L, M, R).",
+        description="What switches the blocks: temperature (cold/hot); light at one "
+        "temperature (lit = hot, dark = cold; needs [light] sources named L, M, R); or fuel "
+        "at one temperature (fed = hot, starved = cold: reagent fed to the block, reacting on "
+        "its catalyst; needs [chemistry]).",
     )
-    temperature: Temperature = Field(20.0, description="Temperature of a light-driven gait, °C.")
+    temperature: Temperature = Field(
+        20.0, description="Temperature of a light- or fuel-driven gait (the bath), °C."
+    )
     intensity: PositiveFloat = Field(1.0, description="Intensity of a lit block (light gait).")
+    feed_rate: PositiveFloat | dict[Literal["L", "M", "R"], PositiveFloat] = Field(
+        1.0,
+        description="Reagent fed to a fed block (fuel gait), per Δ0³ of element and τ0: one "
+        "rate, or one per block ({ L = 1.25, M = 0.8, R = 1.25 }).",
+    )
 
     @model_validator(mode="after")
     def _ramp_within_step(self) -> WalkingProtocol:
         rule(
             self.ramp <= min([self.step_time, *self.step_times.values()]),
             "ramp must be <= step_time and every step_times value",
+        )
+        rule(
+            not isinstance(self.feed_rate, dict) or len(self.feed_rate) == 3,
+            f"feed_rate = {self.feed_rate!r}: give one rate, or one for each of L, M and R",
         )
         return self
 
@@ -981,8 +1015,14 @@ class WalkingProtocol(GaitTemperatures):
         return [("protocol.driver", r) for r in ("L", "M", "R")]
 
     def reagent_references(self) -> list[tuple[str, str]]:
-        """None: the walking gait switches temperatures or light."""
+        """None: the walking gait holds no reagent on box faces."""
         return []
+
+    def feed_references(self) -> list[tuple[str, str]]:
+        """(key path, region) of the blocks a fuel-driven gait feeds."""
+        if self.driver != "fuel":
+            return []
+        return [("protocol.driver", r) for r in ("L", "M", "R")]
 
     def to_protocol(self, regions: Sequence[str]):
         """The library ``Protocol`` (``protocol.walking_gait``, mirrored when reversed)."""
@@ -1000,6 +1040,7 @@ class WalkingProtocol(GaitTemperatures):
             driver=self.driver,
             temperature=self.temperature,
             intensity=self.intensity,
+            feed_rate=self.feed_rate,
             step_times=self.step_times,
             sequence=self.sequence,
         )

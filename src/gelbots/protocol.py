@@ -2,10 +2,11 @@
 
 A :class:`Protocol` is a list of initial steps followed by a cycle of steps repeated N times.
 Each :class:`ProtocolStep` sets the temperature of some regions (the others keep theirs), and the
-intensity of some light sources (:mod:`gelbots.stimuli.light`; the others keep theirs) and the
-reagent held on some faces of the solution box (:mod:`gelbots.stimuli.chemistry`; the others keep
-theirs), for a fixed time or until the gel comes to rest, optionally with a linear ramp from the
-previous temperatures (light and reagent switch at the step's start). Two ways to run one:
+intensity of some light sources (:mod:`gelbots.stimuli.light`; the others keep theirs), the
+reagent held on some faces of the solution box and the reagent fed to some regions
+(:mod:`gelbots.stimuli.chemistry`; the others keep theirs), for a fixed time or until the gel
+comes to rest, optionally with a linear ramp from the previous temperatures (light and reagent
+switch at the step's start). Two ways to run one:
 
 * all steps of fixed duration (and one ramp time): :func:`temperature_schedule` gives the whole
   protocol as one :class:`gelbots.stimuli.schedule.TemperatureSchedule` (a JAX pytree,
@@ -78,6 +79,10 @@ class ProtocolStep:
         Reagent (>= 0, in units of the bath) held on solution-box faces ("x-" ... "z+") from
         the step's start on (a switched supply; 0 washes with reagent-free solvent); faces not
         named keep their previous value (at first, the [chemistry] table's).
+    feed : mapping of str to float
+        Reagent (>= 0) fed to every element of the named regions, per Delta0^3 of undeformed
+        element and τ0, from the step's start on (a supply aimed at the block); regions not
+        named keep their previous feed (at first, the [chemistry] table's).
     """
 
     name: str
@@ -89,6 +94,7 @@ class ProtocolStep:
     ramp: float = 0.0
     light: Mapping[str, float] = field(default_factory=dict)
     reagent: Mapping[str, float] = field(default_factory=dict)
+    feed: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -96,6 +102,7 @@ class ProtocolStep:
         object.__setattr__(self, "temperatures", MappingProxyType(dict(self.temperatures)))
         object.__setattr__(self, "light", MappingProxyType(dict(self.light)))
         object.__setattr__(self, "reagent", MappingProxyType(dict(self.reagent)))
+        object.__setattr__(self, "feed", MappingProxyType(dict(self.feed)))
         for face, value in self.reagent.items():
             self._require(face in FACES, "reagent", face, "is not a face " + ", ".join(FACES))
             self._require(
@@ -110,6 +117,13 @@ class ProtocolStep:
                 f"light[{source!r}]",
                 value,
                 "must be an intensity >= 0",
+            )
+        for region, value in self.feed.items():
+            self._require(
+                _is_number(value) and value >= 0.0,
+                f"feed[{region!r}]",
+                value,
+                "must be a feed rate >= 0",
             )
         for region, value in self.temperatures.items():
             self._require(
@@ -166,6 +180,8 @@ class ScheduledStep:
         Intensity of every light source set by this step or an earlier one.
     reagent : mapping of str to float
         Reagent held on every box face set by this step or an earlier one.
+    feed : mapping of str to float
+        Reagent fed to every region set by this step or an earlier one.
     """
 
     cycle: int
@@ -176,6 +192,7 @@ class ScheduledStep:
     temperatures: tuple[float, ...]
     light: Mapping[str, float] = field(default_factory=dict)
     reagent: Mapping[str, float] = field(default_factory=dict)
+    feed: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -266,11 +283,13 @@ class Protocol:
         current: dict[str, float] = {}
         light: dict[str, float] = {}
         reagent: dict[str, float] = {}
+        feed: dict[str, float] = {}
         for cycle, index, step in self._placed():
             start = tuple(current.get(r, step.temperatures.get(r)) for r in self.regions)
             current.update(step.temperatures)
             light.update(step.light)
             reagent.update(step.reagent)
+            feed.update(step.feed)
             yield ScheduledStep(
                 cycle=cycle,
                 index=index,
@@ -280,6 +299,7 @@ class Protocol:
                 temperatures=tuple(current[r] for r in self.regions),
                 light=MappingProxyType(dict(light)),
                 reagent=MappingProxyType(dict(reagent)),
+                feed=MappingProxyType(dict(feed)),
             )
 
     def to_dict(self) -> dict:
@@ -290,6 +310,7 @@ class Protocol:
                 "temperatures": dict(step.temperatures),
                 "light": dict(step.light),
                 "reagent": dict(step.reagent),
+                "feed": dict(step.feed),
             }
 
         return {
@@ -329,6 +350,7 @@ class Protocol:
                 temperatures={swap.get(r, r): v for r, v in step.temperatures.items()},
                 light={swap.get(r, r): v for r, v in step.light.items()},
                 reagent=step.reagent,
+                feed={swap.get(r, r): v for r, v in step.feed.items()},
                 duration=step.duration,
                 until_rest=step.until_rest,
                 speed_tol=step.speed_tol,
@@ -440,7 +462,8 @@ def step_schedule(placed: ScheduledStep, t_start: float) -> schedule.Temperature
 
 
 #: The switching steps of the walking gait (temperature names; a light gait's "darken X" and
-#: "light X" are "cool X" and "heat X"), in cycle order.
+#: "light X", and a fuel gait's "starve X" and "feed X", are "cool X" and "heat X"), in cycle
+#: order.
 WALKING_STEP_NAMES = ("cool M", "cool R", "heat L", "heat M", "cool L", "heat R")
 #: Separator of the events of one step of a walking sequence that are done together
 #: ("cool R + heat L": R cooled and L heated at the same moment).
@@ -564,6 +587,7 @@ def walking_gait(
     driver: str = "temperature",
     temperature: float = 20.0,
     intensity: float = 1.0,
+    feed_rate: float | Mapping[str, float] = 1.0,
     step_times: Mapping[str, float] | None = None,
     sequence: Sequence[str] | None = None,
 ) -> Protocol:
@@ -579,6 +603,11 @@ def walking_gait(
     (a lit SP gel is a hot one): "heat X" = "light X" sets the light source named X to
     ``intensity``, "cool X" = "darken X" sets it to 0 (sources L, M, R aimed at the blocks,
     :class:`gelbots.stimuli.light.RegionPattern`).
+
+    With ``driver = "fuel"`` the bath stays at ``temperature`` and the reaction's heat does the
+    switching: "heat X" = "feed X" feeds reagent to block X at ``feed_rate``, "cool X" =
+    "starve X" stops its feed (:meth:`gelbots.stimuli.chemistry.Chemistry.with_feed`; the
+    world needs a chemistry stimulus with catalyst in the blocks).
 
     Parameters
     ----------
@@ -597,12 +626,15 @@ def walking_gait(
         Ramp time of every switch after the first step, τ0.
     equilibrate_time : float or None
         Duration (or cap) of step 0; None = ``step_time``.
-    driver : {"temperature", "light"}
+    driver : {"temperature", "light", "fuel"}
         What switches the blocks.
     temperature : float
-        The constant temperature of a light-driven gait, °C.
+        The constant temperature of a light- or fuel-driven gait, °C.
     intensity : float
         The intensity of a lit block (light-driven gait), > 0.
+    feed_rate : float or mapping of str to float
+        The reagent fed to a fed block (fuel-driven gait), per Delta0^3 and τ0, > 0: one rate
+        for every block, or one per block L, M, R.
     step_times : mapping of str to float, optional
         Duration (with ``until_rest`` the cap) of the switching steps of the given names
         (:data:`WALKING_STEP_NAMES`, e.g. ``{"cool M": 6000}``), τ0; the other steps take
@@ -619,12 +651,29 @@ def walking_gait(
     """
     if not (_is_number(cold) and _is_number(hot) and cold < hot):
         raise GelbotsInputError(f"cold = {cold!r} must be < hot = {hot!r}")
-    if driver not in ("temperature", "light"):
-        raise GelbotsInputError(f"driver = {driver!r} is not one of temperature, light")
-    if driver == "light" and not (_is_number(intensity) and intensity > 0.0):
-        raise GelbotsInputError(f"intensity = {intensity!r} must be > 0")
-    by_light = driver == "light"
-    words = {"cool": "darken", "heat": "light"} if by_light else {}
+    blocks = ("L", "M", "R")
+    if isinstance(feed_rate, Mapping):
+        if sorted(feed_rate) != sorted(blocks):
+            raise GelbotsInputError(f"feed_rate = {dict(feed_rate)!r} must name L, M and R")
+        feed_rates = dict(feed_rate)
+    else:
+        feed_rates = dict.fromkeys(blocks, feed_rate)
+    # per driver that switches blocks: the step key, the word for cooling, the "hot" values
+    switched = {
+        "light": ("light", "darken", dict.fromkeys(blocks, intensity)),
+        "fuel": ("feed", "starve", feed_rates),
+    }
+    if driver not in ("temperature", *switched):
+        raise GelbotsInputError(f"driver = {driver!r} is not one of temperature, light, fuel")
+    if driver in switched:
+        key, cool_word, on_values = switched[driver]
+        for block, value in on_values.items():
+            if not (_is_number(value) and value > 0.0):
+                name = "intensity" if driver == "light" else f"feed_rate[{block!r}]"
+                raise GelbotsInputError(f"{name} = {value!r} must be > 0")
+        words = {"cool": cool_word, "heat": key}
+    else:
+        key, words, on_values = None, {}, {}
     step_times = dict(step_times or {})
     unknown = sorted(set(step_times) - set(WALKING_STEP_NAMES))
     if unknown:
@@ -636,8 +685,9 @@ def walking_gait(
         raise GelbotsInputError(f"step_times = {step_times!r}: every duration must be > 0")
     cycle = check_sequence(WALKING_STEP_NAMES if sequence is None else sequence)
 
-    def step(name: str, temperatures, time: float, step_ramp: float, light=None) -> ProtocolStep:
-        light = light or {}
+    def step(name: str, temperatures, time: float, step_ramp: float, blocks=None) -> ProtocolStep:
+        """One step; ``blocks`` are the light intensities or feed rates it switches."""
+        switches = {key: blocks} if blocks else {}
         if until_rest:
             return ProtocolStep(
                 name,
@@ -646,9 +696,9 @@ def walking_gait(
                 speed_tol=speed_tol,
                 t_cap=time,
                 ramp=step_ramp,
-                light=light,
+                **switches,
             )
-        return ProtocolStep(name, temperatures, duration=time, ramp=step_ramp, light=light)
+        return ProtocolStep(name, temperatures, duration=time, ramp=step_ramp, **switches)
 
     def switch(events: str) -> ProtocolStep:
         """The step doing ``events`` ("cool R + heat L") together; it lasts as long as the
@@ -656,20 +706,22 @@ def walking_gait(
         switches = [event.split(" ") for event in step_events(events)]
         name = TOGETHER.join(f"{words.get(action, action)} {block}" for action, block in switches)
         time = max(step_times.get(f"{action} {block}", step_time) for action, block in switches)
-        if by_light:
-            lights = {block: 0.0 if action == "cool" else intensity for action, block in switches}
-            return step(name, {}, time, 0.0, lights)
+        if words:
+            values = {
+                block: 0.0 if action == "cool" else on_values[block] for action, block in switches
+            }
+            return step(name, {}, time, 0.0, values)
         temperatures = {block: cold if action == "cool" else hot for action, block in switches}
         return step(name, temperatures, time, ramp)
 
     equilibrate = step_time if equilibrate_time is None else equilibrate_time
-    if by_light:
+    if words:
         first = step(
             "equilibrate",
-            dict.fromkeys(("L", "M", "R"), temperature),
+            dict.fromkeys(blocks, temperature),
             equilibrate,
             0.0,
-            dict.fromkeys(("L", "M", "R"), intensity),
+            on_values,
         )
     else:
         first = step("equilibrate", {"L": hot, "M": hot, "R": hot}, equilibrate, 0.0)

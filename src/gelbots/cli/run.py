@@ -142,9 +142,9 @@ def run(
     for warning in summary["warnings"]:
         typer.echo(f"warning: {warning}", err=True)
     status = "" if summary["status"] == registry.COMPLETE else f" ({summary['status']})"
-    typer.echo(
-        f"{result.run_dir}: {summary['headline_metric']} = {summary['headline']:.6g}{status}"
-    )
+    value = summary["headline"]
+    shown = "none (this run does not measure it)" if value is None else f"{value:.6g}"
+    typer.echo(f"{result.run_dir}: {summary['headline_metric']} = {shown}{status}")
 
 
 @app.command(short_help="Check a scenario file.")

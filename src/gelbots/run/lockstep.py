@@ -6,7 +6,10 @@ whenever its state has to move on. :func:`drive_together` runs a list of them in
 
 1. every unfinished program has one pending request;
 2. the requests are grouped by :func:`gelbots.batch.batch_key` of their world and by their
-   numerics (integrator already chosen); a group of two or more runs as one vmapped chunk
+   numerics (integrator already chosen; a world with a stimulus that does not batch well, the
+   solution box of chemistry, is a group of its own:
+   :attr:`gelbots.stimuli.base.Stimulus.lockstep_batches`); a group of two or more runs as one
+   vmapped chunk
    (:func:`gelbots.batch.run_chunks`), a lone request on its own
    (:func:`gelbots.run.loop.run_request`);
 3. every program is sent its new state and runs on (rest and failure checks, observations,
@@ -70,8 +73,12 @@ class _Stacks:
         self._keys: dict[int, tuple[World, tuple]] = {}
 
     def key(self, world: World) -> tuple:
+        """The batch key of a world, or a key of its own where a stimulus does not batch
+        well (:attr:`gelbots.stimuli.base.Stimulus.lockstep_batches`)."""
         if id(world) not in self._keys:
-            self._keys[id(world)] = (world, batch.batch_key(world))
+            alone = not all(type(s).lockstep_batches for s in world.stimuli.values())
+            key = ("alone", id(world)) if alone else batch.batch_key(world)
+            self._keys[id(world)] = (world, key)
         return self._keys[id(world)][1]
 
     def stacked(self, worlds: Sequence[World]) -> World:

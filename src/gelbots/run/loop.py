@@ -872,12 +872,13 @@ def protocol_phases(
 
 def _step_world(world: World, placed: ScheduledStep, start: float) -> World:
     """The world of one step: its temperature schedule and, where the step or an earlier one
-    set light intensities or the reagent of box faces, the light or chemistry stimulus with
-    them (same shapes: no recompilation)."""
+    set light intensities, the reagent of box faces or the reagent fed to regions, the light or
+    chemistry stimulus with them (same shapes: no recompilation)."""
     stepped = world.with_schedule(step_schedule(placed, start))
     switched = (
         (LIGHT, placed.light, "light", "with_intensities"),
         (CHEMISTRY, placed.reagent, "reagent on faces", "with_reagent_faces"),
+        (CHEMISTRY, placed.feed, "reagent fed to regions", "with_feed"),
     )
     for name, values, what, method in switched:
         if not values:
@@ -887,7 +888,7 @@ def _step_world(world: World, placed: ScheduledStep, start: float) -> World:
                 f"protocol step {placed.name!r} sets {what} {dict(values)} but the world has "
                 f"no {name} stimulus"
             )
-        stepped = stepped.with_stimulus(name, getattr(world.stimuli[name], method)(values))
+        stepped = stepped.with_stimulus(name, getattr(stepped.stimuli[name], method)(values))
     return stepped
 
 

@@ -401,20 +401,29 @@ def check_light(config: ScenarioConfig) -> None:
 
 
 def check_chemistry(config: ScenarioConfig) -> None:
-    """Cross-checks of the ``[chemistry]`` table: catalyst and signal regions exist, and the
-    faces whose reagent protocol steps switch hold a value (not "no_flux")."""
+    """Cross-checks of the ``[chemistry]`` table: catalyst, feed and signal regions exist, the
+    faces whose reagent protocol steps switch hold a value (not "no_flux"), and the regions
+    protocol steps feed exist."""
     chemistry = config.chemistry
-    for path, face in config.resolved_protocol().reagent_references():
+    protocol = config.resolved_protocol()
+    regions = config.region_names()
+    for path, face in protocol.reagent_references():
         rule(chemistry is not None, f"{path}: the file has no [chemistry] table")
         rule(
             chemistry.face(face).reagent != "no_flux",
             f"{path}: face {face!r} lets no reagent through (chemistry.faces.{face}.reagent = "
             '"no_flux"); give it a held value to switch',
         )
+    for path, region in protocol.feed_references():
+        rule(chemistry is not None, f"{path}: the file has no [chemistry] table to feed")
+        rule(
+            region in regions,
+            f"{path}: unknown region {region!r}; regions are "
+            + ", ".join(repr(r) for r in regions),
+        )
     if chemistry is None:
         return
-    regions = config.region_names()
-    named = [("catalyst", chemistry.catalyst)]
+    named = [("catalyst", chemistry.catalyst), ("feed", chemistry.feed)]
     if chemistry.signal is not None:
         named.append(("signal.release", chemistry.signal.release))
     for key, table in named:
@@ -497,12 +506,13 @@ def apply_chemistry(world, chemistry, positions):
     signal = chemistry.signal
     stimulus = chemistry_stimulus(
         box,
-        world.gels,
+        world,
         reagent_faces=face_conditions([_transfer(f.reagent) for f in faces]),
         heat_faces=face_conditions([_heat_transfer(f.heat) for f in faces]),
         signal_faces=face_conditions([_transfer(f.signal) for f in faces]),
         loading=_per_region(world, chemistry.catalyst, 1.0),
         release=None if signal is None else _per_region(world, signal.release, 0.0),
+        feed=chemistry.feed,
         diffusivity=chemistry.diffusivity,
         thermal_diffusivity=chemistry.thermal_diffusivity,
         rate=chemistry.rate,

@@ -81,6 +81,10 @@ class Stimulus:
 
     #: The state is one tuple of arrays for the whole world, not one array per gel.
     shared: ClassVar[bool] = False
+    #: Whether :func:`gelbots.run.lockstep.drive_together` may run the chunks of worlds with
+    #: this stimulus as one vmapped batch. False for a stimulus stepped on its own clock: vmap
+    #: turns that ``lax.cond`` into a select, so a batch would do the work at every step.
+    lockstep_batches: ClassVar[bool] = True
 
     def fields(self, t, site: ElementSite, state) -> dict[str, jax.Array]:
         """Named per-element fields of this stimulus at time ``t``.

@@ -8,8 +8,8 @@ Its state belongs to the whole world (:attr:`Stimulus.shared`): the tuple
 
 of the reagent content per unit volume c (nx, ny, nz), the temperature rise theta (K), the
 solvent fraction s = 1 - phi of every cell at the last step (the reagent in the solvent is
-u = c / s), the signal content sigma, the running totals (8,) of what crossed the box faces,
-reacted, heated and was released (:data:`TOTALS`, for the balances), and per gel g what its
+u = c / s), the signal content sigma, the running totals (9,) of what crossed the box faces,
+was fed, reacted, heated and was released (:data:`TOTALS`, for the balances), and per gel g what its
 elements read from the cells at the last step (``read_g``, :meth:`Chemistry.element_reads`). It is stored in
 :attr:`gelbots.engine.State.stimulus_state` ``["chemistry"]``, so it is checkpointed and
 resumed like the mechanics, and it batches.
@@ -22,10 +22,13 @@ as it was at its last step]. Under ``jax.vmap`` (batched runs) the branch is a s
 box is solved at every mechanical step. One box step of dt (operator splitting, all backward
 Euler, :func:`gelbots.solution.implicit_step`):
 
-1. the gels' polymer, catalyst and signal release are spread onto the cells from the element
-   centres (trilinear weights): phi and s of every cell, c_cat = a phi/phi0 (chemistry eq. 2;
-   an element holds the catalyst a V0 of its undeformed cube, V0 = 1 Delta0^3);
-2. the reagent (chemistry eq. 1) with the reaction rate at the old theta (linear in c);
+1. the gels' polymer, catalyst, signal release and reagent feed are spread onto the cells from
+   the element centres (trilinear weights): phi and s of every cell, c_cat = a phi/phi0
+   (chemistry eq. 2; an element holds the catalyst a V0 of its undeformed cube, V0 = 1
+   Delta0^3), and the reagent fed to the elements of each region (a supply aimed at a block
+   follows it as it moves);
+2. the reagent (chemistry eq. 1, the feed its source) with the reaction rate at the old theta
+   (linear in c);
 3. the heat (chemistry eq. 4) with the reaction's heat release at the new c: the heat
    released is exactly (-dH) times what reacted;
 4. the signal (chemistry eq. 6), when there is one;
@@ -54,6 +57,7 @@ import jax
 import jax.numpy as jnp
 
 from gelbots import solution
+from gelbots.errors import GelbotsInputError
 from gelbots.physics import chemistry as chem
 from gelbots.stimuli.base import ElementSite, Stimulus
 
@@ -65,6 +69,7 @@ CHEMISTRY_FIELDS = (chem.REAGENT, chem.HEATING, chem.SIGNAL)
 TOTALS = (
     "reagent_in",
     "reagent_reacted",
+    "reagent_fed",
     "heat_in",
     "heat_released",
     "signal_in",
@@ -111,6 +116,12 @@ class Chemistry(Stimulus):
     phi0, loading, release : tuple of arrays (Nx, Ny, Nz)
         Per gel: as-prepared polymer fraction, catalyst loading a, signal release rate per
         unit of polymer (q e), 1/tau0; 0 outside the gel's elements.
+    feed : array (n_regions,)
+        Reagent delivered to every element of each world region, per Delta0^3 of undeformed
+        element and tau0 (a supply aimed at a block that follows it as it moves, switched by
+        protocol steps: :meth:`with_feed`; chemistry eq. 1's source).
+    region_names : tuple of str
+        The world's regions, the order of ``feed`` (static).
     with_signal : bool
         Solve the signal species (static).
     tol : float
@@ -120,6 +131,9 @@ class Chemistry(Stimulus):
     """
 
     shared: ClassVar[bool] = True
+    #: the box steps every ``interval``; batched, it would be solved at every mechanical step
+    #: (10-40x the solves of the runs alone for a bot's steps of ~0.1 tau0)
+    lockstep_batches: ClassVar[bool] = False
 
     box: solution.SolutionBox
     reagent_faces: solution.FaceConditions
@@ -139,6 +153,8 @@ class Chemistry(Stimulus):
     phi0: tuple
     loading: tuple
     release: tuple
+    feed: jax.Array
+    region_names: tuple[str, ...] = field(default=(), metadata={"static": True})
     with_signal: bool = field(default=False, metadata={"static": True})
     tol: float = field(default=1e-8, metadata={"static": True})
     maxiter: int = field(default=200, metadata={"static": True})
@@ -146,20 +162,20 @@ class Chemistry(Stimulus):
     # -- coupling to the gels -----------------------------------------------------------------
 
     def cell_amounts(self, sites: tuple[ElementSite, ...]):
-        """Polymer fraction phi, catalyst c_cat and signal release rate per cell (each
-        (nx, ny, nz)), spread from the elements of every gel (step 1)."""
-        amounts = jnp.zeros((3, *self.box.shape))
+        """Polymer fraction phi, catalyst c_cat, signal release rate and reagent feed per cell
+        (each (nx, ny, nz)), spread from the elements of every gel (step 1)."""
+        amounts = jnp.zeros((4, *self.box.shape))
         for site, phi0, loading, emits in zip(
             sites, self.phi0, self.loading, self.release, strict=True
         ):
             index, weight = solution.cell_weights(self.box, site.centroids)
             # an element holds the catalyst a V0 of its undeformed cube: c_cat = a phi/phi0
-            per_element = jnp.stack([phi0, loading, emits * phi0])
+            per_element = jnp.stack([phi0, loading, emits * phi0, self.feed[site.region_index]])
             amounts = amounts + solution.spread(
                 self.box, index, weight, jnp.where(site.element_mask, per_element, 0.0)
             )
-        polymer, catalyst, release = amounts
-        return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, release
+        polymer, catalyst, release, feed = amounts
+        return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, release, feed
 
     def element_reads(self, state: tuple, sites: tuple[ElementSite, ...]) -> tuple:
         """Per gel, u = c/s, theta and (with a signal) sigma/s read at the element centres
@@ -198,11 +214,34 @@ class Chemistry(Stimulus):
             self, reagent_faces=solution.FaceConditions(held, self.reagent_faces.resistance)
         )
 
+    def with_feed(self, rates) -> Chemistry:
+        """The stimulus with the reagent fed to some regions at new rates (a protocol step's
+        switched feed; the other regions unchanged, the same shapes: no recompilation).
+
+        Parameters
+        ----------
+        rates : mapping of str to float
+            Reagent per Delta0^3 of undeformed element and tau0 per world region name.
+
+        Raises
+        ------
+        GelbotsInputError
+            On a region the world does not have.
+        """
+        feed = self.feed
+        for region, rate in rates.items():
+            if region not in self.region_names:
+                raise GelbotsInputError(
+                    f"feed: unknown region {region!r}; regions are " + ", ".join(self.region_names)
+                )
+            feed = feed.at[self.region_names.index(region)].set(float(rate))
+        return replace(self, feed=feed)
+
     # -- the world state ----------------------------------------------------------------------
 
     def initial_world_state(self, sites: tuple[ElementSite, ...]) -> tuple:
         """u = ``initial_reagent`` everywhere, theta = 0, no signal, totals 0."""
-        phi, _, _ = self.cell_amounts(sites)
+        phi = self.cell_amounts(sites)[0]
         shape = self.box.shape
         state = (
             (1.0 - phi) * self.initial_reagent,
@@ -230,7 +269,7 @@ class Chemistry(Stimulus):
     def _box_step(self, state: tuple, step, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 over ``step`` (backward Euler), with the gels at ``sites``."""
         content, theta, solvent_old, sigma, totals = state[:5]
-        phi, catalyst, release = self.cell_amounts(sites)
+        phi, catalyst, release, feed = self.cell_amounts(sites)
         solvent = 1.0 - phi
         factor = chem.arrhenius_factor(theta, self.reference_temperature, self.activation_energy)
         # r = k(T) c_cat c with c = s u: linear in u, implicit (chemistry eqs. 1-3)
@@ -242,6 +281,7 @@ class Chemistry(Stimulus):
             conductivity=chem.gel_diffusivity(self.diffusivity, phi),
             capacity=solvent,
             sink=sink,
+            source=feed,
             guess=content / solvent_old,
             tol=self.tol,
             maxiter=self.maxiter,
@@ -272,6 +312,7 @@ class Chemistry(Stimulus):
             [
                 reagent.inflow,
                 reagent.consumed,
+                reagent.produced,
                 heat.inflow,
                 heat.produced,
                 signal.inflow,
@@ -322,13 +363,14 @@ def face_conditions(specs) -> solution.FaceConditions:
 
 def chemistry_stimulus(
     box: solution.SolutionBox,
-    gels,
+    world,
     *,
     reagent_faces: solution.FaceConditions,
     heat_faces: solution.FaceConditions,
     signal_faces: solution.FaceConditions | None = None,
     loading=None,
     release=None,
+    feed=None,
     diffusivity: float = chem.DIFFUSIVITY,
     thermal_diffusivity: float = chem.THERMAL_DIFFUSIVITY,
     rate: float = 0.0,
@@ -348,15 +390,19 @@ def chemistry_stimulus(
     Parameters
     ----------
     box : gelbots.solution.SolutionBox
-    gels : sequence of gelbots.lattice.Gel
-        The world's gels (their phi0 per element and masks).
+    world : gelbots.lattice.World
+        The gels (their phi0 per element and masks) and regions.
     reagent_faces, heat_faces, signal_faces : FaceConditions
         (:func:`face_conditions`; signal default: held at 0 on every face).
     loading, release : sequence of arrays (Nx, Ny, Nz), optional
         Per gel: catalyst loading (default 1 everywhere) and signal release rate per unit
         polymer, 1/tau0 (default none: no signal solved).
+    feed : mapping of str to float, optional
+        Reagent fed per world region at the start, per Delta0^3 of undeformed element and
+        tau0 (default none; protocol steps switch it, :meth:`Chemistry.with_feed`).
     Other parameters as in :class:`Chemistry`.
     """
+    gels = world.gels
     masks = [jnp.asarray(g.element_mask) for g in gels]
     phi0 = tuple(
         jnp.where(m, jnp.asarray(g.fields.phi0, dtype=float), 0.0)
@@ -392,10 +438,12 @@ def chemistry_stimulus(
         phi0=phi0,
         loading=tuple(jnp.asarray(a, dtype=float) for a in loading),
         release=tuple(jnp.asarray(a, dtype=float) for a in release),
+        feed=jnp.zeros(len(world.region_names)),
+        region_names=tuple(world.region_names),
         with_signal=with_signal,
         tol=tol,
         maxiter=maxiter,
-    )
+    ).with_feed(feed or {})
 
 
 __all__ = [
