@@ -118,6 +118,15 @@ SHORT = {
         "outputs.figures=true",
         "outputs.series_every=250",
     ],
+    # one cycle; M's switches take the file's 5000 τ0 (its swelling pushes R on for all of
+    # them), the others 2500 τ0
+    "fuel_walker.toml": [
+        "protocol.cycles=1",
+        "protocol.step_time=2500",
+        'protocol.step_times={ "cool M" = 5000, "heat M" = 5000 }',
+        "outputs.figures=true",
+        "outputs.series_every=500",
+    ],
     # the front bot 2 Δ0 ahead
     "swarm_follow_leader.toml": [
         *SMALL_BOTS,
@@ -168,6 +177,18 @@ def _fuel_moves_the_bot_on(summary) -> bool:
     """Feeding x- moves L forward and washing x- moves the bot forward (docs/chemistry.md)."""
     steps = {step["label"]: step for step in summary["steps"]}
     return steps["feed x-"]["block_dx"]["L"] > 0.2 and steps["wash x-"]["centroid_dx"] > 0.02
+
+
+def _fuel_walks_on(summary) -> bool:
+    """The fed bot walks forward holding the plates: starving M pushes the free R on and
+    feeding M pulls the free L on (docs/chemistry.md, 2b; +0.42 Δ0 in the short cycle)."""
+    steps = {step["label"]: step for step in summary["steps"] if step["cycle"] == 0}
+    return (
+        summary["stride_mean"] > 0.2
+        and summary["plates_held"]
+        and steps["starve M"]["block_dx"]["R"] > 1.0
+        and steps["feed M"]["block_dx"]["L"] > 0.4
+    )
 
 
 def _walks_forwards(summary) -> bool:
@@ -255,6 +276,7 @@ HEADLINES = {
     # feeding x- collapses L, which lets go and is pulled on by M (R holds); washing x- then
     # swells L and M with R fed and free: M pushes the bot forward
     "fuel_bot.toml": ("stride_mean", _fuel_moves_the_bot_on),
+    "fuel_walker.toml": ("stride_mean", _fuel_walks_on),
     "swarm_follow_leader.toml": (
         "stride_mean",
         lambda s: (
@@ -350,7 +372,7 @@ def test_example_runs_shortened(name, tmp_path, capsys):
     if name.startswith("swarm"):
         _check_swarm_outputs(out, resolved)
     else:
-        figure = "walk.png" if "bot" in name and "band" not in name else "stretch.png"
+        figure = "walk.png" if resolved.scenario.kind == "gelbot" else "stretch.png"
         assert (out / figure).is_file()
     with h5py.File(out / "series.h5", "r") as h5:  # a solution box is the second mesh
         assert ("solution" in h5) == (resolved.chemistry is not None)
@@ -431,6 +453,24 @@ def test_implicit_integrator_reaches_the_explicit_equilibrium(tmp_path):
     assert implicit["lam_final"] == pytest.approx(explicit["lam_final"], rel=1e-6)
     assert abs(implicit["relative_difference"]) < 1e-6
     assert implicit["accepted_steps"] < explicit["accepted_steps"]  # large implicit steps
+
+
+@pytest.mark.slow
+def test_a_headline_the_run_does_not_measure_prints_none(tmp_path, capsys):
+    """A gel bot held at one temperature (explicit steps, no cycle) has no stride: the run
+    completes and says so, rather than failing to print it."""
+    out = tmp_path / "run"
+    overrides = [
+        "plates.gap=5.16",
+        "protocol={ steps = [{ temperature = 15, duration = 20 }] }",
+        "outputs.figures=false",
+        *BOT[:2],
+    ]
+    argv = ["run", str(EXAMPLES / "gelbot_noloops.toml"), "--out", str(out), "--quiet"]
+    code, stdout, stderr = cli([*argv, *[a for o in overrides for a in ("--set", o)]], capsys)
+    assert code == 0, stderr
+    assert stdout == f"{out}: stride_mean = none (this run does not measure it)\n"
+    assert json.loads((out / "summary.json").read_text())["stride_mean"] is None
 
 
 def test_existing_run_directory_is_refused(tmp_path, capsys):

@@ -201,3 +201,25 @@ def test_self_heating_sweep_example_settles_at_its_fast_loss_corner(tmp_path):
     summary = json.loads((point.run_dir / "summary.json").read_text(encoding="utf-8"))
     assert summary["heating"]["behaviour"] == "settles"
     assert row["value"] == summary["heating_final"] == pytest.approx(0.737, rel=0.02)
+
+
+def test_fuel_walker_sweep_holds_the_example_at_its_best_point(tmp_path):
+    """examples/sweep_fuel_walker.toml: its best point (ends fed at 1.05, M at 1.0,
+    docs/chemistry.md) is examples/fuel_walker.toml itself, whose shortened run
+    tests/test_cli_run.py checks, and the other points change only the feed rates."""
+    from pathlib import Path
+
+    import gelbots
+    from gelbots.scenarios import registry
+
+    examples = Path(gelbots.__file__).parent / "examples"
+    sweep = load_sweep(examples / "sweep_fuel_walker.toml", tmp_path)
+    example = registry.load_scenario(examples / "fuel_walker.toml").model_dump()
+    rates = [p.values["protocol.feed_rate"] for p in sweep.points]
+    assert len(rates) == 9 and {"L": 1.05, "M": 1.0, "R": 1.05} in rates
+    for point in sweep.points:
+        resolved = registry.load_scenario(examples / "fuel_walker.toml", point.overrides)
+        data = resolved.model_dump()
+        assert data["protocol"]["feed_rate"] == point.values["protocol.feed_rate"]
+        data["protocol"]["feed_rate"] = example["protocol"]["feed_rate"]
+        assert data == example
