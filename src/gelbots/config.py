@@ -880,41 +880,30 @@ class StepsProtocol(StrictModel):
         rule(bool(self.steps or self.cycle), "the protocol is empty: give steps or cycle")
         return self
 
-    def region_references(self) -> list[tuple[str, str]]:
-        """(key path, region) of every region named by a step."""
+    def _step_references(self, key: str) -> list[tuple[str, str]]:
+        """(key path, name) of every name in the ``key`` table of every step."""
         return [
-            (f"protocol.{where}.{i}.temperatures.{region}", region)
+            (f"protocol.{where}.{i}.{key}.{name}", name)
             for where, steps in (("steps", self.steps), ("cycle", self.cycle))
             for i, step in enumerate(steps)
-            for region in step.temperatures
+            for name in getattr(step, key)
         ]
+
+    def region_references(self) -> list[tuple[str, str]]:
+        """(key path, region) of every region named by a step."""
+        return self._step_references("temperatures")
 
     def light_references(self) -> list[tuple[str, str]]:
         """(key path, source) of every light source named by a step."""
-        return [
-            (f"protocol.{where}.{i}.light.{source}", source)
-            for where, steps in (("steps", self.steps), ("cycle", self.cycle))
-            for i, step in enumerate(steps)
-            for source in step.light
-        ]
+        return self._step_references("light")
 
     def reagent_references(self) -> list[tuple[str, str]]:
         """(key path, box face) of every face whose reagent a step sets."""
-        return [
-            (f"protocol.{where}.{i}.reagent.{face}", face)
-            for where, steps in (("steps", self.steps), ("cycle", self.cycle))
-            for i, step in enumerate(steps)
-            for face in step.reagent
-        ]
+        return self._step_references("reagent")
 
     def feed_references(self) -> list[tuple[str, str]]:
         """(key path, region) of every region whose reagent feed a step sets."""
-        return [
-            (f"protocol.{where}.{i}.feed.{region}", region)
-            for where, steps in (("steps", self.steps), ("cycle", self.cycle))
-            for i, step in enumerate(steps)
-            for region in step.feed
-        ]
+        return self._step_references("feed")
 
     def to_protocol(self, regions: Sequence[str]):
         """The library ``Protocol`` over the world's regions."""

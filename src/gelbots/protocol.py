@@ -103,28 +103,21 @@ class ProtocolStep:
         object.__setattr__(self, "light", MappingProxyType(dict(self.light)))
         object.__setattr__(self, "reagent", MappingProxyType(dict(self.reagent)))
         object.__setattr__(self, "feed", MappingProxyType(dict(self.feed)))
-        for face, value in self.reagent.items():
+        for face in self.reagent:
             self._require(face in FACES, "reagent", face, "is not a face " + ", ".join(FACES))
-            self._require(
-                _is_number(value) and value >= 0.0,
-                f"reagent[{face!r}]",
-                value,
-                "must be a concentration >= 0",
-            )
-        for source, value in self.light.items():
-            self._require(
-                _is_number(value) and value >= 0.0,
-                f"light[{source!r}]",
-                value,
-                "must be an intensity >= 0",
-            )
-        for region, value in self.feed.items():
-            self._require(
-                _is_number(value) and value >= 0.0,
-                f"feed[{region!r}]",
-                value,
-                "must be a feed rate >= 0",
-            )
+        non_negative = (
+            ("reagent", "a concentration"),
+            ("light", "an intensity"),
+            ("feed", "a feed rate"),
+        )
+        for key, what in non_negative:
+            for name, value in getattr(self, key).items():
+                self._require(
+                    _is_number(value) and value >= 0.0,
+                    f"{key}[{name!r}]",
+                    value,
+                    f"must be {what} >= 0",
+                )
         for region, value in self.temperatures.items():
             self._require(
                 _is_number(value) and T_MIN <= value <= T_MAX,
