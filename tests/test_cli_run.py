@@ -181,10 +181,10 @@ def _fuel_moves_the_bot_on(summary) -> bool:
 
 def _fuel_walks_on(summary) -> bool:
     """The fed bot walks forward holding the plates: starving M pushes the free R on and
-    feeding M pulls the free L on (docs/chemistry.md, 2b; +0.81 Δ0 in the short cycle)."""
+    feeding M pulls the free L on (docs/chemistry.md, 2b; +1.42 Δ0 in the short cycle)."""
     steps = {step["label"]: step for step in summary["steps"] if step["cycle"] == 0}
     return (
-        summary["stride_mean"] > 0.2
+        summary["stride_mean"] > 0.7
         and summary["plates_held"]
         and steps["starve M"]["block_dx"]["R"] > 1.0
         and steps["feed M"]["block_dx"]["L"] > 0.4

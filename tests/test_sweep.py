@@ -204,7 +204,7 @@ def test_self_heating_sweep_example_settles_at_its_fast_loss_corner(tmp_path):
 
 
 def test_fuel_walker_sweep_holds_the_example_among_its_points(tmp_path):
-    """examples/sweep_fuel_walker.toml: one point (ends fed at 0.9, M at 0.8,
+    """examples/sweep_fuel_walker.toml: one point (ends fed at 0.85, M at 0.8,
     docs/chemistry.md) is examples/fuel_walker.toml itself, whose shortened run
     tests/test_cli_run.py checks, and the other points change only the feed rates."""
     from pathlib import Path
@@ -216,7 +216,7 @@ def test_fuel_walker_sweep_holds_the_example_among_its_points(tmp_path):
     sweep = load_sweep(examples / "sweep_fuel_walker.toml", tmp_path)
     example = registry.load_scenario(examples / "fuel_walker.toml").model_dump()
     rates = [p.values["protocol.feed_rate"] for p in sweep.points]
-    assert len(rates) == 9 and {"L": 0.9, "M": 0.8, "R": 0.9} in rates
+    assert len(rates) == 9 and {"L": 0.85, "M": 0.8, "R": 0.85} in rates
     for point in sweep.points:
         resolved = registry.load_scenario(examples / "fuel_walker.toml", point.overrides)
         data = resolved.model_dump()
