@@ -161,14 +161,19 @@ class Chemistry(Stimulus):
 
     # -- coupling to the gels -----------------------------------------------------------------
 
-    def cell_amounts(self, sites: tuple[ElementSite, ...]):
+    def site_weights(self, sites: tuple[ElementSite, ...]) -> tuple:
+        """Per gel, the cells around every element centre and their trilinear weights
+        (:func:`gelbots.solution.cell_weights`), shared by the spread and the reads of a step."""
+        return tuple(solution.cell_weights(self.box, site.centroids) for site in sites)
+
+    def cell_amounts(self, sites: tuple[ElementSite, ...], weights: tuple):
         """Polymer fraction phi, catalyst c_cat, signal release rate and reagent feed per cell
-        (each (nx, ny, nz)), spread from the elements of every gel (step 1)."""
+        (each (nx, ny, nz)), spread from the elements of every gel with their
+        :meth:`site_weights` (step 1)."""
         amounts = jnp.zeros((4, *self.box.shape))
-        for site, phi0, loading, emits in zip(
-            sites, self.phi0, self.loading, self.release, strict=True
+        for site, (index, weight), phi0, loading, emits in zip(
+            sites, weights, self.phi0, self.loading, self.release, strict=True
         ):
-            index, weight = solution.cell_weights(self.box, site.centroids)
             # an element holds the catalyst a V0 of its undeformed cube: c_cat = a phi/phi0
             per_element = jnp.stack([phi0, loading, emits * phi0, self.feed[site.region_index]])
             amounts = amounts + solution.spread(
@@ -177,16 +182,14 @@ class Chemistry(Stimulus):
         polymer, catalyst, release, feed = amounts
         return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, release, feed
 
-    def element_reads(self, state: tuple, sites: tuple[ElementSite, ...]) -> tuple:
+    def element_reads(self, state: tuple, weights: tuple) -> tuple:
         """Per gel, u = c/s, theta and (with a signal) sigma/s read at the element centres
-        from the cells (the weights of the spreading), array (2 or 3, Nx, Ny, Nz)."""
+        from the cells with the :meth:`site_weights` of the spreading, array (2 or 3, Nx, Ny,
+        Nz)."""
         content, theta, solvent, sigma = state[:4]
         cells = [content / solvent, theta] + ([sigma / solvent] if self.with_signal else [])
         cells = jnp.stack(cells)
-        return tuple(
-            solution.gather(*solution.cell_weights(self.box, site.centroids), cells)
-            for site in sites
-        )
+        return tuple(solution.gather(index, weight, cells) for index, weight in weights)
 
     def fields(self, t, site: ElementSite, state) -> dict[str, jax.Array]:
         del t
@@ -241,7 +244,8 @@ class Chemistry(Stimulus):
 
     def initial_world_state(self, sites: tuple[ElementSite, ...]) -> tuple:
         """u = ``initial_reagent`` everywhere, theta = 0, no signal, totals 0."""
-        phi = self.cell_amounts(sites)[0]
+        weights = self.site_weights(sites)
+        phi = self.cell_amounts(sites, weights)[0]
         shape = self.box.shape
         state = (
             (1.0 - phi) * self.initial_reagent,
@@ -250,7 +254,7 @@ class Chemistry(Stimulus):
             jnp.zeros(shape),
             jnp.zeros(len(TOTALS)),
         )
-        return (*state, *self.element_reads(state, sites))
+        return (*state, *self.element_reads(state, weights))
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
@@ -269,7 +273,8 @@ class Chemistry(Stimulus):
     def _box_step(self, state: tuple, step, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 over ``step`` (backward Euler), with the gels at ``sites``."""
         content, theta, solvent_old, sigma, totals = state[:5]
-        phi, catalyst, release, feed = self.cell_amounts(sites)
+        weights = self.site_weights(sites)
+        phi, catalyst, release, feed = self.cell_amounts(sites, weights)
         solvent = 1.0 - phi
         factor = chem.arrhenius_factor(theta, self.reference_temperature, self.activation_energy)
         # r = k(T) c_cat c with c = s u: linear in u, implicit (chemistry eqs. 1-3)
@@ -322,7 +327,7 @@ class Chemistry(Stimulus):
             ]
         )
         stepped = (content_new, theta_new, solvent, sigma_new, totals + moved)
-        return (*stepped, *self.element_reads(stepped, sites))
+        return (*stepped, *self.element_reads(stepped, weights))
 
 
 def state_totals(state: tuple) -> dict[str, float]:
