@@ -149,20 +149,30 @@ def test_a_field_washed_out_to_tiny_values_scales_linearly():
 def test_cell_weights_spread_and_gather_conservatively():
     box = solution.SolutionBox(jnp.zeros(3), jnp.array([1.0, 2.0, 0.5]), (5, 4, 6))
     points = jnp.array([[0.1, 2.5, 4.9, 3.0], [0.2, 4.0, 7.9, 1.0], [0.05, 1.3, 2.9, 1.5]])
-    index, weight = solution.cell_weights(box, points)
+    weights = solution.cell_weights(box, points)
+    _, weight = weights.corners(box)
     np.testing.assert_allclose(np.asarray(weight.sum(axis=0)), 1.0, rtol=0, atol=1e-15)
     amounts = jnp.array([[1.0, 2.0, 3.0, 4.0], [0.5, 0.0, 0.0, 0.0]])
-    spread = solution.spread(box, index, weight, amounts)
+    spread = solution.spread(box, weights, amounts)
     totals = np.asarray(jnp.sum(spread, axis=(1, 2, 3)) * box.cell_volume)
     np.testing.assert_allclose(totals, [10.0, 0.5], rtol=1e-14)
     # a linear field is read back exactly at points inside the centres' hull
     linear = 2.0 * box.centres()[0] - box.centres()[1] + 0.5 * box.centres()[2]
     inside = points[:, jnp.array([1, 3])]
-    read = solution.gather(*solution.cell_weights(box, inside), jnp.stack([linear, -linear]))
+    read = solution.gather(solution.cell_weights(box, inside), jnp.stack([linear, -linear]))
     expected = 2.0 * inside[0] - inside[1] + 0.5 * inside[2]
     np.testing.assert_allclose(np.asarray(read[1]), -np.asarray(expected), rtol=1e-13)
     read = read[0]
     np.testing.assert_allclose(np.asarray(read), np.asarray(expected), rtol=1e-13)
+    # the window read is the read of the 8 clipped corners, points past every edge included
+    far = jnp.array([[-3.0, 0.1, 9.0, 4.9], [1.0, 12.0, -1.0, 7.9], [0.2, 2.9, 5.0, -0.4]])
+    weights = solution.cell_weights(box, far)
+    index, weight = weights.corners(box)
+    cells = jnp.sin(jnp.arange(5 * 4 * 6.0)).reshape(1, 5, 4, 6)
+    corners_read = jnp.sum(weight * cells.reshape(-1)[index], axis=0)
+    np.testing.assert_allclose(
+        np.asarray(solution.gather(weights, cells)[0]), np.asarray(corners_read), rtol=1e-14
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -218,15 +228,17 @@ def test_reaction_off_gives_exactly_the_numbers_without_chemistry():
 
 
 @pytest.mark.slow
-def test_reacting_gel_balances_reagent_and_heat():
-    """Over a run of a reacting, heating, signalling, fed gel: reagent in + fed = change in
-    content + reacted, heat released + heat in = change in stored heat, and signal released +
-    in = change + decayed, each to 1e-10 relative."""
+@pytest.mark.parametrize("integrator", ["explicit", "implicit"])
+def test_reacting_gel_balances_reagent_and_heat(integrator):
+    """Over a run of a reacting, heating, signalling, fed gel, by either integrator: reagent
+    in + fed = change in content + reacted, heat released + heat in = change in stored heat,
+    and signal released + in = change + decayed, each to 1e-10 relative."""
     plain, _ = _world()
     feed = {plain.region_names[0]: 0.3}
     _, world = _world(rate=0.5, heat_rise=20.0, release=[jnp.ones((3, 3, 3))], feed=feed)
-    start = engine.init_state(world, NUMERICS)
-    end = advance_to(world, start, 20.0, NUMERICS)
+    numerics = replace(NUMERICS, integrator=integrator)
+    start = engine.init_state(world, numerics)
+    end = advance_to(world, start, 20.0, numerics)
     stimulus = world.stimuli[chemistry.CHEMISTRY]
     totals = chemistry.state_totals(end.stimulus_state[chemistry.CHEMISTRY])
     before = chemistry.contents(stimulus, start.stimulus_state[chemistry.CHEMISTRY])

@@ -390,6 +390,31 @@ def _split_states(world: World, stimulus_state) -> tuple[dict, dict]:
     return per_gel, shared
 
 
+def advance_shared_states(world: World, stimulus_state, positions, t, dt, accepted) -> dict:
+    """:attr:`State.stimulus_state` with every shared stimulus state (the solution box of
+    :mod:`gelbots.stimuli.chemistry`) advanced over an accepted step of ``dt`` that ends at
+    ``t`` with the gels at ``positions`` (unchanged when ``accepted`` is False; a zero ``dt``
+    starts their clocks at ``t``).
+
+    A shared state is advanced after its step is accepted and only when it is due
+    (:meth:`gelbots.stimuli.base.Stimulus.world_step_due`): the elements of a step read the
+    shared state as it was at the step's start, a rejected trial costs no shared step, and
+    the shared arrays pass through the other steps unselected and uncopied.
+    """
+    per_gel, shared = _split_states(world, stimulus_state)
+    if not shared:
+        return dict(stimulus_state)
+    due = accepted & stimulus_base.world_steps_due(world.stimuli, shared, t, dt)
+    advanced = jax.lax.cond(
+        due,  # the sites inside: found only at the shared steps
+        lambda: stimulus_base.advance_world_states(
+            world.stimuli, shared, t, dt, _sites(world, positions)
+        ),
+        lambda: shared,
+    )
+    return per_gel | advanced
+
+
 def gel_states(world: World, stimulus_state, g: int) -> dict:
     """The stimulus states gel ``g`` sees (name -> array, or the whole tuple of a shared
     stimulus) from :attr:`State.stimulus_state`."""
@@ -400,7 +425,7 @@ def gel_states(world: World, stimulus_state, g: int) -> dict:
 def _element_stage(world: World, numerics, mode, g, site, positions, previous, dt, t, model):
     """Step 1 of docs/model.md §4.8 for gel g: stimulus states and environment, p_U, failure
     codes, and what the node stage needs; ``previous`` = (p_U, per-gel stimulus states at
-    the step start, shared stimulus states already advanced)."""
+    the step start, shared stimulus states as at the step start)."""
     gel = world.gels[g]
     p_previous, states_previous, shared = previous
     x = frc.active_positions(positions, gel)
@@ -479,7 +504,9 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
 
 def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, previous, dt, t):
     """Velocities, p_U, stimulus states, stability estimate and guards at the given positions
-    and time; ``previous`` = (p_U, stimulus states) at the start of the step.
+    and time; ``previous`` = (p_U, stimulus states) at the start of the step (the shared
+    ones are returned as they were: :func:`advance_shared_states` advances them once the
+    step is accepted).
 
     The node stage runs only when every element passed its guards: a trial with a bad
     element is rejected whatever its velocities (they are then zero and dt_stable inf), and
@@ -491,7 +518,7 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, previou
     p_previous, stimulus_previous = previous
     per_gel_previous, shared_previous = _split_states(world, stimulus_previous)
     sites = _sites(world, positions)
-    shared = stimulus_base.advance_world_states(world.stimuli, shared_previous, t, dt, sites)
+    shared = shared_previous
     stages = [
         _element_stage(
             world,
@@ -796,6 +823,9 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
         )
         for name in arrays
     }
+    new["stimulus_state"] = advance_shared_states(
+        world, new["stimulus_state"], trial, t_try, dt_try, accept
+    )
     for f in dataclasses.fields(State):
         if f.name not in arrays:
             old = getattr(state, f.name)

@@ -257,19 +257,27 @@ class BoxSolver:
     eigenvalues: tuple
     eigenvectors: tuple
 
-    def inverse(self, r, shift):
-        """A^-1 r for the reference conductivity and a uniform diagonal ``shift`` (> 0)."""
-        total = (
-            self.eigenvalues[0][:, None, None]
-            + self.eigenvalues[1][None, :, None]
-            + self.eigenvalues[2][None, None, :]
-        )
+    def inverse(self, r, shift, dtype=None):
+        """A^-1 r for the reference conductivity and a uniform diagonal ``shift`` (> 0),
+        computed in ``dtype`` (default: that of r; float32 halves the cost of a
+        preconditioner) and returned in the dtype of r."""
+        dtype = r.dtype if dtype is None else dtype
+        values = [jnp.asarray(v, dtype) for v in self.eigenvalues]
+        total = values[0][:, None, None] + values[1][None, :, None] + values[2][None, None, :]
+        u = r.astype(dtype)
         for axis, vectors in enumerate(self.eigenvectors):
-            r = _along(vectors.T, r, axis)
-        r = r / (total + shift)
+            u = _along(vectors.T.astype(dtype), u, axis)
+        u = u / (total + jnp.asarray(shift, dtype))
         for axis, vectors in enumerate(self.eigenvectors):
-            r = _along(vectors, r, axis)
-        return r
+            u = _along(vectors.astype(dtype), u, axis)
+        return u.astype(r.dtype)
+
+
+#: Precision of the conjugate-gradient preconditioner (the exact inverse of the reference
+#: operator): single precision costs about half, and the iteration converges to the same
+#: relative residual in the same number of steps (the residual is that of the double
+#: precision operator).
+PRECONDITIONER_DTYPE = jnp.float32
 
 
 def box_solver(box: SolutionBox, faces: FaceConditions, conductivity) -> BoxSolver:
@@ -329,7 +337,7 @@ def implicit_step(
     is one exact solve (:meth:`BoxSolver.inverse`); otherwise conjugate gradients, started
     from ``guess``, preconditioned by that exact inverse with the largest diagonal of the box
     (for a conductivity at most the reference, spectrally close to the operator: a few
-    iterations).
+    iterations), in :data:`PRECONDITIONER_DTYPE`.
 
     Parameters
     ----------
@@ -394,7 +402,7 @@ def implicit_step(
             tol=tol,
             atol=0.0,
             maxiter=maxiter,
-            M=lambda r: solver.inverse(r, shift),
+            M=lambda r: solver.inverse(r, shift, PRECONDITIONER_DTYPE),
         )
         u = scale * scaled
     # the content from the fluxes at u (conservative whatever the solver's residual)
@@ -409,8 +417,43 @@ def implicit_step(
     return u, new_content, balance
 
 
-def cell_weights(box: SolutionBox, points):
-    """The 8 cells around each point and their trilinear weights (conservative coupling).
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class CellWeights:
+    """Where points sit among the cell centres of a box: the trilinear (conservative) coupling
+    of points and cells, shared by :func:`spread` and :func:`gather` (build with
+    :func:`cell_weights`).
+
+    Attributes
+    ----------
+    lower : int array (3, ...)
+        Per axis, the cell whose centre is the last at or below each point (-1 below the
+        first centre; a point past an edge centre folds its weight onto the edge cell).
+    fraction : array (3, ...)
+        Per axis, the point's place between that centre and the next, in [0, 1).
+    """
+
+    lower: jax.Array
+    fraction: jax.Array
+
+    def corners(self, box: SolutionBox):
+        """Flat (C-order) index (8, ...) of the 8 cells around each point (clipped into the
+        box) and their weights (8, ...), summing to 1."""
+        strides = (box.shape[1] * box.shape[2], box.shape[2], 1)
+        indices, weights = [], []
+        for corner in range(8):
+            flat, w = 0, 1.0
+            for a, n in enumerate(box.shape):
+                bit = (corner >> a) & 1
+                w = w * (self.fraction[a] if bit else 1.0 - self.fraction[a])
+                flat = flat + strides[a] * jnp.clip(self.lower[a] + bit, 0, n - 1)
+            indices.append(flat)
+            weights.append(w)
+        return jnp.stack(indices), jnp.stack(weights)
+
+
+def cell_weights(box: SolutionBox, points) -> CellWeights:
+    """The cells around each point and their trilinear weights.
 
     Parameters
     ----------
@@ -420,41 +463,25 @@ def cell_weights(box: SolutionBox, points):
 
     Returns
     -------
-    index : int array (8, ...)
-        Flat (C-order) index of each of the 8 cells (clipped into the box: weight past an
-        edge folds onto the edge cell).
-    weight : array (8, ...)
-        Weights, summing to 1 over the 8 cells.
+    CellWeights
     """
     extra = (1,) * (points.ndim - 1)
     lower = box.lower.reshape((3, *extra))
     spacing = box.spacing.reshape((3, *extra))
     xi = (points - lower) / spacing - 0.5
     base = jnp.floor(xi)
-    frac = xi - base
-    base = base.astype(jnp.int32)
-    nx, ny, nz = box.shape
-    strides = (ny * nz, nz, 1)
-    indices, weights = [], []
-    for corner in range(8):
-        flat, w = 0, 1.0
-        for a, n in enumerate(box.shape):
-            bit = (corner >> a) & 1
-            w = w * (frac[a] if bit else 1.0 - frac[a])
-            flat = flat + strides[a] * jnp.clip(base[a] + bit, 0, n - 1)
-        indices.append(flat)
-        weights.append(w)
-    return jnp.stack(indices), jnp.stack(weights)
+    return CellWeights(base.astype(jnp.int32), xi - base)
 
 
-def spread(box: SolutionBox, index, weight, amounts):
-    """Amounts at points spread onto the cells, per unit volume.
+def spread(box: SolutionBox, weights: CellWeights, amounts):
+    """Amounts at points spread onto the cells, per unit volume (the transpose of
+    :func:`gather`).
 
     Parameters
     ----------
     box : SolutionBox
-    index, weight : arrays (8, ...)
-        Of :func:`cell_weights`.
+    weights : CellWeights
+        Of the points (:func:`cell_weights`).
     amounts : array (k, ...)
         k amounts per point (content x Delta0^3).
 
@@ -462,6 +489,7 @@ def spread(box: SolutionBox, index, weight, amounts):
     -------
     array (k, nx, ny, nz)
     """
+    index, weight = weights.corners(box)
     k = amounts.shape[0]
     spread_amounts = (weight[..., None] * jnp.moveaxis(amounts, 0, -1)[None]).reshape(-1, k)
     grid = jnp.zeros((box.shape[0] * box.shape[1] * box.shape[2], k))
@@ -469,13 +497,18 @@ def spread(box: SolutionBox, index, weight, amounts):
     return jnp.moveaxis(grid, -1, 0).reshape((k, *box.shape)) / box.cell_volume
 
 
-def gather(index, weight, values):
+def gather(weights: CellWeights, values):
     """Cell values read at the points with their weights.
+
+    Each point reads the 2 x 2 x 2 block of cells around it as one window of the cells
+    padded by a copy of the edge cells (one gather per point: on the CPU a gather per cell
+    read costs several times more), which is what the clipped :meth:`CellWeights.corners`
+    read.
 
     Parameters
     ----------
-    index, weight : arrays (8, ...)
-        Of :func:`cell_weights`.
+    weights : CellWeights
+        Of the points (:func:`cell_weights`).
     values : array (k, nx, ny, nz)
         k cell fields.
 
@@ -484,13 +517,27 @@ def gather(index, weight, values):
     array (k, ...)
     """
     k = values.shape[0]
-    rows = jnp.moveaxis(values.reshape(k, -1), 0, -1)[index]  # (8, ..., k)
-    return jnp.moveaxis(jnp.sum(weight[..., None] * rows, axis=0), -1, 0)
+    padded = jnp.pad(jnp.moveaxis(values, 0, -1), ((1, 1), (1, 1), (1, 1), (0, 0)), mode="edge")
+    # the window's first cell among the padded cells (points past an edge read the edge
+    # cell: clipped, as a negative start would count from the end)
+    shape = jnp.asarray(values.shape[1:]).reshape(3, 1)
+    starts = jnp.clip(weights.lower.reshape(3, -1) + 1, 0, shape)
+    zero = jnp.zeros((), starts.dtype)
+    windows = jax.vmap(
+        lambda s: jax.lax.dynamic_slice(padded, (s[0], s[1], s[2], zero), (2, 2, 2, k)),
+        in_axes=1,
+    )(starts)
+    fraction = weights.fraction.reshape(3, -1)
+    hats = [jnp.stack([1.0 - f, f]) for f in fraction]  # (2, points) per axis
+    read = jnp.einsum("pabck,ap,bp,cp->kp", windows, *hats)
+    return read.reshape((k, *weights.lower.shape[1:]))
 
 
 __all__ = [
     "FACES",
+    "PRECONDITIONER_DTYPE",
     "BoxSolver",
+    "CellWeights",
     "FaceConditions",
     "SolutionBox",
     "StepBalance",

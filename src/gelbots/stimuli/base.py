@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 import jax
+import jax.numpy as jnp
 
 from gelbots.errors import GelbotsInputError
 
@@ -123,6 +124,13 @@ class Stimulus:
         (shared only; ``dt`` may be 0: the state is then returned unchanged)."""
         raise NotImplementedError
 
+    def world_step_due(self, state: tuple, t, dt) -> jax.Array:
+        """Whether :meth:`advance_world` changes the world state over a step of ``dt`` ending
+        at ``t`` (shared only; bool scalar). The engine finds the gels' sites and calls it
+        only then. Default: always."""
+        del state, t, dt
+        return jnp.asarray(True)
+
 
 def gel_environment(
     stimuli: Mapping[str, Stimulus], t, site: ElementSite, states: Mapping
@@ -183,6 +191,12 @@ def initial_world_states(stimuli: Mapping[str, Stimulus], sites: tuple) -> dict:
     }
 
 
+def world_steps_due(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt) -> jax.Array:
+    """Whether any shared stimulus state changes over a step of ``dt`` ending at ``t``."""
+    due = [stimuli[name].world_step_due(state, t, dt) for name, state in states.items()]
+    return jnp.any(jnp.stack(due)) if due else jnp.asarray(False)
+
+
 def advance_world_states(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt, sites) -> dict:
     """Every shared stimulus state after a step of ``dt`` ending at ``t``."""
     return {
@@ -196,6 +210,7 @@ __all__ = [
     "Stimulus",
     "advance_states",
     "advance_world_states",
+    "world_steps_due",
     "gel_environment",
     "initial_states",
     "initial_world_states",

@@ -14,13 +14,15 @@ elements read from the cells at the last step (``read_g``, :meth:`Chemistry.elem
 :attr:`gelbots.engine.State.stimulus_state` ``["chemistry"]``, so it is checkpointed and
 resumed like the mechanics, and it batches.
 
-The box is advanced once the mechanical time has moved ``interval`` past its last step (the
-step being that whole time; a zero step, the engine's evaluation of a start state, sets its
-clock), so the solves cost a fraction of the steps of the gels [CHOICE: the reagent and heat
-fields change over the gel's times, >> ``interval`` = 1 tau0 by default; the gels see the box
-as it was at its last step]. Under ``jax.vmap`` (batched runs) the branch is a select, and the
-box is solved at every mechanical step. One box step of dt (operator splitting, all backward
-Euler, :func:`gelbots.solution.implicit_step`):
+The box is advanced after an accepted mechanical step that takes the time ``interval`` or
+more past the box's last step (the box step being that whole time; a zero step, the engine's
+evaluation of a start state, sets its clock), with the gels where that step left them
+(:func:`gelbots.engine.advance_shared_states`), so the solves cost a fraction of the steps of
+the gels [CHOICE: the reagent and heat fields change over the gel's times, >> ``interval`` = 1
+tau0 by default; the gels see the box as it was at its last step, from the mechanical step
+after it on]. Under ``jax.vmap`` (batched runs) the branch is a select, and the box is solved
+at every mechanical step. One box step of dt (operator splitting, all backward Euler,
+:func:`gelbots.solution.implicit_step`):
 
 1. the gels' polymer, catalyst, signal release and reagent feed are spread onto the cells from
    the element centres (trilinear weights): phi and s of every cell, c_cat = a phi/phi0
@@ -32,9 +34,9 @@ Euler, :func:`gelbots.solution.implicit_step`):
 3. the heat (chemistry eq. 4) with the reaction's heat release at the new c: the heat
    released is exactly (-dH) times what reacted;
 4. the signal (chemistry eq. 6), when there is one;
-5. every element reads u = c/s, theta and sigma/s from the cells with the same weights,
-   kept in the state until the next box step (a gather per element at every mechanical
-   step would cost more than the step on the CPU): environment fields ``"reagent"``,
+5. every element reads u = c/s, theta and sigma/s from the cells with the same weights
+   (one window of 2 x 2 x 2 cells per element, :func:`gelbots.solution.gather`), kept in the
+   state until the next box step: environment fields ``"reagent"``,
    ``"heating"`` (read by chi0 through :func:`gelbots.physics.chemistry.local_temperature`)
    and, with a signal, ``"signal"`` and ``"signal_chi"``.
 
@@ -171,13 +173,13 @@ class Chemistry(Stimulus):
         (each (nx, ny, nz)), spread from the elements of every gel with their
         :meth:`site_weights` (step 1)."""
         amounts = jnp.zeros((4, *self.box.shape))
-        for site, (index, weight), phi0, loading, emits in zip(
+        for site, site_weights, phi0, loading, emits in zip(
             sites, weights, self.phi0, self.loading, self.release, strict=True
         ):
             # an element holds the catalyst a V0 of its undeformed cube: c_cat = a phi/phi0
             per_element = jnp.stack([phi0, loading, emits * phi0, self.feed[site.region_index]])
             amounts = amounts + solution.spread(
-                self.box, index, weight, jnp.where(site.element_mask, per_element, 0.0)
+                self.box, site_weights, jnp.where(site.element_mask, per_element, 0.0)
             )
         polymer, catalyst, release, feed = amounts
         return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, release, feed
@@ -189,7 +191,7 @@ class Chemistry(Stimulus):
         content, theta, solvent, sigma = state[:4]
         cells = [content / solvent, theta] + ([sigma / solvent] if self.with_signal else [])
         cells = jnp.stack(cells)
-        return tuple(solution.gather(index, weight, cells) for index, weight in weights)
+        return tuple(solution.gather(site_weights, cells) for site_weights in weights)
 
     def fields(self, t, site: ElementSite, state) -> dict[str, jax.Array]:
         del t
@@ -255,6 +257,11 @@ class Chemistry(Stimulus):
             jnp.zeros(len(TOTALS)),
         )
         return (*state, *self.element_reads(state, weights))
+
+    def world_step_due(self, state: tuple, t, dt) -> jax.Array:
+        """A box step once ``interval`` has passed since the last one; a zero ``dt`` sets the
+        clock."""
+        return (dt <= 0.0) | (t - state[4][CLOCK] >= self.interval)
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
