@@ -28,7 +28,9 @@ eigenbases of the three 1-D operators, every face kind included); otherwise (the
 signal, whose conductivity, capacity and sink change inside the gels) it is solved
 matrix-free by conjugate gradients (``jax.scipy.sparse.linalg.cg``, started from the last
 values) preconditioned by that exact inverse for a reference conductivity (the free
-diffusivity, the largest) and the box's largest diagonal. The new content is then computed from the fluxes, sink and source at the solution,
+diffusivity, the largest) and the box's largest diagonal, applied in single precision
+(:data:`PRECONDITIONER_DTYPE`). The new content is then computed from the fluxes, sink and
+source at the solution,
 so that what crosses the faces, what the sink removes and what the source adds balance the
 change of content to round-off (content_new - content_old = inflow - consumed + produced,
 tested to 1e-10 relative) whatever the solver's residual, which only sets how implicit the
@@ -36,8 +38,9 @@ step is.
 
 Coupling to the gel elements (:func:`cell_weights`): an element's amount (polymer, catalyst) is
 spread onto the 8 cells around its centre with trilinear weights, and the element reads the
-cell values back with the same weights; both are conservative (weights sum to 1, cells past
-the box edge fold onto the edge cell).
+cell values back with the same weights (:class:`CellWeights`: a scatter of 8 corners per
+element for the spread, one gather of a 2 x 2 x 2 window per element for the read); both are
+conservative (weights sum to 1, cells past the box edge fold onto the edge cell).
 
 Units: lengths in Delta0, time in tau0, conductivities in Delta0^2/tau0 (times capacity).
 Faces in the order x-, x+, y-, y+, z-, z+.
