@@ -400,6 +400,30 @@ def test_batched_box_equals_individual_runs():
     assert heating[1] > 2.0 * heating[0] > 0.0  # the members really differ
 
 
+def test_box_advances_only_after_an_accepted_step_that_is_due():
+    """engine.advance_shared_states: a rejected step, or one before the box's interval has
+    passed, leaves the box state as it is; an accepted due one steps it to its end time."""
+    _, world = _world(rate=0.5, heat_rise=20.0)
+    state = engine.init_state(world, NUMERICS)
+    positions, before = state.positions, state.stimulus_state
+    box_before = before[chemistry.CHEMISTRY]
+    clock = chemistry.CLOCK
+
+    def advanced(t, dt, accepted):
+        return engine.advance_shared_states(world, before, positions, t, dt, jnp.asarray(accepted))[
+            chemistry.CHEMISTRY
+        ]
+
+    for t, accepted in ((0.3, True), (0.6, False)):  # interval 0.5: not due; rejected
+        after = advanced(t, 0.3, accepted)
+        for a, b in zip(jax.tree.leaves(after), jax.tree.leaves(box_before), strict=True):
+            assert bool(jnp.array_equal(a, b))
+    stepped = advanced(0.6, 0.3, True)
+    assert float(stepped[4][clock]) == pytest.approx(0.6)
+    assert float(chemistry.state_totals(stepped)["reagent_reacted"]) > 0.0
+    assert not bool(jnp.array_equal(stepped[0], box_before[0]))
+
+
 def test_lockstep_runs_worlds_with_a_solution_box_on_their_own():
     """Batched, the box would be solved at every mechanical step instead of every interval:
     run.lockstep groups two worlds with a box apart, two plain ones together."""
