@@ -381,9 +381,12 @@ def test_bad_box_geometry_is_one_line_exit_2(tmp_path, capsys, command, case, te
 @pytest.mark.slow
 def test_batched_box_equals_individual_runs():
     """Two reacting gels of other rates run batched (jax.vmap, the box interval's branch a
-    select) as they run alone, to 1e-9."""
+    select) as they run alone, to 1e-9 (with the solves converged to 1e-8: batched, the
+    products round differently, and a solve stopped at the default 1e-5 passes that on at
+    ~2e-9)."""
     _, template = _world(rate=0.5, heat_rise=20.0)
-    stimulus = template.stimuli[chemistry.CHEMISTRY]
+    stimulus = replace(template.stimuli[chemistry.CHEMISTRY], tol=1e-8)
+    template = template.with_stimulus(chemistry.CHEMISTRY, stimulus)
     worlds = [
         template.with_stimulus(chemistry.CHEMISTRY, replace(stimulus, rate=jnp.asarray(rate)))
         for rate in (0.2, 0.8)
@@ -449,7 +452,7 @@ def test_protocol_steps_switch_the_reagent_held_on_faces_and_fed_to_regions():
     )
     phases = protocol_phases(world, Protocol(tuple(world.region_names), initial=steps), None)
     boxes = [p.world.stimuli[chemistry.CHEMISTRY] for p in phases.phases]
-    held = [np.asarray(box.reagent_faces.value).tolist() for box in boxes]
+    held = [np.asarray(box.reagent.faces.value).tolist() for box in boxes]
     assert held[0] == [0.25, 1.0, 1.0, 1.0, 1.0, 1.0]
     assert held[1] == held[2] == [0.25, 0.0, 1.0, 1.0, 1.0, 1.0]
     assert [float(box.feed[0]) for box in boxes] == [0.5, 0.5, 0.0]

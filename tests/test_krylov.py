@@ -1,11 +1,12 @@
-"""Right-preconditioned flexible GMRES (gelbots.krylov) against dense linear algebra."""
+"""The Krylov solvers of gelbots.krylov (flexible GMRES, preconditioned conjugate gradients)
+against dense linear algebra."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gelbots.krylov import fgmres
+from gelbots.krylov import fgmres, pcg
 
 N = 48
 
@@ -116,3 +117,60 @@ def test_zero_right_hand_side_gives_zero():
     result = fgmres(lambda x: x, (jnp.zeros(4),), tol=1e-6, restart=4)
     assert bool(result.converged) and int(result.iterations) == 0
     np.testing.assert_array_equal(result.x[0], np.zeros(4))
+
+
+@pytest.fixture(scope="module")
+def spd_system():
+    rng = np.random.default_rng(5)
+    root = rng.normal(size=(N, N))
+    matrix = root @ root.T / N + np.diag(rng.uniform(0.5, 5.0, size=N))  # SPD, spread diagonal
+    return matrix, rng.normal(size=N), rng.normal(size=N)
+
+
+def _jacobi(matrix):
+    diagonal = jnp.asarray(np.diag(matrix))
+    return lambda tree: _pytree(_flat(tree) / diagonal)
+
+
+def test_conjugate_gradients_equal_the_dense_solve(spd_system):
+    matrix, rhs, start = spd_system
+    result = jax.jit(
+        lambda b, x0: pcg(_operator(matrix), b, x0, _jacobi(matrix), tol=1e-12, maxiter=200)
+    )(_pytree(jnp.asarray(rhs)), _pytree(jnp.asarray(start)))
+    assert bool(result.converged)
+    np.testing.assert_allclose(_flat(result.x), np.linalg.solve(matrix, rhs), atol=1e-10)
+    true_residual = np.linalg.norm(rhs - matrix @ np.asarray(_flat(result.x)))
+    assert true_residual <= 1e-11 * np.linalg.norm(rhs)
+    assert 0 < int(result.iterations) < N
+
+
+def test_conjugate_gradients_precondition_only_to_go_on(spd_system):
+    # M = A^-1 solves in one iteration; a start at the solution needs none; the count of
+    # iterations is that of the applications of M (a side effect counts them)
+    matrix, rhs, _ = spd_system
+    inverse = jnp.asarray(np.linalg.inv(matrix))
+    solution = jnp.asarray(np.linalg.solve(matrix, rhs))
+    b = _pytree(jnp.asarray(rhs))
+    applied = []
+
+    def exact(tree):
+        jax.debug.callback(lambda: applied.append(1))
+        return _pytree(inverse @ _flat(tree))
+
+    one = pcg(_operator(matrix), b, _pytree(0.0 * solution), exact, tol=1e-10, maxiter=10)
+    jax.effects_barrier()
+    assert bool(one.converged) and int(one.iterations) == 1 and len(applied) == 1
+    np.testing.assert_allclose(_flat(one.x), solution, atol=1e-10)
+    none = pcg(_operator(matrix), b, _pytree(solution), exact, tol=1e-10, maxiter=10)
+    jax.effects_barrier()
+    assert bool(none.converged) and int(none.iterations) == 0 and len(applied) == 1
+
+
+def test_conjugate_gradients_out_of_iterations_report_not_converged(spd_system):
+    matrix, rhs, start = spd_system
+    b, x0 = _pytree(jnp.asarray(rhs)), _pytree(jnp.asarray(start))
+    result = pcg(_operator(matrix), b, x0, _jacobi(matrix), tol=1e-12, maxiter=3)
+    assert not bool(result.converged) and int(result.iterations) == 3
+    true_residual = np.linalg.norm(rhs - matrix @ np.asarray(_flat(result.x)))
+    np.testing.assert_allclose(float(result.residual_norm), true_residual, rtol=1e-6)
+    assert true_residual < np.linalg.norm(rhs - matrix @ start)

@@ -1,4 +1,6 @@
-"""Right-preconditioned flexible GMRES over pytrees (the linear solves of :mod:`gelbots.implicit`).
+"""Krylov solvers over pytrees: right-preconditioned flexible GMRES (the linear solves of
+:mod:`gelbots.implicit`) and preconditioned conjugate gradients (the solution box,
+:mod:`gelbots.solution`).
 
 Solves A x = b for a linear operator A given as a function, with a preconditioner M applied on
 the right: the Krylov space is built from A M, and the solution is x = sum_k y_k z_k with the
@@ -17,6 +19,13 @@ Hessenberg matrix is reduced to triangular form by Givens rotations as it grows,
 residual norm of every iterate is known without forming it.
 
 Vectors are pytrees of float arrays (in the implicit step: tuples over gels of node fields).
+
+Why not ``jax.scipy.sparse.linalg.cg`` for the symmetric positive definite solves: it applies
+the preconditioner once more after the iteration that converged (to a direction it never
+uses), and tells neither how many iterations it took nor whether it converged. Where the
+preconditioner is the dearest part of an iteration (the box's exact inverse, four times the
+cost of the operator) and a solve takes 3-4 iterations, that last application is a quarter
+of the solve. :func:`pcg` checks the residual first and preconditions only to go on.
 """
 
 from __future__ import annotations
@@ -30,16 +39,16 @@ import jax.numpy as jnp
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class KrylovResult:
-    """Outcome of :func:`fgmres`.
+    """Outcome of :func:`fgmres` and :func:`pcg`.
 
     Attributes
     ----------
     x : pytree
         Approximate solution.
     residual_norm : scalar
-        Estimated |b - A x|_2 (the Givens recurrence; exact in exact arithmetic).
+        Estimated |b - A x|_2 (the recurrence of the method; exact in exact arithmetic).
     iterations : int32 scalar
-        Applications of A M (Krylov iterations over all cycles).
+        Krylov iterations (of GMRES: applications of A M over all cycles).
     converged : bool scalar
         residual_norm <= tol |b|_2.
     """
@@ -208,4 +217,61 @@ def fgmres(operator, b, preconditioner=None, *, tol=1e-3, restart=20, max_restar
     return KrylovResult(x, norm, iterations, norm <= target)
 
 
-__all__ = ["KrylovResult", "fgmres"]
+def pcg(operator, b, x0, preconditioner, *, tol, maxiter):
+    """Solve A x = b for a symmetric positive definite A by preconditioned conjugate gradients
+    (Hestenes & Stiefel 1952), from x0.
+
+    Each iteration applies M once and A once; the residual is checked before M, so a
+    converged solve ends without a further application.
+
+    Parameters
+    ----------
+    operator : callable
+        x -> A x on pytrees shaped like ``b`` (symmetric positive definite).
+    b : pytree of float arrays
+        Right-hand side.
+    x0 : pytree like ``b``
+        Start.
+    preconditioner : callable
+        r -> M r, symmetric positive definite, an approximation of A^-1 r.
+    tol : float or scalar array
+        Stop when |b - A x|_2 <= tol |b|_2 (the recurrence's residual).
+    maxiter : int or scalar array
+        Iterations at most.
+
+    Returns
+    -------
+    KrylovResult
+    """
+    target = tol * _norm(b)
+    r0 = _scaled_sum(1.0, b, -1.0, operator(x0))
+
+    def running(carry):
+        _, r, _, _, iterations = carry
+        return (_norm(r) > target) & (iterations < maxiter)
+
+    def iterate(carry):
+        x, r, p, rz_previous, iterations = carry
+        z = preconditioner(r)
+        rz = _dot(r, z)
+        # the first direction is z itself (p = 0 then)
+        beta = jnp.where(iterations > 0, rz / rz_previous, 0.0)
+        p = _scaled_sum(1.0, z, beta, p)
+        ap = operator(p)
+        alpha = rz / _dot(p, ap)
+        return (
+            _scaled_sum(1.0, x, alpha, p),
+            _scaled_sum(1.0, r, -alpha, ap),
+            p,
+            rz,
+            iterations + 1,
+        )
+
+    zero = jax.tree_util.tree_map(jnp.zeros_like, b)
+    carry = (x0, r0, zero, jnp.ones(()), jnp.int32(0))
+    x, r, _, _, iterations = jax.lax.while_loop(running, iterate, carry)
+    norm = _norm(r)
+    return KrylovResult(x, norm, iterations, norm <= target)
+
+
+__all__ = ["KrylovResult", "fgmres", "pcg"]

@@ -26,7 +26,7 @@ The operator is symmetric positive definite. For a uniform conductivity, capacit
 (heat) it is inverted exactly by fast diagonalisation (:class:`BoxSolver`: the
 eigenbases of the three 1-D operators, every face kind included); otherwise (the reagent and
 signal, whose conductivity, capacity and sink change inside the gels) it is solved
-matrix-free by conjugate gradients (``jax.scipy.sparse.linalg.cg``, started from the last
+matrix-free by conjugate gradients (:func:`gelbots.krylov.pcg`, started from the last
 values) preconditioned by that exact inverse for a reference conductivity (the free
 diffusivity, the largest) and the box's largest diagonal, applied in single precision
 (:data:`PRECONDITIONER_DTYPE`). The new content is then computed from the fluxes, sink and
@@ -48,11 +48,12 @@ Faces in the order x-, x+, y-, y+, z-, z+.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.sparse.linalg import cg
+
+from gelbots import krylov
 
 #: Face names in the order of every per-face array.
 FACES = ("x-", "x+", "y-", "y+", "z-", "z+")
@@ -260,6 +261,11 @@ class BoxSolver:
     eigenvalues: tuple
     eigenvectors: tuple
 
+    def with_face_values(self, value) -> BoxSolver:
+        """The solver with new outside values (6,) on the faces; the resistances, and so the
+        eigenbases, unchanged."""
+        return replace(self, faces=FaceConditions(jnp.asarray(value, float), self.faces.resistance))
+
     def inverse(self, r, shift, dtype=None):
         """A^-1 r for the reference conductivity and a uniform diagonal ``shift`` (> 0),
         computed in ``dtype`` (default: that of r; float32 halves the cost of a
@@ -398,16 +404,15 @@ def implicit_step(
         # otherwise underflow in the products of the iteration and give 0/0
         largest = jnp.max(jnp.abs(rhs))
         scale = jnp.where(largest > 0.0, largest, 1.0)
-        scaled, _ = cg(
+        scaled = krylov.pcg(
             operator,
             rhs / scale,
-            x0=start / scale,
+            start / scale,
+            lambda r: solver.inverse(r, shift, PRECONDITIONER_DTYPE),
             tol=tol,
-            atol=0.0,
             maxiter=maxiter,
-            M=lambda r: solver.inverse(r, shift, PRECONDITIONER_DTYPE),
         )
-        u = scale * scaled
+        u = scale * scaled.x
     # the content from the fluxes at u (conservative whatever the solver's residual)
     rate = source - sink * u - diffusion_operator(couplings, u)
     new_content = content + dt * (rate + _boundary_source(couplings, faces, box.shape))

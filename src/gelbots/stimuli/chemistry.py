@@ -93,12 +93,12 @@ class Chemistry(Stimulus):
 
     Attributes
     ----------
-    box : gelbots.solution.SolutionBox
-    reagent_faces, heat_faces, signal_faces : gelbots.solution.FaceConditions
-        Per box face: the outside value (bath concentration; theta = temperature above the
-        bath, K; signal) and the transfer resistance.
-    diffusivity, thermal_diffusivity, signal_diffusivity : arrays ()
-        D, alpha, D_s, Delta0^2/tau0 (chemistry eqs. 1, 4, 6).
+    reagent, heat, signal : gelbots.solution.BoxSolver
+        The box, the faces of each field (per box face: the outside value, bath
+        concentration, theta = temperature above the bath in K, signal; and the transfer
+        resistance) and its free diffusivity D, alpha, D_s, Delta0^2/tau0 (chemistry eqs. 1,
+        4, 6), with the eigenbases of the box's exact inverse, built once
+        (:func:`gelbots.solution.box_solver`).
     rate : array ()
         k_ref, 1/tau0 per unit catalyst at ``reference_temperature`` (chemistry eq. 3).
     activation_energy : array ()
@@ -137,13 +137,9 @@ class Chemistry(Stimulus):
     #: (10-40x the solves of the runs alone for a bot's steps of ~0.1 tau0)
     lockstep_batches: ClassVar[bool] = False
 
-    box: solution.SolutionBox
-    reagent_faces: solution.FaceConditions
-    heat_faces: solution.FaceConditions
-    signal_faces: solution.FaceConditions
-    diffusivity: jax.Array
-    thermal_diffusivity: jax.Array
-    signal_diffusivity: jax.Array
+    reagent: solution.BoxSolver
+    heat: solution.BoxSolver
+    signal: solution.BoxSolver
     rate: jax.Array
     activation_energy: jax.Array
     reference_temperature: jax.Array
@@ -158,8 +154,13 @@ class Chemistry(Stimulus):
     feed: jax.Array
     region_names: tuple[str, ...] = field(default=(), metadata={"static": True})
     with_signal: bool = field(default=False, metadata={"static": True})
-    tol: float = field(default=1e-8, metadata={"static": True})
+    tol: float = field(default=1e-5, metadata={"static": True})
     maxiter: int = field(default=200, metadata={"static": True})
+
+    @property
+    def box(self) -> solution.SolutionBox:
+        """The solution box (that of every field's solver)."""
+        return self.reagent.box
 
     # -- coupling to the gels -----------------------------------------------------------------
 
@@ -212,12 +213,10 @@ class Chemistry(Stimulus):
         values : mapping of str to float
             Reagent (bath units) per face name of :data:`gelbots.solution.FACES`.
         """
-        held = self.reagent_faces.value
+        held = self.reagent.faces.value
         for face, value in values.items():
             held = held.at[solution.FACES.index(face)].set(float(value))
-        return replace(
-            self, reagent_faces=solution.FaceConditions(held, self.reagent_faces.resistance)
-        )
+        return replace(self, reagent=self.reagent.with_face_values(held))
 
     def with_feed(self, rates) -> Chemistry:
         """The stimulus with the reagent fed to some regions at new rates (a protocol step's
@@ -287,10 +286,10 @@ class Chemistry(Stimulus):
         # r = k(T) c_cat c with c = s u: linear in u, implicit (chemistry eqs. 1-3)
         sink = chem.reaction_rate(self.rate, factor, catalyst, solvent)
         u_new, content_new, reagent = solution.implicit_step(
-            solution.box_solver(self.box, self.reagent_faces, self.diffusivity),
+            self.reagent,
             content,
             step,
-            conductivity=chem.gel_diffusivity(self.diffusivity, phi),
+            conductivity=chem.gel_diffusivity(self.reagent.conductivity, phi),
             capacity=solvent,
             sink=sink,
             source=feed,
@@ -301,7 +300,7 @@ class Chemistry(Stimulus):
         heating = chem.heat_release(self.heat_rise, sink * u_new)  # chemistry eq. 4
         # uniform alpha and heat capacity: one exact solve
         _, theta_new, heat = solution.implicit_step(
-            solution.box_solver(self.box, self.heat_faces, self.thermal_diffusivity),
+            self.heat,
             theta,
             step,
             source=heating,
@@ -309,10 +308,10 @@ class Chemistry(Stimulus):
         sigma_new, signal = sigma, solution.StepBalance(0.0, 0.0, 0.0)
         if self.with_signal:
             _, sigma_new, signal = solution.implicit_step(
-                solution.box_solver(self.box, self.signal_faces, self.signal_diffusivity),
+                self.signal,
                 sigma,
                 step,
-                conductivity=chem.gel_diffusivity(self.signal_diffusivity, phi),
+                conductivity=chem.gel_diffusivity(self.signal.conductivity, phi),
                 capacity=solvent,
                 sink=self.signal_decay * solvent,
                 source=release,
@@ -394,7 +393,7 @@ def chemistry_stimulus(
     chi_signal: float = 0.0,
     initial_reagent: float = 1.0,
     interval: float = 1.0,
-    tol: float = 1e-8,
+    tol: float = 1e-5,
     maxiter: int = 200,
 ) -> Chemistry:
     """A :class:`Chemistry` stimulus for the gels of a world.
@@ -432,13 +431,9 @@ def chemistry_stimulus(
         return jnp.asarray(float(value))
 
     return Chemistry(
-        box=box,
-        reagent_faces=reagent_faces,
-        heat_faces=heat_faces,
-        signal_faces=signal_faces,
-        diffusivity=scalar(diffusivity),
-        thermal_diffusivity=scalar(thermal_diffusivity),
-        signal_diffusivity=scalar(signal_diffusivity),
+        reagent=solution.box_solver(box, reagent_faces, diffusivity),
+        heat=solution.box_solver(box, heat_faces, thermal_diffusivity),
+        signal=solution.box_solver(box, signal_faces, signal_diffusivity),
         rate=scalar(rate),
         activation_energy=scalar(activation_energy),
         reference_temperature=scalar(reference_temperature),
