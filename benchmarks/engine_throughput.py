@@ -2,7 +2,8 @@
 
 One compiled chunk of ``--steps`` step attempts (kinematics, p_U, forces, drag, guards,
 stability estimate, forward Euler, adaptive-dt bookkeeping) is timed after a warm-up call
-(best of ``--repeats``); the compile time is that of :func:`gelbots.engine.init_state`, which
+(best of ``--repeats``, every model and size timed in turn in each round, so that their ratios
+hold on a machine whose load changes); the compile time is that of :func:`gelbots.engine.init_state`, which
 compiles the chunk (and builds the p_U and zeta tables of :mod:`gelbots.tables` on first use).
 Models: ``neo`` (neo-Hookean, phi0 = 0.1, c0 = 1e-3) and ``loops`` (FJC with loops, n = l = 4,
 phi0 = 0.3, c0 = 5e-4, steady p_U, shared-end-to-end strands), 20 °C; ``<model>+light`` adds
@@ -25,6 +26,7 @@ Prints a table and, last, one JSON line with all results.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import time
@@ -53,10 +55,15 @@ def _solution_box(size: int) -> solution.SolutionBox:
     return solution.SolutionBox(jnp.full(3, float(lower)), jnp.ones(3), (cells,) * 3)
 
 
+def _material(model: str) -> str:
+    """The material of a model name (``neo+chemistry`` -> ``neo``)."""
+    return model.removesuffix(LIT).removesuffix(FUEL)
+
+
 def make_world(model: str, size: int):
     """The size^3 free cube of ``model`` (a material of MODELS, optionally ``+light`` or
     ``+chemistry``)."""
-    material = MODELS[model.removesuffix(LIT).removesuffix(FUEL)]
+    material = MODELS[_material(model)]
     world = lattice.make_world(lattice.box((size, size, size), material), temperature=20.0)
     if model.endswith(LIT):
         world = world.with_stimulus(LIGHT, light_stimulus([("lamp", Uniform(), 1.0)]))
@@ -73,36 +80,66 @@ def make_world(model: str, size: int):
     return world
 
 
-def measure(model: str, size: int, steps: int, repeats: int = 3) -> dict:
-    """Compile and run one chunk of ``steps`` attempts on a size^3 cube; return timings
-    (wall and CPU time: the best of ``repeats`` runs)."""
+def prepare(model: str, size: int, steps: int) -> dict:
+    """Compile and warm up one chunk of ``steps`` attempts on a size^3 cube of ``model``."""
     world = make_world(model, size)
     numerics = engine.Numerics(dt=0.2, dt_max=0.2, chunk_steps=steps, grow_after=10**9)
     start = time.perf_counter()
     state = jax.block_until_ready(engine.init_state(world, numerics))  # compiles the chunk
     compile_s = time.perf_counter() - start
-    t_end = 1e12
-    jax.block_until_ready(engine.explicit_chunk(world, state, t_end, numerics))  # warm-up
-    wall, cpu = math.inf, math.inf
-    for _ in range(repeats):  # best of: the machine may be shared
-        w, c = time.perf_counter(), time.process_time()
-        result = jax.block_until_ready(engine.explicit_chunk(world, state, t_end, numerics))
-        wall, cpu = min(wall, time.perf_counter() - w), min(cpu, time.process_time() - c)
-    if int(result.steps) != steps:
-        raise RuntimeError(f"{model} {size}^3: {int(result.steps)} of {steps} steps accepted")
-    element_steps = size**3 * steps
-    return {
-        "model": model,
-        "size": size,
-        "elements": size**3,
-        "steps": steps,
-        "compile_s": compile_s,
-        "run_s": wall,
-        "cpu_s": cpu,
-        "ms_per_step": 1e3 * wall / steps,
-        "element_steps_per_s": element_steps / wall,
-        "element_steps_per_cpu_s": element_steps / cpu,
+    chunk = functools.partial(engine.explicit_chunk, world, state, 1e12, numerics)
+    jax.block_until_ready(chunk())  # warm-up
+    return {"model": model, "size": size, "steps": steps, "compile_s": compile_s, "chunk": chunk}
+
+
+def time_chunk(case: dict) -> tuple[float, float]:
+    """Wall and CPU seconds of one chunk of case of :func:`prepare`."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = jax.block_until_ready(case["chunk"]())
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    if int(result.steps) != case["steps"]:
+        raise RuntimeError(
+            f"{case['model']} {case['size']}^3: {int(result.steps)} of {case['steps']} steps accepted"
+        )
+    return wall, cpu
+
+
+def measure_all(cases: list[dict], repeats: int) -> list[dict]:
+    """The best of ``repeats`` chunks of every case, the cases timed in turn in each round
+    (so that a change of the machine's load falls on all of them alike: their ratios are
+    steadier than their times)."""
+    best = [(math.inf, math.inf) for _ in cases]
+    for _ in range(repeats):
+        for i, case in enumerate(cases):
+            wall, cpu = time_chunk(case)
+            best[i] = (min(best[i][0], wall), min(best[i][1], cpu))
+    rows = []
+    plain = {
+        (case["model"], case["size"]): wall
+        for case, (wall, _) in zip(cases, best, strict=True)
+        if case["model"] in MODELS
     }
+    for case, (wall, cpu) in zip(cases, best, strict=True):
+        size, steps = case["size"], case["steps"]
+        base = (_material(case["model"]), size)
+        element_steps = size**3 * steps
+        rows.append(
+            {
+                "model": case["model"],
+                "size": size,
+                "elements": size**3,
+                "steps": steps,
+                "compile_s": case["compile_s"],
+                "run_s": wall,
+                "cpu_s": cpu,
+                "ms_per_step": 1e3 * wall / steps,
+                "element_steps_per_s": element_steps / wall,
+                "element_steps_per_cpu_s": element_steps / cpu,
+                # against the same material alone (None: not measured in this run)
+                "ratio_to_plain": wall / plain[base] if base in plain else None,
+            }
+        )
+    return rows
 
 
 def main() -> None:
@@ -114,7 +151,8 @@ def main() -> None:
     )
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    rows = [measure(m, s, args.steps, args.repeats) for m in args.models for s in args.sizes]
+    cases = [prepare(m, s, args.steps) for m in args.models for s in args.sizes]
+    rows = measure_all(cases, args.repeats)
     print_table(
         [
             ("model", "<14"),
@@ -123,6 +161,7 @@ def main() -> None:
             ("ms/step", ">9.3f"),
             ("el-steps/s", ">11.3g"),
             ("el-steps/cpu-s", ">14.3g"),
+            ("x alone", ">8"),
         ],
         [
             (
@@ -132,6 +171,7 @@ def main() -> None:
                 r["ms_per_step"],
                 r["element_steps_per_s"],
                 r["element_steps_per_cpu_s"],
+                "-" if r["ratio_to_plain"] is None else f"{r['ratio_to_plain']:.2f}",
             )
             for r in rows
         ],

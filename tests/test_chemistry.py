@@ -127,6 +127,31 @@ def test_one_step_balances_with_mixed_faces_and_fields():
     assert min(abs(float(balance.inflow)), float(balance.consumed)) > 1.0  # all terms act
 
 
+def test_step_derivative_is_that_of_the_solved_system():
+    """Forward- and reverse-mode derivatives of a conjugate-gradient step with respect to the
+    sink against central differences (reverse mode through the solve: not through a loop)."""
+    keys = jax.random.split(jax.random.PRNGKey(2), 2)
+    box = solution.SolutionBox(jnp.zeros(3), jnp.ones(3), (6, 5, 4))
+    faces = _faces([1.0] * 6, [0.0] * 6)
+    solver = solution.box_solver(box, faces, 7.0)
+    conductivity = jax.random.uniform(keys[0], box.shape, minval=2.0, maxval=7.0)
+    content = jax.random.uniform(keys[1], box.shape)
+
+    def consumed(rate):
+        _, _, balance = solution.implicit_step(
+            solver, content, 1.0, conductivity=conductivity, capacity=0.9, sink=rate, tol=1e-12
+        )
+        return balance.consumed
+
+    value, derivative = jax.jit(lambda r: jax.jvp(consumed, (r,), (1.0,)))(0.3)
+    consumed = jax.jit(consumed)
+    h = 1e-5
+    central = (consumed(0.3 + h) - consumed(0.3 - h)) / (2 * h)
+    assert float(derivative) == pytest.approx(float(central), rel=1e-7)
+    assert float(jax.grad(consumed)(0.3)) == pytest.approx(float(derivative), rel=1e-10)
+    assert float(value) > 0.0 and float(derivative) > 0.0
+
+
 def test_a_field_washed_out_to_tiny_values_scales_linearly():
     """A supply switched off washes the reagent out towards 0 (faces held at 0): the step of
     1e-250 c is 1e-250 times the step of c (conjugate gradients on the scaled system; unscaled,

@@ -131,9 +131,10 @@ class Stencil:
     ----------
     interior : tuple of 3 arrays
         K_f / h^2 of the faces between neighbours along x, y, z (shape one less along that
-        axis), 1/tau0 x capacity.
+        axis; scalars for a uniform K), 1/tau0 x capacity.
     boundary : tuple of 6 arrays
-        g / h of the cells on each box face (solution eq. 1), same units.
+        g / h of the cells on each box face (solution eq. 1; scalars for a uniform K), same
+        units.
     """
 
     interior: tuple
@@ -141,15 +142,20 @@ class Stencil:
 
 
 def stencil(box: SolutionBox, conductivity, faces: FaceConditions) -> Stencil:
-    """The :class:`Stencil` of a conductivity field K (nx, ny, nz), K > 0."""
+    """The :class:`Stencil` of a conductivity field K (nx, ny, nz), K > 0, or of a uniform K
+    (a scalar: the couplings are scalars, broadcast where they are used)."""
+    uniform = jnp.ndim(conductivity) == 0
     interior, boundary = [], []
     for axis in range(3):
         h = box.spacing[axis]
-        k_lo = jax.lax.slice_in_dim(conductivity, 0, -1, axis=axis)
-        k_hi = jax.lax.slice_in_dim(conductivity, 1, None, axis=axis)
+        if uniform:
+            k_lo = k_hi = conductivity
+        else:
+            k_lo = jax.lax.slice_in_dim(conductivity, 0, -1, axis=axis)
+            k_hi = jax.lax.slice_in_dim(conductivity, 1, None, axis=axis)
         interior.append(2.0 * k_lo * k_hi / (k_lo + k_hi) / (h * h))
         for side in range(2):
-            k = conductivity[_face_slices(axis, side)]
+            k = conductivity if uniform else conductivity[_face_slices(axis, side)]
             g = 1.0 / (h / (2.0 * k) + faces.resistance[2 * axis + side])
             boundary.append(g / h)
     return Stencil(tuple(interior), tuple(boundary))
@@ -253,6 +259,9 @@ class BoxSolver:
         Of the 1-D operators, 1/tau0 x capacity.
     eigenvectors : tuple of 3 arrays (n_axis, n_axis)
         Orthonormal, as columns.
+    transposed_eigenvectors : tuple of 3 arrays (n_axis, n_axis)
+        Their transposes, stored: a transpose inside the solve would be folded by XLA into
+        a product that runs ~4x slower on the CPU than one of stored matrices.
     """
 
     box: SolutionBox
@@ -260,6 +269,7 @@ class BoxSolver:
     conductivity: jax.Array
     eigenvalues: tuple
     eigenvectors: tuple
+    transposed_eigenvectors: tuple
 
     def with_face_values(self, value) -> BoxSolver:
         """The solver with new outside values (6,) on the faces; the resistances, and so the
@@ -274,8 +284,8 @@ class BoxSolver:
         values = [jnp.asarray(v, dtype) for v in self.eigenvalues]
         total = values[0][:, None, None] + values[1][None, :, None] + values[2][None, None, :]
         u = r.astype(dtype)
-        for axis, vectors in enumerate(self.eigenvectors):
-            u = _along(vectors.T.astype(dtype), u, axis)
+        for axis, vectors in enumerate(self.transposed_eigenvectors):
+            u = _along(vectors.astype(dtype), u, axis)
         u = u / (total + jnp.asarray(shift, dtype))
         for axis, vectors in enumerate(self.eigenvectors):
             u = _along(vectors.astype(dtype), u, axis)
@@ -304,6 +314,7 @@ def box_solver(box: SolutionBox, faces: FaceConditions, conductivity) -> BoxSolv
         conductivity,
         tuple(values for values, _ in bases),
         tuple(vectors for _, vectors in bases),
+        tuple(jnp.array(vectors.T) for _, vectors in bases),
     )
 
 
@@ -384,7 +395,7 @@ def implicit_step(
     box, faces = solver.box, solver.faces
     exact = conductivity is None and jnp.ndim(capacity) == 0 and jnp.ndim(sink) == 0
     if conductivity is None:
-        conductivity = jnp.full(box.shape, solver.conductivity)
+        conductivity = solver.conductivity
     capacity = jnp.broadcast_to(jnp.asarray(capacity, dtype=float), box.shape)
     sink = jnp.broadcast_to(jnp.asarray(sink, dtype=float), box.shape)
     source = jnp.broadcast_to(jnp.asarray(source, dtype=float), box.shape)
@@ -404,15 +415,20 @@ def implicit_step(
         # otherwise underflow in the products of the iteration and give 0/0
         largest = jnp.max(jnp.abs(rhs))
         scale = jnp.where(largest > 0.0, largest, 1.0)
-        scaled = krylov.pcg(
-            operator,
-            rhs / scale,
-            start / scale,
-            lambda r: solver.inverse(r, shift, PRECONDITIONER_DTYPE),
-            tol=tol,
-            maxiter=maxiter,
-        )
-        u = scale * scaled.x
+
+        def solve(matrix, b):
+            return krylov.pcg(
+                matrix,
+                b,
+                start / scale,
+                lambda r: solver.inverse(r, shift, PRECONDITIONER_DTYPE),
+                tol=tol,
+                maxiter=maxiter,
+            ).x
+
+        # differentiated as the solution of the linear system (its tangent solved in turn),
+        # not through the iterations
+        u = scale * jax.lax.custom_linear_solve(operator, rhs / scale, solve, symmetric=True)
     # the content from the fluxes at u (conservative whatever the solver's residual)
     rate = source - sink * u - diffusion_operator(couplings, u)
     new_content = content + dt * (rate + _boundary_source(couplings, faces, box.shape))

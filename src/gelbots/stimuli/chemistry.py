@@ -170,20 +170,23 @@ class Chemistry(Stimulus):
         return tuple(solution.cell_weights(self.box, site.centroids) for site in sites)
 
     def cell_amounts(self, sites: tuple[ElementSite, ...], weights: tuple):
-        """Polymer fraction phi, catalyst c_cat, signal release rate and reagent feed per cell
-        (each (nx, ny, nz)), spread from the elements of every gel with their
-        :meth:`site_weights` (step 1)."""
-        amounts = jnp.zeros((4, *self.box.shape))
+        """Polymer fraction phi, catalyst c_cat, reagent feed and signal release rate per cell
+        (each (nx, ny, nz); the release 0 without a signal), spread from the elements of every
+        gel with their :meth:`site_weights` (step 1)."""
+        amounts = 0.0
         for site, site_weights, phi0, loading, emits in zip(
             sites, weights, self.phi0, self.loading, self.release, strict=True
         ):
             # an element holds the catalyst a V0 of its undeformed cube: c_cat = a phi/phi0
-            per_element = jnp.stack([phi0, loading, emits * phi0, self.feed[site.region_index]])
+            per_element = [phi0, loading, self.feed[site.region_index]]
+            if self.with_signal:
+                per_element.append(emits * phi0)
             amounts = amounts + solution.spread(
-                self.box, site_weights, jnp.where(site.element_mask, per_element, 0.0)
+                self.box, site_weights, jnp.where(site.element_mask, jnp.stack(per_element), 0.0)
             )
-        polymer, catalyst, release, feed = amounts
-        return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, release, feed
+        polymer, catalyst, feed = amounts[:3]
+        release = amounts[3] if self.with_signal else 0.0
+        return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, feed, release
 
     def element_reads(self, state: tuple, weights: tuple) -> tuple:
         """Per gel, u = c/s, theta and (with a signal) sigma/s read at the element centres
@@ -280,7 +283,7 @@ class Chemistry(Stimulus):
         """Steps 1-4 over ``step`` (backward Euler), with the gels at ``sites``."""
         content, theta, solvent_old, sigma, totals = state[:5]
         weights = self.site_weights(sites)
-        phi, catalyst, release, feed = self.cell_amounts(sites, weights)
+        phi, catalyst, feed, release = self.cell_amounts(sites, weights)
         solvent = 1.0 - phi
         factor = chem.arrhenius_factor(theta, self.reference_temperature, self.activation_energy)
         # r = k(T) c_cat c with c = s u: linear in u, implicit (chemistry eqs. 1-3)
