@@ -1,10 +1,13 @@
-"""Throughput of the full explicit gLSM step: element-steps per second for free cubes.
+"""Throughput of the full gLSM step: element-steps per second for free cubes.
 
 One compiled chunk of ``--steps`` step attempts (kinematics, p_U, forces, drag, guards,
-stability estimate, forward Euler, adaptive-dt bookkeeping) is timed after a warm-up call
-(best of ``--repeats``, every model and size timed in turn in each round, so that their ratios
-hold on a machine whose load changes); the compile time is that of :func:`gelbots.engine.init_state`, which
-compiles the chunk (and builds the p_U and zeta tables of :mod:`gelbots.tables` on first use).
+stability estimate, forward Euler, adaptive-dt bookkeeping) of a fixed dt (``--dt``, default
+0.2 tau0) is timed after a warm-up call (best of ``--repeats``, every model and size timed in
+turn in each round, so that their ratios hold on a machine whose load changes); the compile
+time is that of :func:`gelbots.engine.init_state` and the warm-up, which compile the chunk (and
+build the p_U and zeta tables of :mod:`gelbots.tables` on first use). ``--integrator
+implicit`` times backward-Euler steps instead (:mod:`gelbots.implicit`, default dt 4 tau0, the
+examples' largest, every converged step accepted: ``error_tol = inf``).
 Models: ``neo`` (neo-Hookean, phi0 = 0.1, c0 = 1e-3) and ``loops`` (FJC with loops, n = l = 4,
 phi0 = 0.3, c0 = 5e-4, steady p_U, shared-end-to-end strands), 20 °C; ``<model>+light`` adds
 the light stimulus (:mod:`gelbots.stimuli.light`: uniform full light from above with
@@ -19,6 +22,7 @@ shared: the 1-minute load average is printed with the table; compare runs made b
 Usage::
 
     python benchmarks/engine_throughput.py --sizes 8 16 32 64 --steps 200
+    python benchmarks/engine_throughput.py --models neo neo+chemistry --sizes 32 --integrator implicit --steps 5
 
 Prints a table and, last, one JSON line with all results.
 """
@@ -35,7 +39,8 @@ import jax
 import jax.numpy as jnp
 from _common import machine_info, print_table
 
-from gelbots import engine, lattice, solution
+from gelbots import engine, integrators, lattice, solution
+from gelbots.implicit import ImplicitOptions
 from gelbots.physics.material import GelMaterial
 from gelbots.stimuli.chemistry import CHEMISTRY, chemistry_stimulus, face_conditions
 from gelbots.stimuli.light import LIGHT, Uniform, light_stimulus
@@ -80,15 +85,23 @@ def make_world(model: str, size: int):
     return world
 
 
-def prepare(model: str, size: int, steps: int) -> dict:
-    """Compile and warm up one chunk of ``steps`` attempts on a size^3 cube of ``model``."""
+def prepare(model: str, size: int, steps: int, integrator: str, dt: float) -> dict:
+    """Compile and warm up one chunk of ``steps`` attempts of ``dt`` (tau0) by ``integrator``
+    on a size^3 cube of ``model``."""
     world = make_world(model, size)
-    numerics = engine.Numerics(dt=0.2, dt_max=0.2, chunk_steps=steps, grow_after=10**9)
+    numerics = engine.Numerics(
+        dt=dt,
+        dt_max=dt,
+        chunk_steps=steps,
+        grow_after=10**9,
+        integrator=integrator,
+        implicit=ImplicitOptions(error_tol=math.inf) if integrator == "implicit" else None,
+    )
     start = time.perf_counter()
-    state = jax.block_until_ready(engine.init_state(world, numerics))  # compiles the chunk
+    state = jax.block_until_ready(engine.init_state(world, numerics))
+    chunk = functools.partial(integrators.run_chunk, world, state, 1e12, numerics)
+    jax.block_until_ready(chunk())  # warm-up: the chunk compiled
     compile_s = time.perf_counter() - start
-    chunk = functools.partial(engine.explicit_chunk, world, state, 1e12, numerics)
-    jax.block_until_ready(chunk())  # warm-up
     return {"model": model, "size": size, "steps": steps, "compile_s": compile_s, "chunk": chunk}
 
 
@@ -150,8 +163,13 @@ def main() -> None:
         "--models", nargs="+", choices=CHOICES, default=["neo", "loops", "neo" + LIT]
     )
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--integrator", choices=("explicit", "implicit"), default="explicit")
+    parser.add_argument("--dt", type=float, help="tau0 (default 0.2 explicit, 4 implicit)")
     args = parser.parse_args()
-    cases = [prepare(m, s, args.steps) for m in args.models for s in args.sizes]
+    dt = args.dt or (4.0 if args.integrator == "implicit" else 0.2)
+    cases = [
+        prepare(m, s, args.steps, args.integrator, dt) for m in args.models for s in args.sizes
+    ]
     rows = measure_all(cases, args.repeats)
     print_table(
         [
@@ -177,7 +195,8 @@ def main() -> None:
         ],
     )
     info = machine_info(jax.devices()[0])
-    print(json.dumps({"benchmark": "engine_throughput", **info, "results": rows}))
+    settings = {"integrator": args.integrator, "dt": dt}
+    print(json.dumps({"benchmark": "engine_throughput", **info, **settings, "results": rows}))
 
 
 if __name__ == "__main__":
