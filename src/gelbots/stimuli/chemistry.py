@@ -127,7 +127,9 @@ class Chemistry(Stimulus):
     with_signal : bool
         Solve the signal species (static).
     tol : float
-        Relative residual of the solves (static).
+        Relative residual of the conjugate-gradient solves (static; default 1e-5 [CHOICE]:
+        the contents are updated from the fluxes, so the balances are exact whatever the
+        residual, which only makes a box step slightly less implicit; docs/chemistry.md).
     maxiter : int
         Most conjugate-gradient iterations per solve (static).
     """
