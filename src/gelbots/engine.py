@@ -516,9 +516,8 @@ def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, previou
     """
     model = frc.elastic_model(world)
     p_previous, stimulus_previous = previous
-    per_gel_previous, shared_previous = _split_states(world, stimulus_previous)
+    per_gel_previous, shared = _split_states(world, stimulus_previous)
     sites = _sites(world, positions)
-    shared = shared_previous
     stages = [
         _element_stage(
             world,

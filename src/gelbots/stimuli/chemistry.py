@@ -262,17 +262,20 @@ class Chemistry(Stimulus):
         )
         return (*state, *self.element_reads(state, weights))
 
+    def _box_step_due(self, state: tuple, t, dt) -> jax.Array:
+        """A step of ``dt`` > 0 ending at ``t``, ``interval`` or more past the box's last."""
+        return (dt > 0.0) & (t - state[4][CLOCK] >= self.interval)
+
     def world_step_due(self, state: tuple, t, dt) -> jax.Array:
         """A box step once ``interval`` has passed since the last one; a zero ``dt`` sets the
         clock."""
-        return (dt <= 0.0) | (t - state[4][CLOCK] >= self.interval)
+        return (dt <= 0.0) | self._box_step_due(state, t, dt)
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
         the gels at ``sites``; a zero ``dt`` sets the box's clock to ``t``."""
-        totals = state[4]
-        elapsed = t - totals[CLOCK]
-        due = (dt > 0.0) & (elapsed >= self.interval)
+        due = self._box_step_due(state, t, dt)
+        elapsed = t - state[4][CLOCK]
         stepped = jax.lax.cond(
             due,
             lambda: self._box_step(state, jnp.where(due, elapsed, 1.0), sites),
