@@ -390,21 +390,24 @@ def _split_states(world: World, stimulus_state) -> tuple[dict, dict]:
     return per_gel, shared
 
 
-def advance_shared_states(world: World, stimulus_state, positions, t, dt, accepted) -> dict:
+def advance_shared_states(world: World, stimulus_state, positions, t, dt, active) -> dict:
     """:attr:`State.stimulus_state` with every shared stimulus state (the solution box of
-    :mod:`gelbots.stimuli.chemistry`) advanced over an accepted step of ``dt`` that ends at
-    ``t`` with the gels at ``positions`` (unchanged when ``accepted`` is False; a zero ``dt``
-    starts their clocks at ``t``).
+    :mod:`gelbots.stimuli.chemistry`) advanced to ``t``, the start of a step attempt of ``dt``,
+    with the gels at ``positions`` (those of the accepted state at ``t``; unchanged when
+    ``active`` is False; ``dt`` is 0 at the engine's evaluation of a start state, as at a
+    protocol step's switch, where a due shared state is stepped too).
 
-    A shared state is advanced after its step is accepted and only when it is due
-    (:meth:`gelbots.stimuli.base.Stimulus.world_step_due`): the elements of a step read the
-    shared state as it was at the step's start, a rejected trial costs no shared step, and
-    the shared arrays pass through the other steps unselected and uncopied.
+    Called by both integrators before the attempt is evaluated, and only when due
+    (:meth:`gelbots.stimuli.base.Stimulus.world_step_due`): the attempt reads the shared state
+    as advanced, so a state's velocities are always those of the shared state it holds (a rest
+    check right after a stimulus switch sees the switch's effect); a shared step depends on the
+    accepted state only, so a rejected attempt keeps it and its retry reads it again; and the
+    shared arrays pass through the accept/reject selection unchanged, uncopied.
     """
     per_gel, shared = _split_states(world, stimulus_state)
     if not shared:
         return dict(stimulus_state)
-    due = accepted & stimulus_base.world_steps_due(world.stimuli, shared, t, dt)
+    due = active & stimulus_base.world_steps_due(world.stimuli, shared, t, dt)
     advanced = jax.lax.cond(
         due,  # the sites inside: found only at the shared steps
         lambda: stimulus_base.advance_world_states(
@@ -505,8 +508,8 @@ def _node_stage(world: World, numerics, model, nodal, positions, t):
 def _evaluate(world: World, numerics: _StepConfig, mode: str, positions, previous, dt, t):
     """Velocities, p_U, stimulus states, stability estimate and guards at the given positions
     and time; ``previous`` = (p_U, stimulus states) at the start of the step (the shared
-    ones are returned as they were: :func:`advance_shared_states` advances them once the
-    step is accepted).
+    ones are returned as they were: :func:`advance_shared_states` advances them before the
+    step).
 
     The node stage runs only when every element passed its guards: a trial with a bad
     element is rejected whatever its velocities (they are then zero and dt_stable inf), and
@@ -662,7 +665,7 @@ def init_state(
         p_u = tuple(jnp.asarray(p, dtype=jnp.float64) for p in p_u)
         _check_shapes("p_u", p_u, [g.shape for g in gels])
     if stimulus_state is None:
-        stimulus_state = initial_stimulus_state(world, positions)
+        stimulus_state = initial_stimulus_state(world, positions, t0)
     stimulus_state = {
         name: tuple(jnp.asarray(a, dtype=jnp.float64) for a in per_gel)
         for name, per_gel in stimulus_state.items()
@@ -700,8 +703,8 @@ def init_state(
     )
 
 
-def initial_stimulus_state(world: World, positions) -> dict:
-    """Initial state of every stimulus that has one, at ``positions``.
+def initial_stimulus_state(world: World, positions, t0: float = 0.0) -> dict:
+    """Initial state of every stimulus that has one, at ``positions`` and time ``t0`` (tau0).
 
     Returns
     -------
@@ -712,7 +715,7 @@ def initial_stimulus_state(world: World, positions) -> dict:
     sites = _sites(world, positions)
     per_gel = [stimulus_base.initial_states(world.stimuli, site) for site in sites]
     states = {name: tuple(states[name] for states in per_gel) for name in per_gel[0]}
-    return states | stimulus_base.initial_world_states(world.stimuli, sites)
+    return states | stimulus_base.initial_world_states(world.stimuli, sites, t0)
 
 
 @jax.jit
@@ -766,6 +769,12 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
         too_stiff = ~landing & (numerics.safety * state.dt_stable < numerics.dt_min)
     dt_try = jnp.where(landing, remaining, dt_cap)
     t_try = jnp.where(landing, t_end, state.t + dt_try)
+    state = replace(
+        state,
+        stimulus_state=advance_shared_states(
+            world, state.stimulus_state, state.positions, state.t, dt_try, active
+        ),
+    )
     trial = tuple(x + dt_try * v for x, v in zip(state.positions, state.velocities, strict=True))
     if world.project is not None:
         trial = tuple(world.project(trial))
@@ -822,9 +831,6 @@ def step(world: World, numerics: Numerics, state: State, t_end) -> State:
         )
         for name in arrays
     }
-    new["stimulus_state"] = advance_shared_states(
-        world, new["stimulus_state"], trial, t_try, dt_try, accept
-    )
     for f in dataclasses.fields(State):
         if f.name not in arrays:
             old = getattr(state, f.name)

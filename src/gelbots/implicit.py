@@ -481,6 +481,12 @@ def step(
     landing = dt_cap >= remaining
     dt = jnp.where(landing, remaining, dt_cap)
     t_new = jnp.where(landing, t_end, state.t + dt)
+    state = dataclasses.replace(
+        state,
+        stimulus_state=engine.advance_shared_states(
+            world, state.stimulus_state, state.positions, state.t, dt, active
+        ),
+    )
 
     residual = _residual_function(world, config, state, dt, t_new)
     predictor = _axpy(dt, state.velocities, state.positions)
@@ -533,14 +539,7 @@ def step(
         positions=pick(positions, state.positions),
         velocities=pick(evaluation.velocities, state.velocities),
         p_u=pick(evaluation.p_u, state.p_u),
-        stimulus_state=engine.advance_shared_states(
-            world,
-            pick(evaluation.stimulus_state, state.stimulus_state),
-            positions,
-            t_new,
-            dt,
-            accept,
-        ),
+        stimulus_state=pick(evaluation.stimulus_state, state.stimulus_state),
         dt_stable=pick(evaluation.dt_stable, state.dt_stable),
         steps=state.steps + accept,
         rejections=state.rejections + reject,

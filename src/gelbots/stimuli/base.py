@@ -115,19 +115,20 @@ class Stimulus:
         del t, dt, site
         return state
 
-    def initial_world_state(self, sites: tuple[ElementSite, ...]) -> tuple:
-        """The world state at the start of a run, from the sites of every gel (shared only)."""
+    def initial_world_state(self, sites: tuple[ElementSite, ...], t) -> tuple:
+        """The world state at the start of a run at time ``t`` (tau0), from the sites of every
+        gel (shared only)."""
         raise NotImplementedError
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
-        """The world state after a step of ``dt`` ending at ``t``, with the gels at ``sites``
-        (shared only; ``dt`` may be 0: the state is then returned unchanged)."""
+        """The world state advanced to ``t``, the start of a step attempt of ``dt`` (0: the
+        evaluation of a start state), with the gels at ``sites`` (shared only)."""
         raise NotImplementedError
 
     def world_step_due(self, state: tuple, t, dt) -> jax.Array:
-        """Whether :meth:`advance_world` changes the world state over a step of ``dt`` ending
-        at ``t`` (shared only; bool scalar). The engine finds the gels' sites and calls it
-        only then. Default: always."""
+        """Whether :meth:`advance_world` changes the world state at ``t``, the start of a step
+        attempt of ``dt`` (shared only; bool scalar). The engine finds the gels' sites and
+        calls it only then. Default: always."""
         del state, t, dt
         return jnp.asarray(True)
 
@@ -182,17 +183,18 @@ def advance_states(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt, site
     return {name: stimuli[name].advance(state, t, dt, site) for name, state in states.items()}
 
 
-def initial_world_states(stimuli: Mapping[str, Stimulus], sites: tuple) -> dict:
-    """The state of every shared stimulus at the start of a run (name -> tuple of arrays)."""
+def initial_world_states(stimuli: Mapping[str, Stimulus], sites: tuple, t) -> dict:
+    """The state of every shared stimulus at the start of a run at ``t`` (name -> tuple of
+    arrays)."""
     return {
-        name: tuple(stimulus.initial_world_state(sites))
+        name: tuple(stimulus.initial_world_state(sites, t))
         for name, stimulus in stimuli.items()
         if stimulus.shared
     }
 
 
 def world_steps_due(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt) -> jax.Array:
-    """Whether any shared stimulus state changes over a step of ``dt`` ending at ``t``."""
+    """Whether any shared stimulus state changes at ``t``, the start of a step of ``dt``."""
     due = [stimuli[name].world_step_due(state, t, dt) for name, state in states.items()]
     return jnp.any(jnp.stack(due)) if due else jnp.asarray(False)
 

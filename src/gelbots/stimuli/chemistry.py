@@ -248,8 +248,9 @@ class Chemistry(Stimulus):
 
     # -- the world state ----------------------------------------------------------------------
 
-    def initial_world_state(self, sites: tuple[ElementSite, ...]) -> tuple:
-        """u = ``initial_reagent`` everywhere, theta = 0, no signal, totals 0."""
+    def initial_world_state(self, sites: tuple[ElementSite, ...], t) -> tuple:
+        """u = ``initial_reagent`` everywhere, theta = 0, no signal, totals 0, the box's
+        clock at ``t``."""
         weights = self.site_weights(sites)
         phi = self.cell_amounts(sites, weights)[0]
         shape = self.box.shape
@@ -258,31 +259,26 @@ class Chemistry(Stimulus):
             jnp.zeros(shape),
             1.0 - phi,
             jnp.zeros(shape),
-            jnp.zeros(len(TOTALS)),
+            jnp.zeros(len(TOTALS)).at[CLOCK].set(t),
         )
         return (*state, *self.element_reads(state, weights))
 
-    def _box_step_due(self, state: tuple, t, dt) -> jax.Array:
-        """A step of ``dt`` > 0 ending at ``t``, ``interval`` or more past the box's last."""
-        return (dt > 0.0) & (t - state[4][CLOCK] >= self.interval)
-
     def world_step_due(self, state: tuple, t, dt) -> jax.Array:
-        """A box step once ``interval`` has passed since the last one; a zero ``dt`` sets the
-        clock."""
-        return (dt <= 0.0) | self._box_step_due(state, t, dt)
+        """A box step once ``interval`` has passed since the box's last step (whatever ``dt``:
+        the evaluation of a start state at a protocol step's switch steps a box that is due)."""
+        del dt
+        return t - state[4][CLOCK] >= self.interval
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
-        the gels at ``sites``; a zero ``dt`` sets the box's clock to ``t``."""
-        due = self._box_step_due(state, t, dt)
+        the gels at ``sites``."""
+        due = self.world_step_due(state, t, dt)
         elapsed = t - state[4][CLOCK]
-        stepped = jax.lax.cond(
+        return jax.lax.cond(
             due,
             lambda: self._box_step(state, jnp.where(due, elapsed, 1.0), sites),
             lambda: state,
         )
-        clock = jnp.where(dt > 0.0, stepped[4][CLOCK], t)
-        return (*stepped[:4], stepped[4].at[CLOCK].set(clock), *stepped[5:])
 
     def _box_step(self, state: tuple, step, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 over ``step`` (backward Euler), with the gels at ``sites``."""
