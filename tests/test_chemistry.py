@@ -18,7 +18,7 @@ from gelbots.physics import flory_huggins
 from gelbots.physics.material import GelMaterial
 from gelbots.protocol import Protocol, ProtocolStep
 from gelbots.run import lockstep
-from gelbots.run.loop import advance_to, protocol_phases
+from gelbots.run.loop import advance_to, enter_world, protocol_phases
 from gelbots.run.sinks import state_from_arrays, state_to_arrays
 from gelbots.stimuli import chemistry
 
@@ -428,9 +428,9 @@ def test_batched_box_equals_individual_runs():
     assert heating[1] > 2.0 * heating[0] > 0.0  # the members really differ
 
 
-def test_box_advances_only_after_an_accepted_step_that_is_due():
-    """engine.advance_shared_states: a rejected step, or one before the box's interval has
-    passed, leaves the box state as it is; an accepted due one steps it to its end time."""
+def test_box_advances_only_before_an_attempt_that_is_due():
+    """engine.advance_shared_states: an inactive attempt, or one before the box's interval has
+    passed, leaves the box state as it is; an active due one steps it to the attempt's start."""
     _, world = _world(rate=0.5, heat_rise=20.0)
     state = engine.init_state(world, NUMERICS)
     positions, before = state.positions, state.stimulus_state
@@ -450,6 +450,25 @@ def test_box_advances_only_after_an_accepted_step_that_is_due():
     assert float(stepped[4][clock]) == pytest.approx(0.6)
     assert float(chemistry.state_totals(stepped)["reagent_reacted"]) > 0.0
     assert not bool(jnp.array_equal(stepped[0], box_before[0]))
+
+
+def test_a_switch_steps_a_due_box_before_the_state_is_re_evaluated():
+    """At a protocol step's switch (run.loop.enter_world: a zero-length evaluation) a box whose
+    interval has passed is stepped over that time, not its clock reset, so the re-evaluated
+    velocities are those of the stepped box."""
+    _, world = _world(rate=0.5, heat_rise=20.0)
+    state = engine.init_state(world, NUMERICS)
+    assert chemistry.state_totals(state.stimulus_state[chemistry.CHEMISTRY])["time"] == 0.0
+    later = replace(state, t=jnp.asarray(0.6))  # interval 0.5: due
+    entered = enter_world(world, later, NUMERICS)
+    totals = chemistry.state_totals(entered.stimulus_state[chemistry.CHEMISTRY])
+    assert totals["time"] == pytest.approx(0.6)
+    assert totals["reagent_reacted"] > 0.0 and totals["heat_released"] > 0.0
+    same = enter_world(world, replace(entered, t=jnp.asarray(0.9)), NUMERICS)  # 0.3 on: not due
+    np.testing.assert_array_equal(
+        np.asarray(same.stimulus_state[chemistry.CHEMISTRY][0]),
+        np.asarray(entered.stimulus_state[chemistry.CHEMISTRY][0]),
+    )
 
 
 def test_lockstep_runs_worlds_with_a_solution_box_on_their_own():

@@ -14,13 +14,11 @@ elements read from the cells at the last step (``read_g``, :meth:`Chemistry.elem
 :attr:`gelbots.engine.State.stimulus_state` ``["chemistry"]``, so it is checkpointed and
 resumed like the mechanics, and it batches.
 
-The box is advanced after an accepted mechanical step that takes the time ``interval`` or
-more past the box's last step (the box step being that whole time; a zero step, the engine's
-evaluation of a start state, sets its clock), with the gels where that step left them
-(:func:`gelbots.engine.advance_shared_states`), so the solves cost a fraction of the steps of
-the gels [CHOICE: the reagent and heat fields change over the gel's times, >> ``interval`` = 1
-tau0 by default; the gels see the box as it was at its last step, from the mechanical step
-after it on]. Under ``jax.vmap`` (batched runs) the branch is a select, and the box is solved
+The box is advanced at the start of a step attempt ``interval`` or more past the box's last
+step (the box step being that whole time; its clock starts at the run's start), with the gels
+of the accepted state there (:func:`gelbots.engine.advance_shared_states`), so the solves cost
+a fraction of the steps of the gels [CHOICE: the reagent and heat fields change over the gel's
+times, >> ``interval`` = 1 tau0 by default; the attempt reads the box as stepped]. Under ``jax.vmap`` (batched runs) the branch is a select, and the box is solved
 at every mechanical step. One box step of dt (operator splitting, all backward Euler,
 :func:`gelbots.solution.implicit_step`):
 
