@@ -514,11 +514,11 @@ def spread(box: SolutionBox, weights: CellWeights, amounts):
     array (k, nx, ny, nz)
     """
     index, weight = weights.corners(box)
-    k = amounts.shape[0]
-    spread_amounts = (weight[..., None] * jnp.moveaxis(amounts, 0, -1)[None]).reshape(-1, k)
-    grid = jnp.zeros((box.shape[0] * box.shape[1] * box.shape[2], k))
-    grid = grid.at[index.ravel()].add(spread_amounts)
-    return jnp.moveaxis(grid, -1, 0).reshape((k, *box.shape)) / box.cell_volume
+    cells = jnp.zeros(box.shape[0] * box.shape[1] * box.shape[2])
+    flat = index.ravel()  # corner by corner: neighbouring updates hit neighbouring cells
+    # one scalar scatter per amount: on the CPU ~2.5x faster than one scatter of k-vectors
+    grids = [cells.at[flat].add((weight * amount[None]).ravel()) for amount in amounts]
+    return jnp.stack(grids).reshape((len(grids), *box.shape)) / box.cell_volume
 
 
 def gather(weights: CellWeights, values):
