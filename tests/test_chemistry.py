@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_config import CUBE, assert_file_refused, assert_one_error_line, cli, write
 
-from gelbots import batch, engine, lattice, solution
+from gelbots import batch, engine, integrators, lattice, solution
 from gelbots.errors import GelbotsInputError
 from gelbots.io import load_checkpoint, save_checkpoint
 from gelbots.physics import chemistry as chem
@@ -450,6 +450,24 @@ def test_box_advances_only_before_an_attempt_that_is_due():
     assert float(stepped[4][clock]) == pytest.approx(0.6)
     assert float(chemistry.state_totals(stepped)["reagent_reacted"]) > 0.0
     assert not bool(jnp.array_equal(stepped[0], box_before[0]))
+
+
+def test_box_steps_every_interval_of_steps_whose_sum_rounds_short():
+    """Five steps of 0.2 tau0 add up to 0.9999999999999999: the box of interval 1 steps at the
+    start of the sixth attempt (and the eleventh), not a step later."""
+    _, world = _world(rate=0.5)
+    stimulus = replace(world.stimuli[chemistry.CHEMISTRY], interval=jnp.asarray(1.0))
+    world = world.with_stimulus(chemistry.CHEMISTRY, stimulus)
+    clocks = []
+    for steps in (5, 6, 11):
+        numerics = engine.Numerics(
+            dt=0.2, dt_max=0.2, chunk_steps=steps, grow_after=10**9, integrator="explicit"
+        )
+        end = integrators.run_chunk(world, engine.init_state(world, numerics), 1e9, numerics)
+        assert int(end.steps) == steps
+        clocks.append(chemistry.state_totals(end.stimulus_state[chemistry.CHEMISTRY])["time"])
+    assert clocks[0] == 0.0
+    assert clocks[1] == pytest.approx(1.0) and clocks[2] == pytest.approx(2.0)
 
 
 def test_a_switch_steps_a_due_box_before_the_state_is_re_evaluated():

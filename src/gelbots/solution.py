@@ -224,13 +224,13 @@ def _axis_eigenbasis(n: int, spacing, conductivity, resistance_lower, resistance
     return jnp.linalg.eigh(matrix)
 
 
-#: einsum of a matrix (n, n) applied along each axis of a (nx, ny, nz) array.
-_ALONG = ("ia,ajk->ijk", "ja,iak->ijk", "ka,ija->ijk")
-
-
 def _along(matrix, u, axis: int):
     """``matrix`` (n, n) applied along ``axis`` of u (nx, ny, nz)."""
-    return jnp.einsum(_ALONG[axis], matrix, u)
+    if axis == 1:
+        # the matrix times each u[i]: a batch of products, where the einsum of the other axes
+        # makes XLA transpose the result (on the CPU 1.5x slower)
+        return jnp.matmul(matrix, u)
+    return jnp.einsum(("ia,ajk->ijk", None, "ka,ija->ijk")[axis], matrix, u)
 
 
 @jax.tree_util.register_dataclass

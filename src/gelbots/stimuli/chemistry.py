@@ -79,6 +79,10 @@ TOTALS = (
 )
 #: Index of the box's clock (time of its last step, tau0) in the totals.
 CLOCK = TOTALS.index("time")
+#: Relative shortfall of the time since the box's last step that still counts as a whole
+#: ``interval`` (five steps of 0.2 tau0 add up to 0.9999999999999999: without it the box
+#: would wait for a sixth).
+CLOCK_ROUNDING = 1e-9
 #: Largest polymer fraction of a cell (keeps the solvent fraction of a cell positive where
 #: the centres of a collapsed gel crowd).
 MAX_CELL_PHI = 0.9
@@ -154,7 +158,7 @@ class Chemistry(Stimulus):
     feed: jax.Array
     region_names: tuple[str, ...] = field(default=(), metadata={"static": True})
     with_signal: bool = field(default=False, metadata={"static": True})
-    tol: float = field(default=1e-5, metadata={"static": True})
+    tol: float = field(default=1e-4, metadata={"static": True})
     maxiter: int = field(default=200, metadata={"static": True})
 
     @property
@@ -178,15 +182,29 @@ class Chemistry(Stimulus):
             sites, weights, self.phi0, self.loading, self.release, strict=True
         ):
             # an element holds the catalyst a V0 of its undeformed cube: c_cat = a phi/phi0
-            per_element = [phi0, loading, self.feed[site.region_index]]
-            if self.with_signal:
-                per_element.append(emits * phi0)
+            per_element = [phi0, loading] + ([emits * phi0] if self.with_signal else [])
             amounts = amounts + solution.spread(
                 self.box, site_weights, jnp.where(site.element_mask, jnp.stack(per_element), 0.0)
             )
-        polymer, catalyst, feed = amounts[:3]
-        release = amounts[3] if self.with_signal else 0.0
-        return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, feed, release
+        polymer, catalyst = amounts[:2]
+        release = amounts[2] if self.with_signal else 0.0
+        return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, self._cell_feed(sites, weights), release
+
+    def _cell_feed(self, sites: tuple[ElementSite, ...], weights: tuple):
+        """The reagent fed per cell (nx, ny, nz), spread from the elements of the fed regions;
+        nothing spread while no region is fed (a scatter saved at every box step of a run
+        without a feed)."""
+
+        def spread_feed():
+            fed = 0.0
+            for site, site_weights in zip(sites, weights, strict=True):
+                per_element = jnp.where(site.element_mask, self.feed[site.region_index], 0.0)
+                fed = fed + solution.spread(self.box, site_weights, per_element[None])[0]
+            return fed
+
+        return jax.lax.cond(
+            jnp.any(self.feed != 0.0), spread_feed, lambda: jnp.zeros(self.box.shape)
+        )
 
     def element_reads(self, state: tuple, weights: tuple) -> tuple:
         """Per gel, u = c/s, theta and (with a signal) sigma/s read at the element centres
@@ -263,9 +281,10 @@ class Chemistry(Stimulus):
 
     def world_step_due(self, state: tuple, t, dt) -> jax.Array:
         """A box step once ``interval`` has passed since the box's last step (whatever ``dt``:
-        the evaluation of a start state at a protocol step's switch steps a box that is due)."""
+        the evaluation of a start state at a protocol step's switch steps a box that is due;
+        up to :data:`CLOCK_ROUNDING` of it short counts as passed)."""
         del dt
-        return t - state[4][CLOCK] >= self.interval
+        return t - state[4][CLOCK] >= self.interval * (1.0 - CLOCK_ROUNDING)
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
@@ -395,7 +414,7 @@ def chemistry_stimulus(
     chi_signal: float = 0.0,
     initial_reagent: float = 1.0,
     interval: float = 1.0,
-    tol: float = 1e-5,
+    tol: float = 1e-4,
     maxiter: int = 200,
 ) -> Chemistry:
     """A :class:`Chemistry` stimulus for the gels of a world.
