@@ -15,7 +15,8 @@ Beer-Lambert attenuation through the current geometry, and the chromophore updat
 of light on an explicit step (docs/light.md); ``<model>+chemistry`` adds the chemistry
 stimulus (:mod:`gelbots.stimuli.chemistry`: a solution box of ceil(1.5 size)^3 cells of
 1 Delta0 centred on the cube, reagent held at 1 and the bath temperature on every face, a
-reacting and heating catalyst in the gel: three backward-Euler solves per step,
+reacting and heating catalyst in the gel; the box stepped every 1 tau0, its default interval:
+every 5 steps at dt 0.2, every step at dt >= 1; two backward-Euler solves per box step,
 docs/chemistry.md). The machine may be
 shared: the 1-minute load average is printed with the table; compare runs made back to back.
 

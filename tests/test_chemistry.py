@@ -407,8 +407,8 @@ def test_bad_box_geometry_is_one_line_exit_2(tmp_path, capsys, command, case, te
 def test_batched_box_equals_individual_runs():
     """Two reacting gels of other rates run batched (jax.vmap, the box interval's branch a
     select) as they run alone, to 1e-9 (with the solves converged to 1e-8: batched, the
-    products round differently, and a solve stopped at the default 1e-5 passes that on at
-    ~2e-9)."""
+    products round differently, and a solve stopped at the default 1e-4 passes that on, to
+    ~3e-6 of the largest theta and 2e-10 Delta0 in the positions)."""
     _, template = _world(rate=0.5, heat_rise=20.0)
     stimulus = replace(template.stimuli[chemistry.CHEMISTRY], tol=1e-8)
     template = template.with_stimulus(chemistry.CHEMISTRY, stimulus)

@@ -129,9 +129,10 @@ class Chemistry(Stimulus):
     with_signal : bool
         Solve the signal species (static).
     tol : float
-        Relative residual of the conjugate-gradient solves (static; default 1e-5 [CHOICE]:
+        Relative residual of the conjugate-gradient solves (static; default 1e-4 [CHOICE]:
         the contents are updated from the fluxes, so the balances are exact whatever the
-        residual, which only makes a box step slightly less implicit; docs/chemistry.md).
+        residual, which only makes a box step slightly less implicit; the examples' numbers
+        move by 1e-7 to 1e-3 relative from 1e-5, docs/chemistry.md).
     maxiter : int
         Most conjugate-gradient iterations per solve (static).
     """
@@ -188,7 +189,12 @@ class Chemistry(Stimulus):
             )
         polymer, catalyst = amounts[:2]
         release = amounts[2] if self.with_signal else 0.0
-        return jnp.minimum(polymer, MAX_CELL_PHI), catalyst, self._cell_feed(sites, weights), release
+        return (
+            jnp.minimum(polymer, MAX_CELL_PHI),
+            catalyst,
+            self._cell_feed(sites, weights),
+            release,
+        )
 
     def _cell_feed(self, sites: tuple[ElementSite, ...], weights: tuple):
         """The reagent fed per cell (nx, ny, nz), spread from the elements of the fed regions;
