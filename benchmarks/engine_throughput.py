@@ -2,7 +2,8 @@
 
 One compiled chunk of ``--steps`` step attempts (kinematics, p_U, forces, drag, guards,
 stability estimate, forward Euler, adaptive-dt bookkeeping) of a fixed dt (``--dt``, default
-0.2 tau0) is timed after a warm-up call (best of ``--repeats``, every model and size timed in
+0.2 tau0, or the stability cap where that is shorter: the table's "dt tau0" is the mean step
+taken; the 32^3 neo cube's explicit steps are capped at 0.78 tau0) is timed after a warm-up call (best of ``--repeats``, every model and size timed in
 turn in each round, so that their ratios hold on a machine whose load changes); the compile
 time is that of :func:`gelbots.engine.init_state` and the warm-up, which compile the chunk (and
 build the p_U and zeta tables of :mod:`gelbots.tables` on first use). ``--integrator
@@ -103,11 +104,19 @@ def prepare(model: str, size: int, steps: int, integrator: str, dt: float) -> di
     chunk = functools.partial(integrators.run_chunk, world, state, 1e12, numerics)
     jax.block_until_ready(chunk())  # warm-up: the chunk compiled
     compile_s = time.perf_counter() - start
-    return {"model": model, "size": size, "steps": steps, "compile_s": compile_s, "chunk": chunk}
+    return {
+        "model": model,
+        "size": size,
+        "steps": steps,
+        "compile_s": compile_s,
+        "chunk": chunk,
+        "t0": float(state.t),
+    }
 
 
 def time_chunk(case: dict) -> tuple[float, float]:
-    """Wall and CPU seconds of one chunk of case of :func:`prepare`."""
+    """Wall and CPU seconds of one chunk of case of :func:`prepare` (and its mean step, tau0,
+    in ``case["mean_dt"]``: ``--dt`` unless the stability cap holds the steps shorter)."""
     wall, cpu = time.perf_counter(), time.process_time()
     result = jax.block_until_ready(case["chunk"]())
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
@@ -115,6 +124,7 @@ def time_chunk(case: dict) -> tuple[float, float]:
         raise RuntimeError(
             f"{case['model']} {case['size']}^3: {int(result.steps)} of {case['steps']} steps accepted"
         )
+    case["mean_dt"] = (float(result.t) - case["t0"]) / case["steps"]
     return wall, cpu
 
 
@@ -147,6 +157,7 @@ def measure_all(cases: list[dict], repeats: int) -> list[dict]:
                 "run_s": wall,
                 "cpu_s": cpu,
                 "ms_per_step": 1e3 * wall / steps,
+                "mean_dt": case["mean_dt"],
                 "element_steps_per_s": element_steps / wall,
                 "element_steps_per_cpu_s": element_steps / cpu,
                 # against the same material alone (None: not measured in this run)
@@ -177,6 +188,7 @@ def main() -> None:
             ("model", "<14"),
             ("elements", ">9"),
             ("compile s", ">9.2f"),
+            ("dt tau0", ">8.3f"),
             ("ms/step", ">9.3f"),
             ("el-steps/s", ">11.3g"),
             ("el-steps/cpu-s", ">14.3g"),
@@ -187,6 +199,7 @@ def main() -> None:
                 r["model"],
                 f"{r['size']}^3",
                 r["compile_s"],
+                r["mean_dt"],
                 r["ms_per_step"],
                 r["element_steps_per_s"],
                 r["element_steps_per_cpu_s"],
