@@ -21,6 +21,10 @@ every 5 steps at dt 0.2, every step at dt >= 1; two backward-Euler solves per bo
 docs/chemistry.md). The machine may be
 shared: the 1-minute load average is printed with the table; compare runs made back to back.
 
+``--settle T`` times the chunk T tau0 into the run (the cubes swollen on, the box near its
+steady state) and ``--max-interval`` lets the box's interval grow up to it while its fields
+change slowly (docs/chemistry.md).
+
 Usage::
 
     python benchmarks/engine_throughput.py --sizes 8 16 32 64 --steps 200
@@ -44,6 +48,7 @@ from _common import machine_info, print_table
 from gelbots import engine, integrators, lattice, solution
 from gelbots.implicit import ImplicitOptions
 from gelbots.physics.material import GelMaterial
+from gelbots.run.loop import advance_to
 from gelbots.stimuli.chemistry import CHEMISTRY, chemistry_stimulus, face_conditions
 from gelbots.stimuli.light import LIGHT, Uniform, light_stimulus
 
@@ -67,9 +72,10 @@ def _material(model: str) -> str:
     return model.removesuffix(LIT).removesuffix(FUEL)
 
 
-def make_world(model: str, size: int):
+def make_world(model: str, size: int, max_interval: float | None = None):
     """The size^3 free cube of ``model`` (a material of MODELS, optionally ``+light`` or
-    ``+chemistry``)."""
+    ``+chemistry``; with chemistry, the box's longest interval ``max_interval``, tau0, default
+    a fixed interval of 1 tau0)."""
     material = MODELS[_material(model)]
     world = lattice.make_world(lattice.box((size, size, size), material), temperature=20.0)
     if model.endswith(LIT):
@@ -82,15 +88,24 @@ def make_world(model: str, size: int):
             heat_faces=face_conditions([(0.0, 0.0)] * 6),
             rate=0.05,
             heat_rise=1.0,
+            max_interval=max_interval,
         )
         world = world.with_stimulus(CHEMISTRY, fuel)
     return world
 
 
-def prepare(model: str, size: int, steps: int, integrator: str, dt: float) -> dict:
+def prepare(
+    model: str,
+    size: int,
+    steps: int,
+    integrator: str,
+    dt: float,
+    settle: float = 0.0,
+    max_interval: float | None = None,
+) -> dict:
     """Compile and warm up one chunk of ``steps`` attempts of ``dt`` (tau0) by ``integrator``
-    on a size^3 cube of ``model``."""
-    world = make_world(model, size)
+    on a size^3 cube of ``model``, started ``settle`` tau0 into its run (0: at its start)."""
+    world = make_world(model, size, max_interval)
     numerics = engine.Numerics(
         dt=dt,
         dt_max=dt,
@@ -101,6 +116,8 @@ def prepare(model: str, size: int, steps: int, integrator: str, dt: float) -> di
     )
     start = time.perf_counter()
     state = jax.block_until_ready(engine.init_state(world, numerics))
+    if settle > 0.0:
+        state = jax.block_until_ready(advance_to(world, state, settle, numerics))
     chunk = functools.partial(integrators.run_chunk, world, state, 1e12, numerics)
     jax.block_until_ready(chunk())  # warm-up: the chunk compiled
     compile_s = time.perf_counter() - start
@@ -111,6 +128,7 @@ def prepare(model: str, size: int, steps: int, integrator: str, dt: float) -> di
         "compile_s": compile_s,
         "chunk": chunk,
         "t0": float(state.t),
+        "steps0": int(state.steps),
     }
 
 
@@ -120,9 +138,10 @@ def time_chunk(case: dict) -> tuple[float, float]:
     wall, cpu = time.perf_counter(), time.process_time()
     result = jax.block_until_ready(case["chunk"]())
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    if int(result.steps) != case["steps"]:
+    accepted = int(result.steps) - case["steps0"]
+    if accepted != case["steps"]:
         raise RuntimeError(
-            f"{case['model']} {case['size']}^3: {int(result.steps)} of {case['steps']} steps accepted"
+            f"{case['model']} {case['size']}^3: {accepted} of {case['steps']} steps accepted"
         )
     case["mean_dt"] = (float(result.t) - case["t0"]) / case["steps"]
     return wall, cpu
@@ -177,10 +196,20 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--integrator", choices=("explicit", "implicit"), default="explicit")
     parser.add_argument("--dt", type=float, help="tau0 (default 0.2 explicit, 4 implicit)")
+    parser.add_argument(
+        "--settle", type=float, default=0.0, help="time the chunk this many tau0 into the run"
+    )
+    parser.add_argument(
+        "--max-interval",
+        type=float,
+        help="the box's longest interval, tau0 (default: a fixed interval of 1 tau0)",
+    )
     args = parser.parse_args()
     dt = args.dt or (4.0 if args.integrator == "implicit" else 0.2)
     cases = [
-        prepare(m, s, args.steps, args.integrator, dt) for m in args.models for s in args.sizes
+        prepare(m, s, args.steps, args.integrator, dt, args.settle, args.max_interval)
+        for m in args.models
+        for s in args.sizes
     ]
     rows = measure_all(cases, args.repeats)
     print_table(
@@ -209,7 +238,12 @@ def main() -> None:
         ],
     )
     info = machine_info(jax.devices()[0])
-    settings = {"integrator": args.integrator, "dt": dt}
+    settings = {
+        "integrator": args.integrator,
+        "dt": dt,
+        "settle": args.settle,
+        "max_interval": args.max_interval,
+    }
     print(json.dumps({"benchmark": "engine_throughput", **info, **settings, "results": rows}))
 
 

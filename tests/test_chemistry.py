@@ -218,7 +218,7 @@ def test_arrhenius_factor_and_local_temperature():
 # coupled to a gel
 
 
-def _world(rate=0.0, heat_rise=0.0, release=None, feed=None):
+def _world(rate=0.0, heat_rise=0.0, release=None, feed=None, max_interval=None):
     world = lattice.make_world(lattice.box((3, 3, 3), NEO), temperature=25.0)
     box = solution.SolutionBox(jnp.full(3, -4.5), jnp.full(3, 1.5), (8, 8, 8))
     stimulus = chemistry.chemistry_stimulus(
@@ -233,6 +233,7 @@ def _world(rate=0.0, heat_rise=0.0, release=None, feed=None):
         feed=feed,
         signal_decay=0.1,
         interval=0.5,
+        max_interval=max_interval,
     )
     return world, world.with_stimulus(chemistry.CHEMISTRY, stimulus)
 
@@ -268,7 +269,9 @@ def test_reacting_gel_balances_reagent_and_heat(integrator):
     totals = chemistry.state_totals(end.stimulus_state[chemistry.CHEMISTRY])
     before = chemistry.contents(stimulus, start.stimulus_state[chemistry.CHEMISTRY])
     after = chemistry.contents(stimulus, end.stimulus_state[chemistry.CHEMISTRY])
-    assert totals["reagent_reacted"] > 100.0 and 19.0 <= totals["time"] <= 20.0
+    assert totals["reagent_reacted"] > 100.0 and totals["time"] <= 20.0
+    # the box's last step within its present interval (and an attempt) of the end
+    assert totals["time"] >= 20.0 - totals["interval"] - NUMERICS.dt_max
     # 27 elements fed 0.3 each per tau0 from the box's first step (t = 0.5) on
     assert totals["reagent_fed"] == pytest.approx(27 * 0.3 * totals["time"], rel=1e-12)
     reagent_error = after["reagent"] - before["reagent"] - totals["reagent_in"]
@@ -368,6 +371,16 @@ BAD_CHEMISTRY = [
         "feed = { cube = -0.5 }\n" + BOX,
         ["protocol.steps.0.feed.cube", "greater than or equal to 0"],
     ),
+    (
+        "longest interval below the shortest",
+        BOX + "interval = 2.0\nmax_interval = 1.0\n",
+        ["chemistry", "max_interval = 1.0 must be at least interval = 2.0"],
+    ),
+    (
+        "zero change tolerance",
+        BOX + "change_tol = 0\n",
+        ["chemistry.change_tol", "greater than 0"],
+    ),
 ]
 
 
@@ -456,7 +469,8 @@ def test_box_steps_every_interval_of_steps_whose_sum_rounds_short():
     """Five steps of 0.2 tau0 add up to 0.9999999999999999: the box of interval 1 steps at the
     start of the sixth attempt (and the eleventh), not a step later."""
     _, world = _world(rate=0.5)
-    stimulus = replace(world.stimuli[chemistry.CHEMISTRY], interval=jnp.asarray(1.0))
+    fixed = {"interval": jnp.asarray(1.0), "max_interval": jnp.asarray(1.0)}
+    stimulus = replace(world.stimuli[chemistry.CHEMISTRY], **fixed)  # a fixed interval of 1
     world = world.with_stimulus(chemistry.CHEMISTRY, stimulus)
     clocks = []
     for steps in (5, 6, 11):
@@ -470,23 +484,57 @@ def test_box_steps_every_interval_of_steps_whose_sum_rounds_short():
     assert clocks[1] == pytest.approx(1.0) and clocks[2] == pytest.approx(2.0)
 
 
-def test_a_switch_steps_a_due_box_before_the_state_is_re_evaluated():
-    """At a protocol step's switch (run.loop.enter_world: a zero-length evaluation) a box whose
-    interval has passed is stepped over that time, not its clock reset, so the re-evaluated
-    velocities are those of the stepped box."""
+def test_a_switch_steps_the_box_before_the_state_is_re_evaluated():
+    """At a protocol step's switch (run.loop.enter_world: a zero-length evaluation) the box is
+    stepped over the time since its last step, due or not (its interval restarted), not its
+    clock reset, so the re-evaluated velocities are those of the stepped box; entered again
+    at the same time, it is not stepped twice."""
     _, world = _world(rate=0.5, heat_rise=20.0)
     state = engine.init_state(world, NUMERICS)
     assert chemistry.state_totals(state.stimulus_state[chemistry.CHEMISTRY])["time"] == 0.0
-    later = replace(state, t=jnp.asarray(0.6))  # interval 0.5: due
+    later = replace(state, t=jnp.asarray(0.3))  # interval 0.5: not due, but a switch
     entered = enter_world(world, later, NUMERICS)
     totals = chemistry.state_totals(entered.stimulus_state[chemistry.CHEMISTRY])
-    assert totals["time"] == pytest.approx(0.6)
+    assert totals["time"] == pytest.approx(0.3)
     assert totals["reagent_reacted"] > 0.0 and totals["heat_released"] > 0.0
-    same = enter_world(world, replace(entered, t=jnp.asarray(0.9)), NUMERICS)  # 0.3 on: not due
+    assert totals["interval"] == pytest.approx(0.5)  # the shortest again
+    again = enter_world(world, entered, NUMERICS)
     np.testing.assert_array_equal(
-        np.asarray(same.stimulus_state[chemistry.CHEMISTRY][0]),
+        np.asarray(again.stimulus_state[chemistry.CHEMISTRY][0]),
         np.asarray(entered.stimulus_state[chemistry.CHEMISTRY][0]),
     )
+
+
+def test_a_quiet_box_steps_less_often_up_to_its_longest_interval():
+    """With max_interval set, the interval doubles while the reads change by far less than
+    change_tol per box step, up to max_interval; a change above it brings it down, to the
+    shortest at most (Chemistry.next_interval); unset, the interval is fixed."""
+    _, world = _world()
+    stimulus = world.stimuli[chemistry.CHEMISTRY]
+    assert float(stimulus.max_interval) == float(stimulus.interval) == 0.5
+    assert float(stimulus.change_tol) == 0.01 and not stimulus.adaptive
+    _, quiet = _world(max_interval=3.0)
+    adaptive = quiet.stimuli[chemistry.CHEMISTRY]
+    assert adaptive.adaptive
+    step = adaptive.next_interval
+    assert float(step(0.5, 0.5, 0.0)) == 1.0  # no change: doubled
+    assert float(step(2.0, 2.0, 1e-6)) == 3.0  # capped
+    assert float(step(1.0, 1.0, 0.005)) == pytest.approx(2.0)  # half of change_tol 0.01
+    assert float(step(1.0, 1.0, 0.015)) == pytest.approx(1.0 / 1.5)  # over it: shorter
+    assert float(step(3.0, 3.0, 1.0)) == 0.5  # far over: the shortest
+    assert float(stimulus.next_interval(0.5, 0.5, 0.0)) == 0.5  # fixed
+
+    # a gel at rest in a bath with the reaction off: nothing changes, the box steps at
+    # t = 0.5, 1.5, 3.5, 6.5 (intervals 0.5, 1, 2, 3)
+    state = engine.init_state(quiet, NUMERICS)
+    box = state.stimulus_state
+    clocks = []
+    for t in np.arange(0.25, 8.0, 0.25):
+        box = engine.advance_shared_states(
+            quiet, box, state.positions, jnp.asarray(t), jnp.asarray(0.25), jnp.asarray(True)
+        )
+        clocks.append(chemistry.state_totals(box[chemistry.CHEMISTRY])["time"])
+    assert sorted(set(clocks)) == pytest.approx([0.0, 0.5, 1.5, 3.5, 6.5])
 
 
 def test_lockstep_runs_worlds_with_a_solution_box_on_their_own():

@@ -697,7 +697,20 @@ class ChemistryConfig(StrictModel):
         1.0, description="Reagent in the solvent everywhere at the start."
     )
     interval: PositiveFloat = Field(
-        1.0, description="Time between two steps of the box (the gels step more often), τ0."
+        1.0,
+        description="Shortest time between two steps of the box (the gels step more often), "
+        "and the first, τ0.",
+    )
+    max_interval: PositiveFloat | None = Field(
+        None,
+        description="Longest time between two steps of the box, τ0: the interval grows while "
+        "what the elements read changes by less than change_tol per box step, and starts again "
+        "from the shortest at every protocol step (unset: interval, a fixed interval).",
+    )
+    change_tol: PositiveFloat = Field(
+        0.01,
+        description="Change of what an element reads (reagent and signal in bath units, "
+        "heating in K) that one box step should bring, with max_interval.",
     )
     catalyst: dict[Name, NonNegativeFloat] = Field(
         {}, description="Catalyst loading per region (1 = full); regions not named have 1."
@@ -717,6 +730,10 @@ class ChemistryConfig(StrictModel):
         for axis, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
             rule(hi > lo, f"upper[{axis}] = {hi} must exceed lower[{axis}] = {lo}")
         rule(min(self.cells) >= 2, f"cells = {self.cells}: at least 2 along each axis")
+        rule(
+            self.max_interval is None or self.max_interval >= self.interval,
+            f"max_interval = {self.max_interval} must be at least interval = {self.interval}",
+        )
         spacing = self.spacing()
         rule(
             max(spacing) <= 2.0 * min(spacing),

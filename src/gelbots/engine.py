@@ -418,6 +418,14 @@ def advance_shared_states(world: World, stimulus_state, positions, t, dt, active
     return per_gel | advanced
 
 
+def restart_shared_states(world: World, stimulus_state) -> dict:
+    """:attr:`State.stimulus_state` with every shared stimulus state restarted for a new phase
+    of the run (:meth:`gelbots.stimuli.base.Stimulus.restart_world_state`: the solution box
+    is then stepped at the phase's start and its interval starts again from the shortest)."""
+    per_gel, shared = _split_states(world, stimulus_state)
+    return per_gel | stimulus_base.restart_world_states(world.stimuli, shared)
+
+
 def gel_states(world: World, stimulus_state, g: int) -> dict:
     """The stimulus states gel ``g`` sees (name -> array, or the whole tuple of a shared
     stimulus) from :attr:`State.stimulus_state`."""
@@ -1101,6 +1109,7 @@ __all__ = [
     "max_node_speed",
     "observe",
     "explicit_chunk",
+    "restart_shared_states",
     "stable_time_step",
     "step",
     "step_failure",

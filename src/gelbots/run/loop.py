@@ -592,8 +592,10 @@ def enter_world(world: World, state: State, numerics: Numerics) -> State:
 
     Velocities, p_U and the stability estimate are recomputed at the state's positions and
     time (the cached velocities belong to the old world's temperatures); the stimulus states
-    are carried over; dt restarts at ``numerics.dt``; the step counters are kept (checkpoint
-    names keep increasing).
+    are carried over, the shared ones restarted (:func:`gelbots.engine.restart_shared_states`:
+    the solution box is stepped at once, before the evaluation, and its interval starts again
+    from the shortest); dt restarts at ``numerics.dt``; the step counters are kept
+    (checkpoint names keep increasing).
 
     Parameters
     ----------
@@ -612,7 +614,7 @@ def enter_world(world: World, state: State, numerics: Numerics) -> State:
         positions=state.positions,
         p_u=state.p_u,
         t0=float(state.t),
-        stimulus_state=state.stimulus_state,
+        stimulus_state=engine.restart_shared_states(world, state.stimulus_state),
     )
     return dataclasses.replace(fresh, steps=state.steps, rejections=state.rejections)
 

@@ -524,6 +524,8 @@ def apply_chemistry(world, chemistry, positions):
         chi_signal=0.0 if signal is None else signal.chi,
         initial_reagent=chemistry.initial_reagent,
         interval=chemistry.interval,
+        max_interval=chemistry.max_interval,
+        change_tol=chemistry.change_tol,
     )
     return world.with_stimulus(CHEMISTRY, stimulus)
 

@@ -132,6 +132,12 @@ class Stimulus:
         del state, t, dt
         return jnp.asarray(True)
 
+    def restart_world_state(self, state: tuple) -> tuple:
+        """The world state as a new phase of a run starts (a protocol step switching what
+        drives it): a state stepped at its own pace restarts that pace here (shared only).
+        Default: unchanged."""
+        return state
+
 
 def gel_environment(
     stimuli: Mapping[str, Stimulus], t, site: ElementSite, states: Mapping
@@ -199,6 +205,11 @@ def world_steps_due(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt) -> 
     return jnp.any(jnp.stack(due)) if due else jnp.asarray(False)
 
 
+def restart_world_states(stimuli: Mapping[str, Stimulus], states: Mapping) -> dict:
+    """Every shared stimulus state as a new phase starts (:meth:`Stimulus.restart_world_state`)."""
+    return {name: tuple(stimuli[name].restart_world_state(state)) for name, state in states.items()}
+
+
 def advance_world_states(stimuli: Mapping[str, Stimulus], states: Mapping, t, dt, sites) -> dict:
     """Every shared stimulus state after a step of ``dt`` ending at ``t``."""
     return {
@@ -212,6 +223,7 @@ __all__ = [
     "Stimulus",
     "advance_states",
     "advance_world_states",
+    "restart_world_states",
     "world_steps_due",
     "gel_environment",
     "initial_states",

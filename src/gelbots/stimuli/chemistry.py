@@ -8,17 +8,23 @@ Its state belongs to the whole world (:attr:`Stimulus.shared`): the tuple
 
 of the reagent content per unit volume c (nx, ny, nz), the temperature rise theta (K), the
 solvent fraction s = 1 - phi of every cell at the last step (the reagent in the solvent is
-u = c / s), the signal content sigma, the running totals (9,) of what crossed the box faces,
-was fed, reacted, heated and was released (:data:`TOTALS`, for the balances), and per gel g what its
+u = c / s), the signal content sigma, the running totals (10,) of what crossed the box faces,
+was fed, reacted, heated and was released (for the balances), the box's clock and its present
+interval (:data:`TOTALS`), and per gel g what its
 elements read from the cells at the last step (``read_g``, :meth:`Chemistry.element_reads`). It is stored in
 :attr:`gelbots.engine.State.stimulus_state` ``["chemistry"]``, so it is checkpointed and
 resumed like the mechanics, and it batches.
 
-The box is advanced at the start of a step attempt ``interval`` or more past the box's last
-step (the box step being that whole time; its clock starts at the run's start), with the gels
-of the accepted state there (:func:`gelbots.engine.advance_shared_states`), so the solves cost
-a fraction of the steps of the gels [CHOICE: the reagent and heat fields change over the gel's
-times, >> ``interval`` = 1 tau0 by default; the attempt reads the box as stepped]. Under ``jax.vmap`` (batched runs) the branch is a select, and the box is solved
+The box is advanced at the start of a step attempt its present interval or more past the
+box's last step (the box step being that whole time; its clock starts at the run's start),
+with the gels of the accepted state there (:func:`gelbots.engine.advance_shared_states`), so
+the solves cost a fraction of the steps of the gels [CHOICE: the reagent and heat fields
+change over the gel's times, >> ``interval`` = 1 tau0 by default; the attempt reads the box
+as stepped]. The interval starts at ``interval``; with ``max_interval`` longer, after each
+box step it is scaled to bring a change of ``change_tol`` in what the elements read, at most
+doubled, up to ``max_interval`` (:meth:`Chemistry.next_interval`): a box whose fields barely
+move is then stepped less often. Every phase change of a run (a protocol step) steps the
+box at once and restarts its interval (:meth:`Chemistry.restart_world_state`). Under ``jax.vmap`` (batched runs) the branch is a select, and the box is solved
 at every mechanical step. One box step of dt (operator splitting, all backward Euler,
 :func:`gelbots.solution.implicit_step`):
 
@@ -76,9 +82,12 @@ TOTALS = (
     "signal_released",
     "signal_decayed",
     "time",
+    "interval",
 )
 #: Index of the box's clock (time of its last step, tau0) in the totals.
 CLOCK = TOTALS.index("time")
+#: Index of the box's present interval (tau0; 0: step at the next evaluation) in the totals.
+INTERVAL = TOTALS.index("interval")
 #: Relative shortfall of the time since the box's last step that still counts as a whole
 #: ``interval`` (five steps of 0.2 tau0 add up to 0.9999999999999999: without it the box
 #: would wait for a sixth).
@@ -116,7 +125,13 @@ class Chemistry(Stimulus):
     initial_reagent : array ()
         u everywhere at the start.
     interval : array ()
-        Mechanical time between two steps of the box, tau0.
+        Shortest mechanical time between two steps of the box, and the first, tau0.
+    max_interval : array ()
+        Longest, tau0 (= ``interval``: a fixed interval).
+    change_tol : array ()
+        Largest change of what an element reads (u and sigma/s in bath units, theta in K)
+        that one box step should bring: the next interval is the last one scaled to it, at
+        most doubled, within [``interval``, ``max_interval``] (:meth:`next_interval`).
     phi0, loading, release : tuple of arrays (Nx, Ny, Nz)
         Per gel: as-prepared polymer fraction, catalyst loading a, signal release rate per
         unit of polymer (q e), 1/tau0; 0 outside the gel's elements.
@@ -128,6 +143,9 @@ class Chemistry(Stimulus):
         The world's regions, the order of ``feed`` (static).
     with_signal : bool
         Solve the signal species (static).
+    adaptive : bool
+        ``max_interval`` > ``interval``: the interval follows the reads' change (static; off,
+        a box step skips measuring it, which costs ~1 ms a box step in the 32^3 benchmark).
     tol : float
         Relative residual of the conjugate-gradient solves (static; default 1e-4 [CHOICE]:
         the contents are updated from the fluxes, so the balances are exact whatever the
@@ -153,12 +171,15 @@ class Chemistry(Stimulus):
     chi_signal: jax.Array
     initial_reagent: jax.Array
     interval: jax.Array
+    max_interval: jax.Array
+    change_tol: jax.Array
     phi0: tuple
     loading: tuple
     release: tuple
     feed: jax.Array
     region_names: tuple[str, ...] = field(default=(), metadata={"static": True})
     with_signal: bool = field(default=False, metadata={"static": True})
+    adaptive: bool = field(default=False, metadata={"static": True})
     tol: float = field(default=1e-4, metadata={"static": True})
     maxiter: int = field(default=200, metadata={"static": True})
 
@@ -272,7 +293,7 @@ class Chemistry(Stimulus):
 
     def initial_world_state(self, sites: tuple[ElementSite, ...], t) -> tuple:
         """u = ``initial_reagent`` everywhere, theta = 0, no signal, totals 0, the box's
-        clock at ``t``."""
+        clock at ``t`` and its interval the shortest."""
         weights = self.site_weights(sites)
         phi = self.cell_amounts(sites, weights)[0]
         shape = self.box.shape
@@ -281,16 +302,34 @@ class Chemistry(Stimulus):
             jnp.zeros(shape),
             1.0 - phi,
             jnp.zeros(shape),
-            jnp.zeros(len(TOTALS)).at[CLOCK].set(t),
+            jnp.zeros(len(TOTALS)).at[CLOCK].set(t).at[INTERVAL].set(self.interval),
         )
         return (*state, *self.element_reads(state, weights))
 
     def world_step_due(self, state: tuple, t, dt) -> jax.Array:
-        """A box step once ``interval`` has passed since the box's last step (whatever ``dt``:
-        the evaluation of a start state at a protocol step's switch steps a box that is due;
-        up to :data:`CLOCK_ROUNDING` of it short counts as passed)."""
+        """A box step once its present interval has passed since its last step (whatever
+        ``dt``: the evaluation of a start state at a phase change steps a box that is due, and
+        a restarted one, :meth:`restart_world_state`; up to :data:`CLOCK_ROUNDING` of it short
+        counts as passed), never twice at one time."""
         del dt
-        return t - state[4][CLOCK] >= self.interval * (1.0 - CLOCK_ROUNDING)
+        elapsed = t - state[4][CLOCK]
+        return (elapsed >= state[4][INTERVAL] * (1.0 - CLOCK_ROUNDING)) & (elapsed > 0.0)
+
+    def restart_world_state(self, state: tuple) -> tuple:
+        """The box due at once (stepped at the phase's start, when time has passed since its
+        last step), its interval then the shortest again: a protocol step switches the supply
+        or the temperatures, and the fields change fastest just after."""
+        return (*state[:4], state[4].at[INTERVAL].set(0.0), *state[5:])
+
+    def next_interval(self, interval, step, change) -> jax.Array:
+        """The interval after a box step of ``step`` (tau0) whose reads changed by at most
+        ``change``: ``step`` scaled to bring ``change_tol``, at most twice the last
+        ``interval``, within [``interval``, ``max_interval``] (the change grows with the
+        step for fields that move slowly against it)."""
+        aimed = step * self.change_tol / jnp.maximum(change, 1e-300)
+        return jnp.maximum(
+            self.interval, jnp.minimum(jnp.minimum(aimed, 2.0 * interval), self.max_interval)
+        )
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
         """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
@@ -357,10 +396,28 @@ class Chemistry(Stimulus):
                 signal.produced,
                 signal.consumed,
                 step,
+                0.0,  # the interval: set below
             ]
         )
         stepped = (content_new, theta_new, solvent, sigma_new, totals + moved)
-        return (*stepped, *self.element_reads(stepped, weights))
+        reads = self.element_reads(stepped, weights)
+        interval = self._next_interval_after(state, reads, step, sites)
+        return (*stepped[:4], stepped[4].at[INTERVAL].set(interval), *reads)
+
+    def _next_interval_after(self, state: tuple, reads: tuple, step, sites) -> jax.Array:
+        """The interval after a box step of ``step`` that brought the elements' ``reads``
+        (the fixed ``interval`` unless :attr:`adaptive`)."""
+        if not self.adaptive:
+            return self.interval
+        change = jnp.max(
+            jnp.stack(
+                [
+                    jnp.max(jnp.where(site.element_mask, jnp.abs(new - old), 0.0))
+                    for site, new, old in zip(sites, reads, state[5:], strict=True)
+                ]
+            )
+        )
+        return self.next_interval(state[4][INTERVAL], step, change)
 
 
 def state_totals(state: tuple) -> dict[str, float]:
@@ -420,6 +477,8 @@ def chemistry_stimulus(
     chi_signal: float = 0.0,
     initial_reagent: float = 1.0,
     interval: float = 1.0,
+    max_interval: float | None = None,
+    change_tol: float = 0.01,
     tol: float = 1e-4,
     maxiter: int = 200,
 ) -> Chemistry:
@@ -438,6 +497,8 @@ def chemistry_stimulus(
     feed : mapping of str to float, optional
         Reagent fed per world region at the start, per Delta0^3 of undeformed element and
         tau0 (default none; protocol steps switch it, :meth:`Chemistry.with_feed`).
+    max_interval : float, optional
+        Longest time between two box steps, tau0 (default ``interval``: a fixed interval).
     Other parameters as in :class:`Chemistry`.
     """
     gels = world.gels
@@ -469,6 +530,9 @@ def chemistry_stimulus(
         chi_signal=scalar(chi_signal),
         initial_reagent=scalar(initial_reagent),
         interval=scalar(interval),
+        max_interval=scalar(interval if max_interval is None else max_interval),
+        adaptive=max_interval is not None and max_interval > interval,
+        change_tol=scalar(change_tol),
         phi0=phi0,
         loading=tuple(jnp.asarray(a, dtype=float) for a in loading),
         release=tuple(jnp.asarray(a, dtype=float) for a in release),
