@@ -144,8 +144,9 @@ class Chemistry(Stimulus):
     with_signal : bool
         Solve the signal species (static).
     adaptive : bool
-        ``max_interval`` > ``interval``: the interval follows the reads' change (static; off,
-        a box step skips measuring it, which costs ~1 ms a box step in the 32^3 benchmark).
+        ``max_interval`` > ``interval``: the interval follows the reads' change (static, set
+        by :func:`chemistry_stimulus`; off, a box step skips measuring that change, which
+        costs ~1 ms a box step in the 32^3 benchmark).
     tol : float
         Relative residual of the conjugate-gradient solves (static; default 1e-4 [CHOICE]:
         the contents are updated from the fluxes, so the balances are exact whatever the
@@ -332,8 +333,8 @@ class Chemistry(Stimulus):
         )
 
     def advance_world(self, state: tuple, t, dt, sites: tuple[ElementSite, ...]) -> tuple:
-        """Steps 1-4 from the box's last step to ``t`` once that is ``interval`` or more, with
-        the gels at ``sites``."""
+        """Steps 1-4 from the box's last step to ``t`` once that is its present interval or
+        more (:meth:`world_step_due`), with the gels at ``sites``."""
         due = self.world_step_due(state, t, dt)
         elapsed = t - state[4][CLOCK]
         return jax.lax.cond(
